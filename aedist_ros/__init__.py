@@ -1,0 +1,12 @@
+"""aedist_ros: transferability metrics (AEDist) for RL policies, MAML, MuJoCo and ROS 2.
+
+Subpackages:
+  sim     MuJoCo worlds (6-bar tensegrity, Ant), task families, Gymnasium envs (ROS-free)
+  learn   Gaussian policy, sampler, MAML-TRPO, adaptation, experts, transfer metrics (ROS-free)
+  metric  AEDist, VAEDist, recurrent AEDist, RBMDist, pairwise matrices (ROS-free)
+  bag     rosbag2-compatible MCAP writing and reading (ROS-free)
+  ros     topic names, QoS, message codec and parameter defaults shared by the nodes
+  nodes   thin rclpy nodes and their console scripts
+"""
+
+__version__ = "0.1.0"

@@ -1,0 +1,75 @@
+"""Helpers every node shares: QoS objects from :mod:`aedist_ros.ros.topics`, start-up
+validation that exits non-zero before anything is published, and the spin/shutdown wrapper."""
+from __future__ import annotations
+
+import sys
+from typing import Callable, Optional, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from aedist_ros.ros import params as P
+from aedist_ros.ros.topics import QOS
+
+_REL = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
+_DUR = {"volatile": DurabilityPolicy.VOLATILE,
+        "transient_local": DurabilityPolicy.TRANSIENT_LOCAL}
+
+
+class StartupError(RuntimeError):
+    """Invalid configuration found while a node starts (logged once, exit code 2)."""
+
+
+def qos(name: str) -> QoSProfile:
+    """The rclpy QoS profile of a named entry of :data:`aedist_ros.ros.topics.QOS`."""
+    rel, dur, depth = QOS[name]
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=_REL[rel],
+                      durability=_DUR[dur])
+
+
+def declare_and_read(node, specs) -> dict:
+    """Declare the node's parameters and return them validated (StartupError if invalid)."""
+    P.declare(node, specs)
+    try:
+        return P.read(node, specs)
+    except P.ParamError as exc:
+        raise StartupError(str(exc)) from None
+
+
+def run_nodes(factories: Sequence[Callable[[], object]], args: Optional[list] = None,
+              executor_threads: Optional[int] = None) -> int:
+    """Init rclpy, build the nodes, spin them on a MultiThreadedExecutor until shutdown.
+
+    A :class:`StartupError` (or ValueError/FileNotFoundError) raised while a node is built is
+    logged as one error line and gives exit code 2, before any node publishes.
+    """
+    rclpy.init(args=args if args is not None else sys.argv)
+    nodes = []
+    code = 0
+    try:
+        try:
+            for make in factories:
+                nodes.append(make())
+        except (StartupError, ValueError, FileNotFoundError, KeyError) as exc:
+            name = getattr(make, "__name__", "node")
+            rclpy.logging.get_logger(name).error(f"invalid configuration: {exc}")
+            return 2
+        executor = MultiThreadedExecutor(num_threads=executor_threads)
+        for n in nodes:
+            executor.add_node(n)
+        try:
+            executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            executor.shutdown()
+    finally:
+        for n in nodes:
+            closer = getattr(n, "close", None)
+            if closer is not None:
+                closer()
+            n.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code

@@ -1,0 +1,108 @@
+"""Topic and service names, message types and QoS: defined once, imported everywhere.
+
+Every name is relative to the graph namespace ``/aedist`` so several graphs can share a DDS
+domain by using different namespaces. The README's interface table is generated from
+:data:`TOPICS` (``python -m aedist_ros.ros.topics``).
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+NAMESPACE = "/aedist"
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One topic of the graph: name, ROS type, QoS name, nominal rate and meaning."""
+
+    name: str
+    type: str
+    qos: str
+    rate: str
+    meaning: str
+
+
+#: QoS profiles by name: (reliability, durability, history depth)
+QOS = {
+    # every sample matters (transitions feed the metric, actions close the loop)
+    "reliable_deep": ("reliable", "volatile", 1000),
+    # latest value is what matters (scores, status)
+    "reliable_latched": ("reliable", "transient_local", 1),
+    "sensor": ("best_effort", "volatile", 10),
+    "clock": ("best_effort", "volatile", 1),
+}
+
+OBSERVATION = f"{NAMESPACE}/observation"
+ACTION = f"{NAMESPACE}/action"
+TRANSITION = f"{NAMESPACE}/transition"
+REWARD = f"{NAMESPACE}/reward"
+CLOCK = "/clock"
+SIM_STATUS = f"{NAMESPACE}/sim/status"
+SCORES = f"{NAMESPACE}/scores"
+SCORE_PREFIX = f"{NAMESPACE}/score"
+POLICY_EVENTS = f"{NAMESPACE}/policy/events"
+EPISODE_RETURN = f"{NAMESPACE}/policy/episode_return"
+
+SRV_SIM_RESET = f"{NAMESPACE}/sim/reset"
+SRV_SIM_PAUSE = f"{NAMESPACE}/sim/pause"
+SRV_POLICY_ADAPT = f"{NAMESPACE}/policy/adapt"
+SRV_POLICY_RESET = f"{NAMESPACE}/policy/reset_adaptation"
+SRV_SCORE_NOW = f"{NAMESPACE}/aedist/score_now"
+
+F64_ARRAY = "std_msgs/msg/Float64MultiArray"
+F64 = "std_msgs/msg/Float64"
+STRING = "std_msgs/msg/String"
+DIAG_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
+CLOCK_T = "rosgraph_msgs/msg/Clock"
+
+TOPICS: tuple[TopicSpec, ...] = (
+    TopicSpec(OBSERVATION, F64_ARRAY, "reliable_deep", "per task per control step",
+              "observation of one task at one step (label: task, step, episode)"),
+    TopicSpec(ACTION, F64_ARRAY, "reliable_deep", "per task per control step",
+              "policy's action for (task, step); label carries the policy tag meta|adapted"),
+    TopicSpec(TRANSITION, F64_ARRAY, "reliable_deep", "per task per control step",
+              "(s, a, s') tuple with task, step, episode, sim time, reward, done"),
+    TopicSpec(REWARD, F64_ARRAY, "reliable_deep", "per task per control step",
+              "reward of each named reward term (label lists the term names)"),
+    TopicSpec(CLOCK, CLOCK_T, "clock", "per control step", "simulated time"),
+    TopicSpec(SIM_STATUS, DIAG_ARRAY, "reliable_latched", "1 Hz",
+              "sim counters: steps, episodes, lockstep timeouts, dropped messages"),
+    TopicSpec(SCORES, DIAG_ARRAY, "reliable_latched", "every score period and on request",
+              "one status per target task: AEDist value, samples, source, metric"),
+    TopicSpec(SCORE_PREFIX + "/<task>", F64, "reliable_latched", "with /aedist/scores",
+              "the distance of one target task as a plain number (for plotting tools)"),
+    TopicSpec(POLICY_EVENTS, STRING, "reliable_latched", "on adaptation events",
+              "JSON: adaptation started/done/reset per task"),
+    TopicSpec(EPISODE_RETURN, F64_ARRAY, "reliable_deep", "per finished episode",
+              "episode return (label: task, episode, policy tag)"),
+)
+
+_TASK_ID = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,62}$")
+
+
+def check_task_id(task_id: str) -> str:
+    """A task id must be a valid ROS name token: letter, then letters, digits or '_'."""
+    if not isinstance(task_id, str) or not _TASK_ID.match(task_id):
+        raise ValueError(f"task id {task_id!r} is invalid: it must start with a letter and "
+                         "contain only letters, digits and '_' (at most 63 characters)")
+    return task_id
+
+
+def score_topic(task_id: str) -> str:
+    """The plain numeric score topic of one task."""
+    return f"{SCORE_PREFIX}/{check_task_id(task_id)}"
+
+
+def markdown_table() -> str:
+    """The README's interface table."""
+    rows = ["| topic | type | QoS | rate | meaning |", "|---|---|---|---|---|"]
+    for t in TOPICS:
+        rel, dur, depth = QOS[t.qos]
+        rows.append(f"| `{t.name}` | `{t.type}` | {rel}, {dur}, depth {depth} | {t.rate} | "
+                    f"{t.meaning} |")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(markdown_table())

@@ -1,0 +1,61 @@
+"""ament_python package definition for aedist_ros (colcon build and pip install)."""
+import os
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "aedist_ros"
+
+
+def tree(top):
+    """data_files entries installing every file under ``top`` into share/aedist_ros/top."""
+    entries = {}
+    for path in glob(os.path.join(top, "**", "*"), recursive=True):
+        if os.path.isfile(path):
+            dest = os.path.join("share", PACKAGE, os.path.dirname(path))
+            entries.setdefault(dest, []).append(path)
+    return sorted(entries.items())
+
+
+CONSOLE_SCRIPTS = [
+    # ROS 2 nodes (ros2 run aedist_ros <name>)
+    "sim_node = aedist_ros.nodes.sim_node:main",
+    "policy_node = aedist_ros.nodes.policy_node:main",
+    "aedist_node = aedist_ros.nodes.aedist_node:main",
+    "recorder_node = aedist_ros.nodes.recorder_node:main",
+    "bringup = aedist_ros.nodes.bringup:main",
+    "replay_bag = aedist_ros.nodes.replay_bag:main",
+    "watch_scores = aedist_ros.nodes.watch_scores:main",
+    # offline tools (no running graph needed)
+    "score_bag = aedist_ros.tools.score_bag:main",
+    "reindex_bag = aedist_ros.bag.recover:main",
+    "bag_info = aedist_ros.bag.reader:main",
+    "train_maml = aedist_ros.learn.train:main",
+    "adapt_maml = aedist_ros.learn.adapt:main",
+    "train_experts = aedist_ros.learn.experts:main",
+    "aedist_score = aedist_ros.metric.cli:main",
+    "tensegrity_demo = aedist_ros.sim.gait:main",
+    "render_tensegrity = aedist_ros.sim.render:main",
+    "main_job = aedist_ros.tools.main_job:main",
+]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "benchmarks"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
+        ("share/" + PACKAGE, ["package.xml"]),
+        *tree("mjcf"),
+        *tree("params"),
+        *tree("launch"),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="aedist_ros maintainers",
+    maintainer_email="maintainers@aedist-ros.invalid",
+    description="AEDist transferability metrics, MAML and a MuJoCo tensegrity as a ROS 2 graph",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
+)

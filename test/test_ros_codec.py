@@ -1,0 +1,140 @@
+"""The graph's message codec, topic table and parameter specs (no DDS needed)."""
+import glob
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from aedist_ros.graph_tasks import format_task_spec, parse_task_spec
+from aedist_ros.ros import codec, params as P, topics as T
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _transition(ds=4, da=2):
+    rng = np.random.default_rng(0)
+    return codec.Transition("incline_10", 3, 7, 0.35, -1.25, True, rng.normal(size=ds),
+                            rng.normal(size=da), rng.normal(size=ds), "meta")
+
+
+def test_transition_round_trip_through_rclpy_message_and_cdr():
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Float64MultiArray
+    t = _transition()
+    msg = codec.to_msg(*codec.encode_transition(t))
+    back = codec.decode_transition(deserialize_message(serialize_message(msg), Float64MultiArray))
+    assert (back.task, back.episode, back.step, back.done, back.policy) == \
+        ("incline_10", 3, 7, True, "meta")
+    assert back.sim_time == pytest.approx(0.35) and back.reward == pytest.approx(-1.25)
+    np.testing.assert_array_equal(back.s, t.s)
+    np.testing.assert_array_equal(back.a, t.a)
+    np.testing.assert_array_equal(back.s_next, t.s_next)
+
+
+def test_every_kind_round_trips():
+    o = codec.Observation("a1", 1, 2, 0.1, np.arange(5.0))
+    assert codec.decode_observation(codec.to_msg(*codec.encode_observation(o))).obs.tolist() \
+        == list(range(5))
+    a = codec.Action("a1", 1, 2, np.array([0.5, -0.5]), "adapted")
+    back = codec.decode_action(codec.to_msg(*codec.encode_action(a)))
+    assert back.policy == "adapted" and back.action.tolist() == [0.5, -0.5]
+    r = codec.RewardTerms("a1", 0, 4, 1.5, {"forward": 2.0, "ctrl": -0.5})
+    assert codec.decode_reward(codec.to_msg(*codec.encode_reward(r))).terms == r.terms
+    e = codec.EpisodeReturn("a1", 2, 12.5, 200, "meta")
+    assert codec.decode_episode_return(codec.to_msg(*codec.encode_episode_return(e))) == e
+
+
+@pytest.mark.parametrize("label,data,match", [
+    ("foo", [1.0], "does not start"),
+    ("aedist/transition/9;task=a;s=1;a=1", [0.0] * 8, "version 9 unsupported"),
+    ("aedist/transition/1;task=a;s=1;a=1", [0.0] * 7, "data length 7"),
+    ("aedist/transition/1;task=1bad;s=1;a=1", [0.0] * 8, "task id"),
+    ("aedist/transition/1;task=a;a=1", [0.0] * 8, "integer field 's'"),
+    ("aedist/observation/1;task=a;s=1", [0.0] * 4, "expected a transition"),
+])
+def test_malformed_transitions_raise_codec_error(label, data, match):
+    msg = codec.to_msg(label, np.array(data))
+    with pytest.raises(codec.CodecError, match=match):
+        codec.decode_transition(msg)
+
+
+def test_non_finite_payload_is_rejected_with_count():
+    t = _transition()
+    label, data = codec.encode_transition(t)
+    data[6] = np.nan
+    data[7] = np.inf
+    with pytest.raises(codec.CodecError, match="2 non-finite"):
+        codec.decode_transition(codec.to_msg(label, data))
+
+
+def test_decoding_works_on_duck_typed_messages():
+    label, data = codec.encode_transition(_transition())
+
+    class Dim:
+        pass
+
+    class Layout:
+        pass
+
+    class Msg:
+        pass
+
+    d, lay, m = Dim(), Layout(), Msg()
+    d.label, d.size = label, len(data)
+    lay.dim = [d]
+    m.layout, m.data = lay, list(data)
+    assert codec.decode_transition(m).task == "incline_10"
+
+
+def test_task_specs_parse_and_reject_bad_input():
+    task = parse_task_spec("tensegrity_incline:incline=10,heading=0")
+    assert task.p == {"incline": 10.0, "heading": 0.0}
+    assert parse_task_spec(format_task_spec(task)) == task
+    with pytest.raises(ValueError, match="unknown task family 'walker'"):
+        parse_task_spec("walker:speed=1")
+    with pytest.raises(ValueError, match="must be a number"):
+        parse_task_spec("ant_direction:direction=left")
+    with pytest.raises(ValueError, match="is not key=value"):
+        parse_task_spec("ant_direction:direction")
+
+
+def test_task_ids_are_checked():
+    assert T.score_topic("incline_10") == "/aedist/score/incline_10"
+    for bad in ("", "10deg", "a-b", "a" * 64):
+        with pytest.raises(ValueError, match="task id"):
+            T.check_task_id(bad)
+
+
+def test_param_validation_messages_name_parameter_and_allowed_values():
+    spec = {s.name: s for s in P.SIM}
+    with pytest.raises(P.ParamError, match="'mode'.*one of lockstep, free"):
+        P.validate(spec["mode"], "turbo")
+    with pytest.raises(P.ParamError, match="'horizon': expected int"):
+        P.validate(spec["horizon"], "200")
+    with pytest.raises(P.ParamError, match="positive"):
+        P.validate(spec["action_timeout_s"], -1.0)
+    assert P.validate(spec["action_timeout_s"], 3) == 3.0
+    with pytest.raises(P.ParamError, match="unknown task family"):
+        P.validate(spec["task_specs"], ["nope:x=1"])
+
+
+def test_every_key_in_graph_params_files_is_declared():
+    files = glob.glob(os.path.join(ROOT, "params", "graph_*.yaml"))
+    assert files, "expected at least one params/graph_*.yaml"
+    declared = {node: {s.name for s in specs} for node, specs in P.NODES.items()}
+    for path in files:
+        with open(path) as f:
+            doc = yaml.safe_load(f)
+        for node, body in doc.items():
+            keys = set(body["ros__parameters"])
+            if node in declared:
+                assert keys <= declared[node], (path, node, keys - declared[node])
+            else:  # bringup-level or wildcard sections may only use keys some node declares
+                assert keys <= set().union(*declared.values()), (path, node)
+
+
+def test_topic_table_lists_every_topic():
+    table = T.markdown_table()
+    for t in T.TOPICS:
+        assert f"`{t.name}`" in table
