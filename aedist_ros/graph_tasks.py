@@ -19,18 +19,41 @@ def parse_task_spec(spec: str) -> Task:
         raise ValueError(f"task spec {spec!r}: unknown task family {family!r}; allowed: "
                          f"{', '.join(sorted(FAMILIES))}")
     params = {}
-    for item in filter(None, (x.strip() for x in rest.split(","))):
+    for item in filter(None, (x.strip() for x in _split_top(rest))):
         key, sep, value = item.partition("=")
         if not sep:
             raise ValueError(f"task spec {spec!r}: {item!r} is not key=value")
+        value = value.strip()
         try:
-            params[key.strip()] = float(value)
+            if value.startswith("(") and value.endswith(")"):
+                params[key.strip()] = tuple(float(v) for v in value[1:-1].split(","))
+            else:
+                params[key.strip()] = float(value)
         except ValueError:
-            raise ValueError(f"task spec {spec!r}: value of {key!r} must be a number, "
-                             f"got {value!r}") from None
+            raise ValueError(f"task spec {spec!r}: value of {key!r} must be a number or a "
+                             f"tuple of numbers like (0.1,-0.2), got {value!r}") from None
     return Task.make(family, **params)
 
 
+def _split_top(text: str) -> list[str]:
+    """Split on commas outside parentheses."""
+    out, depth, cur = [], 0, []
+    for ch in text:
+        if ch == "(":
+            depth += 1
+        elif ch == ")":
+            depth -= 1
+        if ch == "," and depth == 0:
+            out.append("".join(cur))
+            cur = []
+        else:
+            cur.append(ch)
+    out.append("".join(cur))
+    return out
+
+
 def format_task_spec(task: Task) -> str:
-    """Inverse of :func:`parse_task_spec` for scalar-parameter tasks."""
-    return task.family + ":" + ",".join(f"{k}={v:g}" for k, v in task.params)
+    """Inverse of :func:`parse_task_spec`."""
+    def fmt(v):
+        return "(" + ",".join(f"{x:g}" for x in v) + ")" if isinstance(v, tuple) else f"{v:g}"
+    return task.family + ":" + ",".join(f"{k}={fmt(v)}" for k, v in task.params)

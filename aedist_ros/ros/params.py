@@ -128,7 +128,10 @@ AEDIST = (
     ParamSpec("max_samples_per_task", 20000, "keep at most this many recent tuples per task",
               _positive),
     ParamSpec("score_period_s", 5.0, "seconds between retrain-and-score rounds", _positive),
-    ParamSpec("retrain", True, "retrain (warm start) on new source data every round"),
+    ParamSpec("holdout_fraction", 0.25, "fraction of the source's most recent episodes held "
+              "out of training; the source's own score uses only them", _non_negative),
+    ParamSpec("score_on_timer", True, "retrain and score every score_period_s (else only on "
+              "the score_now service)"),
     ParamSpec("seed", 0, "seed of the metric's initialisation and training", _non_negative),
 )
 
@@ -201,3 +204,30 @@ def read(node, specs) -> dict[str, Any]:
             value = []
         out[s.name] = validate(s, value)
     return out
+
+
+def load_node_params(path: Optional[str], node: str) -> dict[str, Any]:
+    """Defaults of ``node`` overlaid with its section of a params YAML file, validated.
+
+    Offline tools (``score_bag``) read the same file as the live graph through this, so both
+    use the same settings. Sections ``<node>`` and ``/**`` are honoured (``<node>`` wins).
+    """
+    import yaml
+
+    specs = {s.name: s for s in NODES[node]}
+    values = {name: s.default for name, s in specs.items()}
+    if path:
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"params file not found: {path}")
+        with open(path) as f:
+            doc = yaml.safe_load(f) or {}
+        if not isinstance(doc, dict):
+            raise ParamError(f"{path}: expected a mapping of node names, got "
+                             f"{type(doc).__name__}")
+        for section in ("/**", node):
+            body = (doc.get(section) or {}).get("ros__parameters", {})
+            for key, value in body.items():
+                if key in specs:
+                    values[key] = value
+    return {name: validate(specs[name], v) for name, v in values.items()
+            if not (name == "checkpoint" and v == "")}

@@ -51,7 +51,7 @@ class Task:
 
     @classmethod
     def make(cls, family: str, **params: Any) -> "Task":
-        """Build a task from keyword parameters, e.g. ``Task.make('ant_direction', direction=1)``."""
+        """Build a task from keywords, e.g. ``Task.make('ant_direction', direction=1)``."""
         return cls(family=family, params=_freeze(params))
 
     @property
@@ -86,7 +86,8 @@ def check_range(name: str, value: float, low: float, high: float) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in [{low:g}, {high:g}], got {value!r}") from None
+        raise ValueError(f"{name} must be a number in [{low:g}, {high:g}], "
+                         f"got {value!r}") from None
     if not math.isfinite(v) or v < low or v > high:
         raise ValueError(f"{name} must be in [{low:g}, {high:g}], got {value!r}")
     return v

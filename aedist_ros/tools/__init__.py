@@ -1,0 +1,1 @@
+"""Offline command-line tools (no running graph needed)."""

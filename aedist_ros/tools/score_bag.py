@@ -1,0 +1,117 @@
+"""score_bag: score a recorded bag offline, without a running graph.
+
+    score_bag BAG [--params params/graph_tensegrity.yaml] [--source TASK|meta] [--metric ae]
+              [--out DIR] [--no-matrix]
+
+Reads ``/aedist/transition`` from a bag directory or a bare ``.mcap`` (a truncated or corrupt
+bag is read as far as possible and the report says what was skipped), trains the metric on the
+source exactly as ``aedist_node`` does (:func:`aedist_ros.scoring.score_tasks`, settings from
+the ``aedist_node`` section of the params file) and writes the per-task table and the
+source x target matrix as JSON, Markdown and a PNG heatmap.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+
+from aedist_ros.ros import codec, params as P, topics as T
+from aedist_ros.scoring import DimensionMismatch, TaskBuffers, _to_set, score_tasks
+
+
+def read_transitions(bag_path: str, max_per_task: int):
+    """Decode every transition of a bag into :class:`TaskBuffers`; returns (buffers, report)."""
+    from aedist_ros.bag import open_bag
+
+    bag = open_bag(bag_path)
+    buffers = TaskBuffers(max_per_task)
+    malformed = 0
+    for m in bag.decoded_messages([T.TRANSITION]):
+        try:
+            buffers.add(codec.decode_transition(m.message))
+        except (codec.CodecError, DimensionMismatch):
+            malformed += 1
+    rep = bag.report
+    report = {"messages_read": rep.messages_read, "messages_skipped": rep.messages_skipped,
+              "truncated": rep.truncated, "malformed_transitions": malformed,
+              "errors": list(rep.errors)}
+    return buffers, report
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="score_bag", description=__doc__.split("\n\n")[0])
+    p.add_argument("bag", help="bag directory or .mcap file")
+    p.add_argument("--params", default=None,
+                   help="graph params YAML (its aedist_node section gives the defaults)")
+    p.add_argument("--source", default=None, help="source task id or 'meta'")
+    p.add_argument("--metric", default=None, choices=["ae", "vae", "recurrent", "rbm"])
+    p.add_argument("--metric-config", default=None, help="JSON object of metric settings")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--out", default=None, help="output directory (default: <bag>_scores)")
+    p.add_argument("--no-matrix", action="store_true", help="skip the source x target matrix")
+    return p
+
+
+def main(argv=None) -> int:
+    """Console script ``score_bag``; exit 0 on success, 2 on unusable input."""
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = P.load_node_params(args.params, "aedist_node")
+        for key, val in (("source", args.source), ("metric", args.metric),
+                         ("metric_config", args.metric_config), ("seed", args.seed)):
+            if val is not None:
+                cfg[key] = P.validate({s.name: s for s in P.AEDIST}[key], val)
+        buffers, report = read_transitions(args.bag, int(cfg["max_samples_per_task"]))
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"score_bag: {exc}", file=sys.stderr)
+        return 2
+    if buffers.total() == 0:
+        print(f"score_bag: no readable transitions on {T.TRANSITION} in {args.bag} "
+              f"(read report: {json.dumps(report)})", file=sys.stderr)
+        return 2
+    mconf = json.loads(cfg["metric_config"])
+    table = score_tasks(buffers, cfg["source"], cfg["metric"], mconf, seed=int(cfg["seed"]),
+                        min_source_samples=int(cfg["min_source_samples"]),
+                        min_target_samples=int(cfg["min_target_samples"]),
+                        holdout_fraction=float(cfg["holdout_fraction"]))
+    out = args.out or (os.path.normpath(args.bag).rstrip("/") + "_scores")
+    os.makedirs(out, exist_ok=True)
+    result = {"bag": os.path.basename(os.path.normpath(args.bag)), "read": report,
+              "table": table.to_dict()}
+    md = ["# score_bag", "", table.to_markdown(), ""]
+    if not args.no_matrix and len(buffers.tasks) >= 2:
+        from aedist_ros.metric.matrix import pairwise_matrix, plot_matrix
+        sets = {t: _to_set(buffers.rows(t), t) for t in buffers.tasks
+                if buffers.count(t) >= int(cfg["min_target_samples"])}
+        if len(sets) >= 2:
+            mconf_m = dict(mconf)
+            mconf_m.setdefault("min_samples", int(cfg["min_target_samples"]))
+            names, mat = pairwise_matrix(sets, cfg["metric"], mconf_m, seed=int(cfg["seed"]))
+            result["matrix"] = {"tasks": names,
+                                "values": [[None if not np.isfinite(v) else float(v)
+                                            for v in row] for row in mat]}
+            plot_matrix(mat, names, os.path.join(out, "matrix.png"),
+                        title=f"{cfg['metric']} distance (source row -> target column)")
+            md += ["## source x target matrix", "",
+                   "| source \\ target | " + " | ".join(names) + " |",
+                   "|---" * (len(names) + 1) + "|"]
+            for n, row in zip(names, mat):
+                md.append(f"| {n} | " + " | ".join(f"{v:.4f}" for v in row) + " |")
+    md += ["", f"read: {report['messages_read']} messages, skipped "
+           f"{report['messages_skipped']}, truncated: {report['truncated']}, malformed "
+           f"transitions: {report['malformed_transitions']}"]
+    with open(os.path.join(out, "scores.json"), "w") as f:
+        json.dump(result, f, indent=2)
+    with open(os.path.join(out, "scores.md"), "w") as f:
+        f.write("\n".join(md) + "\n")
+    print("\n".join(md))
+    extra = ", matrix.png" if "matrix" in result else ""
+    print(f"\nwrote {out}/scores.json, scores.md{extra}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
