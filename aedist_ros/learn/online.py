@@ -1,0 +1,159 @@
+"""Online few-shot adaptation for a served policy (the policy node's core, ROS-free).
+
+:class:`OnlineAdapter` serves actions per task from the meta-parameters until the task has
+``adapt_after`` complete episodes, then takes one inner-loop VPG step (the MAML evaluation
+protocol: step size ``step_size`` first, half of it for later steps) on those episodes and
+serves the adapted parameters for that task from then on. With ``max_steps > 1`` every further
+``adapt_after`` episodes of the adapted policy give another step. The meta-parameters are never
+modified (``adapt`` returns new tensors).
+"""
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+import torch
+
+from aedist_ros.learn.maml import adapt
+from aedist_ros.learn.policy import GaussianMLPPolicy, detach_params
+from aedist_ros.learn.sampler import EpisodeBatch
+
+
+@dataclass
+class _Episode:
+    obs: list = field(default_factory=list)
+    actions: list = field(default_factory=list)
+    rewards: list = field(default_factory=list)
+    next_obs: list = field(default_factory=list)
+    terminated: bool = False
+
+
+@dataclass
+class _TaskState:
+    rng: np.random.Generator
+    params: Optional[dict] = None          # None = meta-parameters
+    steps_taken: int = 0
+    done_episodes: list = field(default_factory=list)
+    current: dict = field(default_factory=dict)   # episode id -> _Episode
+    returns: list = field(default_factory=list)
+
+
+@dataclass
+class AdaptEvent:
+    """What an adaptation did (published by the policy node as JSON)."""
+
+    task: str
+    event: str
+    step: int
+    episodes_used: int
+    mean_return_before: float
+    step_size: float
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+class OnlineAdapter:
+    """Per-task action serving with few-shot adaptation (see the module docstring).
+
+    Parameters
+    ----------
+    policy: the meta-policy (its parameters are the meta-parameters).
+    adapt_after: complete episodes per adaptation step (0 = only when :meth:`adapt_now`).
+    max_steps: inner-loop steps per task at most.
+    step_size: alpha of the first step; later steps use ``step_size / 2``.
+    gamma, gae_lambda: discount and GAE lambda of the inner-loop advantages.
+    seed: action noise of task ``t`` comes from ``seed`` and a hash of ``t`` (order-free).
+    deterministic: serve the mean action.
+    """
+
+    def __init__(self, policy: GaussianMLPPolicy, adapt_after: int = 2, max_steps: int = 1,
+                 step_size: float = 0.1, gamma: float = 0.99, gae_lambda: float = 1.0,
+                 seed: int = 0, deterministic: bool = False) -> None:
+        if adapt_after < 0 or max_steps < 1 or not step_size > 0:
+            raise ValueError(f"need adapt_after >= 0, max_steps >= 1 and step_size > 0; got "
+                             f"{adapt_after}, {max_steps}, {step_size}")
+        self.policy = policy
+        self.adapt_after, self.max_steps, self.step_size = adapt_after, max_steps, step_size
+        self.gamma, self.gae_lambda = gamma, gae_lambda
+        self.seed, self.deterministic = seed, deterministic
+        self.tasks: dict[str, _TaskState] = {}
+
+    def _state(self, task: str) -> _TaskState:
+        st = self.tasks.get(task)
+        if st is None:
+            rng = np.random.default_rng([self.seed, zlib.crc32(task.encode())])
+            st = self.tasks[task] = _TaskState(rng)
+        return st
+
+    def tag(self, task: str) -> str:
+        """'meta' while the task is served the meta-parameters, else 'adapted'."""
+        return "meta" if self._state(task).params is None else "adapted"
+
+    def act(self, task: str, obs: np.ndarray) -> np.ndarray:
+        """Action for one observation of ``task``."""
+        st = self._state(task)
+        with torch.no_grad():
+            return self.policy.act(obs, st.params, deterministic=self.deterministic,
+                                   generator=st.rng)
+
+    def record(self, task: str, episode: int, s, a, reward: float, s_next, done: bool,
+               terminated: bool = False) -> Optional[AdaptEvent]:
+        """Store one transition; returns an event when it completed an adaptation."""
+        st = self._state(task)
+        ep = st.current.setdefault(episode, _Episode())
+        ep.obs.append(np.asarray(s, float))
+        ep.actions.append(np.asarray(a, float))
+        ep.rewards.append(float(reward))
+        ep.next_obs.append(np.asarray(s_next, float))
+        if not done:
+            return None
+        ep.terminated = terminated
+        st.done_episodes.append(st.current.pop(episode))
+        st.returns.append(float(sum(ep.rewards)))
+        if self.adapt_after and len(st.done_episodes) >= self.adapt_after \
+                and st.steps_taken < self.max_steps:
+            return self._adapt(task, st)
+        return None
+
+    def adapt_now(self, task: str) -> Optional[AdaptEvent]:
+        """Adapt ``task`` on the complete episodes collected so far (None if there are none)."""
+        st = self._state(task)
+        if not st.done_episodes or st.steps_taken >= self.max_steps:
+            return None
+        return self._adapt(task, st)
+
+    def reset(self, task: Optional[str] = None) -> None:
+        """Forget adaptation (and collected episodes) of one task, or of all."""
+        for t in ([task] if task is not None else list(self.tasks)):
+            if t in self.tasks:
+                rng = self.tasks[t].rng
+                self.tasks[t] = _TaskState(rng)
+
+    def _batch(self, episodes: list) -> EpisodeBatch:
+        t_len = max(len(e.rewards) for e in episodes)
+        b = len(episodes)
+        od, ad = episodes[0].obs[0].size, episodes[0].actions[0].size
+        obs, nxt = np.zeros((t_len, b, od)), np.zeros((t_len, b, od))
+        act, rew, mask = np.zeros((t_len, b, ad)), np.zeros((t_len, b)), np.zeros((t_len, b))
+        term = np.zeros((t_len, b), dtype=bool)
+        for j, e in enumerate(episodes):
+            n = len(e.rewards)
+            obs[:n, j], act[:n, j], nxt[:n, j] = e.obs, e.actions, e.next_obs
+            rew[:n, j], mask[:n, j] = e.rewards, 1.0
+            term[n - 1, j] = e.terminated
+        return EpisodeBatch.from_arrays(obs, act, rew, mask, nxt, term, gamma=self.gamma,
+                                        gae_lambda=self.gae_lambda, dtype=self.policy.dtype)
+
+    def _adapt(self, task: str, st: _TaskState) -> AdaptEvent:
+        episodes, st.done_episodes = st.done_episodes, []
+        alpha = self.step_size if st.steps_taken == 0 else self.step_size / 2
+        batch = self._batch(episodes)
+        base = st.params if st.params is not None else self.policy.params()
+        new = adapt(self.policy, base, batch, step_size=alpha, first_order=True)
+        st.params = detach_params(new)
+        st.steps_taken += 1
+        before = float(np.mean([sum(e.rewards) for e in episodes]))
+        return AdaptEvent(task, "adapted", st.steps_taken, len(episodes), before, alpha)

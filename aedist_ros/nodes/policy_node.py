@@ -1,0 +1,124 @@
+"""policy_node: serves the meta-policy's actions per task and adapts online (few-shot).
+
+Observations in, actions out (tagged ``meta`` or ``adapted``); transitions feed
+:class:`aedist_ros.learn.online.OnlineAdapter`, which takes the inner-loop step for a task
+after ``adapt_after_episodes`` of its episodes. The first observation of an episode is held
+until the previous episode's final transition has been recorded, so whether an episode runs on
+the meta or the adapted parameters does not depend on message timing (lockstep determinism).
+"""
+from __future__ import annotations
+
+import json
+
+import torch
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
+
+from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
+from aedist_ros.learn.online import OnlineAdapter
+from aedist_ros.nodes.common import StartupError, declare_and_read, qos, run_nodes
+from aedist_ros.ros import codec, params as P, topics as T
+
+
+class PolicyNode(Node):
+    """Answers ``/aedist/observation`` with ``/aedist/action``; publishes adaptation events."""
+
+    def __init__(self, **kwargs):
+        super().__init__("policy_node", **kwargs)
+        self.cfg = cfg = declare_and_read(self, P.POLICY)
+        torch.set_num_threads(1)
+        try:
+            ckpt = load_checkpoint(cfg["checkpoint"])
+            policy = ckpt.make_policy()
+        except CheckpointError as exc:
+            raise StartupError(str(exc)) from None
+        self.obs_dim, self.act_dim = policy.obs_dim, policy.act_dim
+        mconf = ckpt.config or {}
+        self.adapter = OnlineAdapter(
+            policy, adapt_after=int(cfg["adapt_after_episodes"]),
+            max_steps=int(cfg["adapt_steps"]), step_size=float(cfg["adapt_step_size"]),
+            gamma=float(mconf.get("gamma", 0.99)), gae_lambda=float(mconf.get("gae_lambda", 1.0)),
+            seed=int(cfg["seed"]), deterministic=bool(cfg["deterministic"]))
+        self.family = mconf.get("family", "")
+        self.dropped = 0
+        self.episodes_done: dict[str, int] = {}
+        self.held: dict[str, codec.Observation] = {}
+        deep = qos("reliable_deep")
+        self.pub_act = self.create_publisher(Float64MultiArray, T.ACTION, deep)
+        self.pub_events = self.create_publisher(String, T.POLICY_EVENTS, qos("reliable_latched"))
+        self.create_subscription(Float64MultiArray, T.OBSERVATION, self._on_obs, deep)
+        self.create_subscription(Float64MultiArray, T.TRANSITION, self._on_transition, deep)
+        self.create_service(Trigger, T.SRV_POLICY_ADAPT, self._on_adapt)
+        self.create_service(Trigger, T.SRV_POLICY_RESET, self._on_reset)
+        self.get_logger().info(f"serving {cfg['checkpoint']} (obs {self.obs_dim}, act "
+                               f"{self.act_dim}, trained on {self.family or 'unknown'})")
+
+    def _drop(self, why: str) -> None:
+        self.dropped += 1
+        self.get_logger().warning(f"dropped message ({self.dropped} so far): {why}",
+                                  throttle_duration_sec=5)
+
+    def _on_obs(self, msg) -> None:
+        try:
+            o = codec.decode_observation(msg)
+        except codec.CodecError as exc:
+            return self._drop(str(exc))
+        if o.obs.size != self.obs_dim:
+            return self._drop(f"task {o.task!r}: observation has {o.obs.size} dims, the "
+                              f"policy expects {self.obs_dim}")
+        if o.step == 0 and o.episode > self.episodes_done.get(o.task, 0):
+            self.held[o.task] = o      # wait for the previous episode's last transition
+            return
+        self._serve(o)
+
+    def _serve(self, o: codec.Observation) -> None:
+        a = self.adapter.act(o.task, o.obs)
+        act = codec.Action(o.task, o.episode, o.step, a, self.adapter.tag(o.task))
+        self.pub_act.publish(codec.to_msg(*codec.encode_action(act)))
+
+    def _on_transition(self, msg) -> None:
+        try:
+            t = codec.decode_transition(msg)
+        except codec.CodecError as exc:
+            return self._drop(str(exc))
+        if t.s.size != self.obs_dim or t.a.size != self.act_dim:
+            return self._drop(f"task {t.task!r}: transition dims s={t.s.size}, a={t.a.size}; "
+                              f"policy has obs {self.obs_dim}, act {self.act_dim}")
+        event = self.adapter.record(t.task, t.episode, t.s, t.a, t.reward, t.s_next, t.done)
+        if event is not None:
+            self._publish_event(event.to_dict())
+        if t.done:
+            self.episodes_done[t.task] = t.episode + 1
+            held = self.held.get(t.task)
+            if held is not None and held.episode <= t.episode + 1:
+                del self.held[t.task]
+                self._serve(held)
+
+    def _publish_event(self, event: dict) -> None:
+        self.pub_events.publish(String(data=json.dumps(event)))
+        self.get_logger().info(f"adaptation: {event}")
+
+    def _on_adapt(self, request, response):
+        events = [e.to_dict() for e in
+                  (self.adapter.adapt_now(t) for t in list(self.adapter.tasks)) if e]
+        for e in events:
+            self._publish_event(e)
+        response.success = bool(events)
+        response.message = json.dumps(events) if events else "no task had complete episodes"
+        return response
+
+    def _on_reset(self, request, response):
+        self.adapter.reset()
+        self._publish_event({"event": "reset", "task": "*"})
+        response.success, response.message = True, "all tasks back on the meta-parameters"
+        return response
+
+
+def main(args=None) -> int:
+    """Console script ``policy_node``."""
+    return run_nodes([PolicyNode], args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
