@@ -87,7 +87,8 @@ class AEDistNode(Node):
                          KeyValue(key="source", value=table.source),
                          KeyValue(key="metric", value=table.metric),
                          KeyValue(key="status", value=s.status),
-                         KeyValue(key="dropped", value=str(self.dropped))]
+                         KeyValue(key="dropped", value=str(self.dropped)),
+                         KeyValue(key="received", value=str(self.received))]
             arr.status.append(st)
             if s.distance is not None:
                 if s.task not in self.pub_task:
@@ -99,7 +100,9 @@ class AEDistNode(Node):
     def _on_score_now(self, request, response):
         table = self.score_round()
         response.success = table.status == "ok"
-        response.message = table.to_json()
+        doc = table.to_dict()
+        doc.update(received=self.received, dropped=self.dropped)
+        response.message = json.dumps(doc)
         return response
 
 

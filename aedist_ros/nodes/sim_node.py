@@ -72,6 +72,7 @@ class SimNode(Node):
         self.create_service(Trigger, T.SRV_SIM_RESET, self._on_reset)
         self.create_service(SetBool, T.SRV_SIM_PAUSE, self._on_pause)
         self.started = False
+        self.ready_since = None
         for s in self.slots:
             self._reset_slot(s)
         if cfg["mode"] == "lockstep":
@@ -159,7 +160,13 @@ class SimNode(Node):
                 self._publish_obs(s)
 
     def _ready(self) -> bool:
-        return self.pub_obs.get_subscription_count() > 0
+        if self.pub_obs.get_subscription_count() < 1 or \
+                self.pub_tr.get_subscription_count() < self.cfg["min_subscribers"]:
+            self.ready_since = None
+            return False
+        if self.ready_since is None:
+            self.ready_since = time.monotonic()
+        return time.monotonic() - self.ready_since >= self.cfg["start_delay_s"]
 
     def _lockstep_tick(self) -> None:
         with self.lock:

@@ -42,7 +42,7 @@ SIM_STATUS = f"{NAMESPACE}/sim/status"
 SCORES = f"{NAMESPACE}/scores"
 SCORE_PREFIX = f"{NAMESPACE}/score"
 POLICY_EVENTS = f"{NAMESPACE}/policy/events"
-EPISODE_RETURN = f"{NAMESPACE}/policy/episode_return"
+EPISODE_RETURN = f"{NAMESPACE}/episode_return"
 
 SRV_SIM_RESET = f"{NAMESPACE}/sim/reset"
 SRV_SIM_PAUSE = f"{NAMESPACE}/sim/pause"
@@ -60,7 +60,7 @@ TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec(OBSERVATION, F64_ARRAY, "reliable_deep", "per task per control step",
               "observation of one task at one step (label: task, step, episode)"),
     TopicSpec(ACTION, F64_ARRAY, "reliable_deep", "per task per control step",
-              "policy's action for (task, step); label carries the policy tag meta|adapted"),
+              "action for (task, step); the label carries the policy tag, meta or adapted"),
     TopicSpec(TRANSITION, F64_ARRAY, "reliable_deep", "per task per control step",
               "(s, a, s') tuple with task, step, episode, sim time, reward, done"),
     TopicSpec(REWARD, F64_ARRAY, "reliable_deep", "per task per control step",
