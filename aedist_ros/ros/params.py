@@ -222,8 +222,8 @@ def load_node_params(path: Optional[str], node: str) -> dict[str, Any]:
     specs = {s.name: s for s in NODES[node]}
     values = {name: s.default for name, s in specs.items()}
     if path:
-        if not os.path.isfile(path):
-            raise FileNotFoundError(f"params file not found: {path}")
+        from aedist_ros.resources import params_path
+        path = params_path(path)
         with open(path) as f:
             doc = yaml.safe_load(f) or {}
         if not isinstance(doc, dict):

@@ -249,7 +249,10 @@ class VectorTaskEnv:
             terminated[i] = term
             truncated[i] = trunc
             for k, v in info.get("reward_terms", {}).items():
-                terms.setdefault(k, np.zeros(self.num_envs))[i] = v
+                arr = terms.get(k)
+                if arr is None:
+                    arr = terms[k] = np.zeros(self.num_envs)
+                arr[i] = v
             if term or trunc:
                 self.active[i] = False
         return self._obs.copy(), rewards, terminated, truncated, terms

@@ -1,0 +1,599 @@
+"""The project's Ant-class quadruped (``mjcf/ant.xml``) and the three MAML Ant task families.
+
+Families (parameters; the distribution MAML's ``sample_tasks`` draws from, configurable in
+``params/tasks/ant.yaml``):
+
+* ``ant_direction``: ``direction`` in {-1, +1} (drawn uniformly). Reward
+  ``forward + ctrl_cost + contact_cost + survive`` with ``forward = direction * v_x``.
+* ``ant_velocity``: ``velocity`` (target forward speed, m/s) in [0, 3], drawn from U(0, 3).
+  Reward ``velocity_error + velocity_bonus + ctrl_cost + contact_cost + survive`` with
+  ``velocity_error = -|v_x - velocity|`` and ``velocity_bonus = 1.0``.
+* ``ant_goal``: ``goal`` (x, y target of the torso, m) in [-3, 3]^2, drawn from U(-3, 3)^2.
+  Reward ``goal_distance + goal_bonus + ctrl_cost + contact_cost + survive`` with
+  ``goal_distance = -(|x - g_x| + |y - g_y|)`` (L1) and ``goal_bonus = 4.0``.
+
+Shared terms (as in cbfinn/maml_rl; the reference notes' ``maml-rl.md``):
+
+* ``v_x`` is the torso's mean forward velocity over the environment step,
+  ``(x_after - x_before) / dt`` with ``dt = frame_skip * timestep`` (0.05 s by default).
+* ``ctrl_cost = -ctrl_cost_weight * sum((a / ACTION_SCALE)^2)`` with weight 0.5e-2. The reference
+  divides the action by 150 because its actions are torques in N m with range +-150; here the
+  action is the normalised motor control in [-1, 1] (torque = 150 N m * a, the motor gear), so
+  ``ACTION_SCALE = 1`` gives the same cost per unit of torque. The cost is taken on the action as
+  given (like the reference); MuJoCo clamps the applied control to [-1, 1].
+* ``contact_cost = -contact_cost_weight * sum(clip(cfrc_ext, -1, 1)^2)`` with weight 0.5e-3, over
+  the external (contact) wrenches of every body but the world. ``mj_step`` leaves ``cfrc_ext``
+  empty, so the env runs ``mj_rnePostConstraint`` once per environment step (after the last
+  substep, as Gymnasium's MuJoCo envs do).
+* ``survive = 0.05`` each step.
+
+Every term is returned in ``info`` via :func:`aedist_ros.sim.base.reward_info`
+(``info["reward_terms"]`` and ``info["reward_<term>"]``); costs are stored as their (negative)
+contribution, so the terms sum to the reward exactly.
+
+Episodes terminate when the torso height leaves ``HEALTHY_Z_RANGE = [0.2, 1.0]`` m (the classic
+Ant bound: above 1.0 m the ant has jumped off the ground; below 0.2 m the 0.25 m torso sphere
+would be inside the floor, which only a broken simulation or a floorless model reaches; the ant
+stands at about 0.36 m with zero torque and, as in the classic Ant, one lying on its back rests
+on its sphere and does not terminate). ``truncated`` is True from step ``horizon`` on (200 by
+default, MAML's Ant horizon).
+
+Observation (``obs_names``, float64), 29 dimensions by default:
+
+====== ================================= ====================================================
+index  names                             meaning
+====== ================================= ====================================================
+0-2    torso_x, torso_y, torso_z         torso position in the world frame (m); x, y are needed
+                                         by ``ant_goal``, z by the termination rule
+3-6    torso_qw .. torso_qz              torso orientation quaternion (w, x, y, z)
+7-14   hip_fl, ankle_fl, ... ankle_br    the 8 joint angles (rad), actuator order
+15-17  torso_vx, torso_vy, torso_vz      torso linear velocity, world frame (m/s)
+18-20  torso_wx, torso_wy, torso_wz      torso angular velocity, torso frame (rad/s)
+21-28  hip_fl_vel ... ankle_br_vel       the 8 joint velocities (rad/s)
+29-82  cfrc_<body>_<c>                   only with ``contact_forces_in_obs=True``: the clipped
+                                         contact wrench (the one the contact cost uses) of each
+                                         of the 9 bodies, c in (tx, ty, tz, fx, fy, fz); 83 dims
+====== ================================= ====================================================
+
+Action (``action_names``, 8 dims in [-1, 1]): normalised torques of hip_fl, ankle_fl, hip_fr,
+ankle_fr, hip_bl, ankle_bl, hip_br, ankle_br.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Optional, Sequence
+
+import mujoco
+import numpy as np
+import yaml
+from gymnasium import spaces
+
+from aedist_ros.seeding import make_rng, spawn_seeds
+from aedist_ros.sim.base import Task, TaskEnv, check_range, reward_info
+from aedist_ros.sim.physics import MJCFError, Physics
+
+# -- constants (hyperparameters of the task families) ----------------------------------------
+#: Divisor of the action in the control cost. The reference uses 150 (torques in N m, range
+#: +-150); our actions are already normalised torques (torque = 150 N m * action), so 1.
+ACTION_SCALE = 1.0
+#: Default control-cost weight (cbfinn/maml_rl: 0.5e-2).
+CTRL_COST_WEIGHT = 0.5e-2
+#: Default contact-cost weight (cbfinn/maml_rl: 0.5e-3).
+CONTACT_COST_WEIGHT = 0.5e-3
+#: Contact wrenches are clipped to [-CONTACT_CLIP, CONTACT_CLIP] before squaring.
+CONTACT_CLIP = 1.0
+#: Reward for staying alive, every step (all families).
+SURVIVE_REWARD = 0.05
+#: Constant added by ``ant_velocity`` (so a perfect tracker earns about +1 a step).
+VELOCITY_BONUS = 1.0
+#: Constant added by ``ant_goal``.
+GOAL_BONUS = 4.0
+#: The episode terminates when the torso height (m) leaves this closed interval.
+HEALTHY_Z_RANGE = (0.2, 1.0)
+#: Reset noise: qpos += U(-s, s) (quaternion renormalised), qvel = s * N(0, 1).
+RESET_NOISE_SCALE = 0.1
+
+#: Allowed task parameter ranges (the MAML Ant task spaces).
+DIRECTIONS = (-1.0, 1.0)
+VELOCITY_RANGE = (0.0, 3.0)
+GOAL_RANGE = (-3.0, 3.0)
+
+FAMILIES = ("ant_direction", "ant_velocity", "ant_goal")
+LEGS = ("fl", "fr", "bl", "br")
+JOINTS = tuple(f"{kind}_{leg}" for leg in LEGS for kind in ("hip", "ankle"))
+ROOT_JOINT = "root"
+TORSO_BODY = "torso"
+
+#: Default task distributions (used when ``params/tasks/ant.yaml`` cannot be found).
+DEFAULT_FAMILY_CONFIG: dict[str, dict[str, Any]] = {
+    "ant_direction": {"directions": [-1.0, 1.0]},
+    "ant_velocity": {"velocity": [0.0, 3.0]},
+    "ant_goal": {"goal_x": [-3.0, 3.0], "goal_y": [-3.0, 3.0]},
+}
+
+
+# -- data files ------------------------------------------------------------------------------
+def _data_file(*parts: str) -> Path:
+    """Locate a shipped data file: the source tree first, then installed ``share/aedist_ros``."""
+    candidates = [Path(__file__).resolve().parents[2].joinpath(*parts)]
+    prefixes = [sys.prefix] + os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+    candidates += [Path(p, "share", "aedist_ros", *parts) for p in prefixes if p]
+    for c in candidates:
+        if c.is_file():
+            return c
+    return candidates[0]
+
+
+#: Default MJCF model of the ant.
+DEFAULT_MODEL_PATH = _data_file("mjcf", "ant.xml")
+#: Default task-distribution file.
+DEFAULT_CONFIG_PATH = _data_file("params", "tasks", "ant.yaml")
+
+
+# -- task parameters -------------------------------------------------------------------------
+def _check_direction(value: Any, name: str = "direction") -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if v not in DIRECTIONS:
+        raise ValueError(f"{name} must be -1 or +1, got {value!r}")
+    return v
+
+
+def _check_params(task: Task, expected: Sequence[str]) -> dict[str, Any]:
+    p = task.p
+    if set(p) != set(expected):
+        raise ValueError(f"task family {task.family!r} takes exactly the parameters "
+                         f"{list(expected)}, got {sorted(p)}")
+    return p
+
+
+def check_goal(value: Any) -> tuple[float, float]:
+    """Validate an ``ant_goal`` goal: an (x, y) pair in [-3, 3]^2 (m)."""
+    lo, hi = GOAL_RANGE
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ValueError(f"goal must be an (x, y) pair in [{lo:g}, {hi:g}]^2, got {value!r}")
+    return (check_range("goal[0] (x)", value[0], lo, hi),
+            check_range("goal[1] (y)", value[1], lo, hi))
+
+
+# -- task distribution config ----------------------------------------------------------------
+def _pair(family: str, key: str, value: Any, low: float, high: float) -> list[float]:
+    where = f"{family}.{key}"
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ValueError(f"{where} must be a [low, high] pair within [{low:g}, {high:g}], "
+                         f"got {value!r}")
+    lo = check_range(f"{where}[0]", value[0], low, high)
+    hi = check_range(f"{where}[1]", value[1], low, high)
+    if lo > hi:
+        raise ValueError(f"{where} must be [low, high] with low <= high, got {value!r}")
+    return [lo, hi]
+
+
+def validate_family_config(config: Any) -> dict[str, dict[str, Any]]:
+    """Validate a task-distribution mapping; return it completed with the defaults.
+
+    Allowed keys: ``ant_direction.directions`` (non-empty list of -1/+1, drawn uniformly),
+    ``ant_velocity.velocity`` ([low, high] within [0, 3], U(low, high)),
+    ``ant_goal.goal_x`` / ``ant_goal.goal_y`` ([low, high] within [-3, 3], U(low, high) each).
+    Missing families or keys take the defaults; unknown ones raise ValueError.
+    """
+    if config is None:
+        config = {}
+    if not isinstance(config, Mapping):
+        raise ValueError(f"the Ant task config must be a mapping of family -> settings, "
+                         f"got {type(config).__name__}")
+    unknown = sorted(set(map(str, config)) - set(FAMILIES))
+    if unknown:
+        raise ValueError(f"unknown Ant task families {unknown} in config; allowed: "
+                         f"{', '.join(FAMILIES)}")
+    out: dict[str, dict[str, Any]] = {}
+    for family in FAMILIES:
+        section = config.get(family) or {}
+        if not isinstance(section, Mapping):
+            raise ValueError(f"config section {family!r} must be a mapping, "
+                             f"got {type(section).__name__}")
+        allowed = set(DEFAULT_FAMILY_CONFIG[family])
+        bad = sorted(set(map(str, section)) - allowed)
+        if bad:
+            raise ValueError(f"unknown keys {bad} in config section {family!r}; allowed: "
+                             f"{', '.join(sorted(allowed))}")
+        merged = {**DEFAULT_FAMILY_CONFIG[family], **section}
+        if family == "ant_direction":
+            dirs = merged["directions"]
+            if not isinstance(dirs, (list, tuple)) or not dirs:
+                raise ValueError(f"ant_direction.directions must be a non-empty list of -1/+1, "
+                                 f"got {dirs!r}")
+            out[family] = {"directions": [_check_direction(d, "ant_direction.directions")
+                                          for d in dirs]}
+        elif family == "ant_velocity":
+            out[family] = {"velocity": _pair(family, "velocity", merged["velocity"],
+                                             *VELOCITY_RANGE)}
+        else:
+            out[family] = {k: _pair(family, k, merged[k], *GOAL_RANGE)
+                           for k in ("goal_x", "goal_y")}
+    return out
+
+
+def load_family_config(path: Optional[str | os.PathLike] = None) -> dict[str, dict[str, Any]]:
+    """Read and validate the Ant task distributions from YAML (``yaml.safe_load``).
+
+    ``path=None`` reads the shipped ``params/tasks/ant.yaml`` (or uses
+    :data:`DEFAULT_FAMILY_CONFIG` when the file is not installed). A missing explicit path raises
+    FileNotFoundError; bad YAML, unknown keys or out-of-range values raise ValueError.
+    """
+    if path is None:
+        if not DEFAULT_CONFIG_PATH.is_file():
+            return validate_family_config(DEFAULT_FAMILY_CONFIG)
+        path = DEFAULT_CONFIG_PATH
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"Ant task config not found: {path}")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"malformed YAML in Ant task config {path}: {exc}") from None
+    return validate_family_config(raw)
+
+
+#: The task distributions in force (from ``params/tasks/ant.yaml``).
+family_config: dict[str, dict[str, Any]] = load_family_config()
+
+
+# -- reward terms (each returns a plain float) -----------------------------------------------
+def forward_reward(direction: float, v_x: float) -> float:
+    """``ant_direction`` progress term: ``direction * v_x``."""
+    return direction * v_x
+
+
+def velocity_error(v_x: float, v_goal: float) -> float:
+    """``ant_velocity`` tracking term: ``-|v_x - v_goal|``."""
+    return -abs(v_x - v_goal)
+
+
+def goal_distance(x: float, y: float, goal_x: float, goal_y: float) -> float:
+    """``ant_goal`` term: minus the L1 distance of the torso (x, y) to the goal."""
+    return -(abs(x - goal_x) + abs(y - goal_y))
+
+
+# Sums of squares use MuJoCo's mju_dot rather than numpy's BLAS-backed dot: right after mj_step
+# the first OpenBLAS call costs several microseconds (more than the rest of the step's Python
+# work together), mju_dot well under one. The clip is numpy's clip ufunc (np.clip's Python
+# wrapper adds about 2 us), with a public fallback.
+_mju_dot, _mju_copy = mujoco.mju_dot, mujoco.mju_copy
+_mj_step, _mj_rnePostConstraint = mujoco.mj_step, mujoco.mj_rnePostConstraint
+_F64 = np.dtype(np.float64)
+_clip = getattr(getattr(getattr(np, "_core", None), "umath", None), "clip", None) or np.clip
+
+
+def ctrl_cost(action: np.ndarray, weight: float, scale: float = ACTION_SCALE) -> float:
+    """Control cost (positive): ``weight * sum((action / scale)^2)`` for a 1-d action."""
+    return weight * _mju_dot(action, action) / (scale * scale)
+
+
+def contact_cost(cfrc_ext: np.ndarray, weight: float, out: Optional[np.ndarray] = None,
+                 clip: float = CONTACT_CLIP) -> float:
+    """Contact cost (positive): ``weight * sum(clip(cfrc_ext, -clip, clip)^2)``.
+
+    ``out`` (float64, same shape, C-contiguous) receives the clipped wrenches, which saves an
+    allocation.
+    """
+    flat = _clip(cfrc_ext, -clip, clip, out=out)
+    if flat.ndim != 1:
+        flat = flat.reshape(-1)
+    return weight * _mju_dot(flat, flat)
+
+
+def survive_reward() -> float:
+    """Alive bonus, every step."""
+    return SURVIVE_REWARD
+
+
+# -- environment -----------------------------------------------------------------------------
+_DIRECTION, _VELOCITY, _GOAL = 0, 1, 2
+_FAMILY_CODE = {"ant_direction": _DIRECTION, "ant_velocity": _VELOCITY, "ant_goal": _GOAL}
+
+
+class AntEnv(TaskEnv):
+    """The Ant quadruped hosting ``ant_direction``, ``ant_velocity`` and ``ant_goal``.
+
+    Parameters
+    ----------
+    family:
+        Task family, one of :data:`FAMILIES`. When ``task`` is given its family takes precedence.
+    task:
+        Initial task (a :class:`Task` of one of the families); None uses the family's default
+        (a draw from the distribution with a fixed seed).
+    horizon:
+        Episode length in environment steps; ``truncated`` is True from step ``horizon`` on
+        (200, MAML's Ant horizon).
+    frame_skip:
+        MuJoCo integrator steps per environment step (5; with the 0.01 s timestep one action
+        lasts 0.05 s).
+    ctrl_cost_weight:
+        Weight of the control cost ``sum(a^2)`` (0.5e-2).
+    contact_cost_weight:
+        Weight of the contact cost ``sum(clip(cfrc_ext, -1, 1)^2)`` (0.5e-3).
+    model_path:
+        MJCF file (None: the shipped ``mjcf/ant.xml``). It must define the free joint ``root`` of
+        body ``torso``, hinges ``hip_<leg>``/``ankle_<leg>`` for legs fl, fr, bl, br and 8
+        actuators. A missing file raises FileNotFoundError, a malformed one
+        :class:`~aedist_ros.sim.physics.MJCFError`.
+    render_mode:
+        None or ``"rgb_array"`` (needs an OpenGL backend, e.g. ``MUJOCO_GL=egl``).
+    seed:
+        Seeds the reset-noise generator and the task sampler (None: OS entropy). ``reset(seed=)``
+        reseeds the reset noise only.
+    contact_forces_in_obs:
+        Append the 9 bodies' clipped contact wrenches (54 dims) to the observation.
+    task_config:
+        Task distributions: a mapping like :func:`load_family_config`'s result or a YAML path;
+        None uses the module's :data:`family_config`.
+    """
+
+    families = FAMILIES
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(self, family: Optional[str] = "ant_direction", task: Optional[Task] = None,
+                 horizon: int = 200, frame_skip: int = 5,
+                 ctrl_cost_weight: float = CTRL_COST_WEIGHT,
+                 contact_cost_weight: float = CONTACT_COST_WEIGHT,
+                 model_path: Optional[str | os.PathLike] = None,
+                 render_mode: Optional[str] = None, seed: Optional[int] = None,
+                 contact_forces_in_obs: bool = False,
+                 task_config: Optional[Mapping[str, Any] | str | os.PathLike] = None) -> None:
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) \
+                or horizon < 1:
+            raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
+        if isinstance(frame_skip, bool) or not isinstance(frame_skip, (int, np.integer)) \
+                or frame_skip < 1:
+            raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}")
+        self.ctrl_cost_weight = _check_weight("ctrl_cost_weight", ctrl_cost_weight)
+        self.contact_cost_weight = _check_weight("contact_cost_weight", contact_cost_weight)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of "
+                             f"{self.metadata['render_modes']}, got {render_mode!r}")
+        if task_config is None:
+            self.task_config = family_config
+        elif isinstance(task_config, Mapping):
+            self.task_config = validate_family_config(task_config)
+        else:
+            self.task_config = load_family_config(task_config)
+        make_rng(seed)  # validates the seed (non-negative integer or None)
+        seeds = spawn_seeds(seed, 2)  # independent streams: reset noise, task sampling
+        self.horizon = int(horizon)
+        self.frame_skip = int(frame_skip)
+        self.render_mode = render_mode
+        self.contact_forces_in_obs = bool(contact_forces_in_obs)
+
+        # physics and cached views / indices (no name lookups on the step path)
+        self.model_path = Path(model_path) if model_path is not None else DEFAULT_MODEL_PATH
+        self.physics = Physics.from_xml_path(self.model_path)
+        self._setup_indices()
+        self.dt = self.physics.timestep * self.frame_skip  # seconds per environment step
+        self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / self.dt))}
+        self._renderer = None
+
+        super().__init__(family=family, task=task)
+        self._task_rng = make_rng(seeds[1])
+        self.np_random = make_rng(seeds[0])  # gymnasium's Env.np_random (reset noise)
+        self._t = -1  # -1: not reset yet
+
+    # -- set-up ------------------------------------------------------------------------------
+    def _setup_indices(self) -> None:
+        ph = self.physics
+        m = ph.model
+        try:
+            root = ph.id("joint", ROOT_JOINT)
+            torso = ph.id("body", TORSO_BODY)
+            joints = [ph.id("joint", j) for j in JOINTS]
+        except KeyError as exc:
+            raise MJCFError(f"Ant model {self.model_path} lacks a required element ({exc}); "
+                            f"it needs body {TORSO_BODY!r} with free joint {ROOT_JOINT!r} and "
+                            f"hinges {', '.join(JOINTS)}") from None
+        if int(m.jnt_type[root]) != int(mujoco.mjtJoint.mjJNT_FREE) or \
+                int(m.jnt_bodyid[root]) != torso:
+            raise MJCFError(f"joint {ROOT_JOINT!r} must be the free joint of body "
+                            f"{TORSO_BODY!r} in {self.model_path}")
+        if m.nu < 1:
+            raise MJCFError(f"Ant model {self.model_path} has no actuators")
+        qa = int(m.jnt_qposadr[root])
+        va = int(m.jnt_dofadr[root])
+        qpos_idx = list(range(qa, qa + 7)) + [int(m.jnt_qposadr[j]) for j in joints]
+        qvel_idx = list(range(va, va + 6)) + [int(m.jnt_dofadr[j]) for j in joints]
+        self._ix, self._iy, self._iz = qa, qa + 1, qa + 2
+        self._iquat = slice(qa + 3, qa + 7)
+        # fast path: the observation is simply [qpos, qvel] when the model is laid out like ours
+        self._obs_identity = (qpos_idx == list(range(m.nq)) and qvel_idx == list(range(m.nv)))
+        self._qpos_idx = np.asarray(qpos_idx, dtype=np.intp)
+        self._qvel_idx = np.asarray(qvel_idx, dtype=np.intp)
+
+        d = ph.data
+        self._model, self._data = m, d
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl  # views, valid for d's life
+        # contact wrenches of every body but the world, flat (cfrc_ext rows are contiguous)
+        self._cfrc = d.cfrc_ext[1:].reshape(-1)
+        self._cbuf = np.empty_like(self._cfrc)  # clipped wrenches (contact cost, observation)
+        self._torso_id = torso
+        self._zlo, self._zhi = HEALTHY_Z_RANGE
+        self._need_cfrc = self.contact_forces_in_obs or self.contact_cost_weight > 0
+        # the arrays whose concatenation is the observation (fast path), else None
+        self._obs_parts = None
+        if self._obs_identity:
+            self._obs_parts = (self._qpos, self._qvel) + \
+                ((self._cbuf,) if self.contact_forces_in_obs else ())
+
+        names = ["torso_x", "torso_y", "torso_z", "torso_qw", "torso_qx", "torso_qy",
+                 "torso_qz", *JOINTS, "torso_vx", "torso_vy", "torso_vz", "torso_wx",
+                 "torso_wy", "torso_wz", *(f"{j}_vel" for j in JOINTS)]
+        if self.contact_forces_in_obs:
+            bodies = ph.names("body")[1:]
+            names += [f"cfrc_{b}_{c}" for b in bodies
+                      for c in ("tx", "ty", "tz", "fx", "fy", "fz")]
+        self.obs_names = tuple(names)
+        self.action_names = tuple(n or f"actuator_{i}" for i, n in enumerate(ph.names("actuator")))
+        lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+        limited = m.actuator_ctrllimited.astype(bool)
+        low = np.where(limited, lo, -np.inf).astype(np.float32)
+        high = np.where(limited, hi, np.inf).astype(np.float32)
+        self.action_space = spaces.Box(low=low, high=high, dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(names),),
+                                            dtype=np.float64)
+        self._act_shape = (m.nu,)
+
+    # -- tasks -------------------------------------------------------------------------------
+    def _sample_task(self, rng: np.random.Generator) -> Task:
+        cfg = self.task_config[self.family]
+        if self.family == "ant_direction":
+            dirs = cfg["directions"]
+            return Task.make("ant_direction", direction=dirs[int(rng.integers(len(dirs)))])
+        if self.family == "ant_velocity":
+            lo, hi = cfg["velocity"]
+            return Task.make("ant_velocity", velocity=float(rng.uniform(lo, hi)))
+        (xl, xh), (yl, yh) = cfg["goal_x"], cfg["goal_y"]
+        return Task.make("ant_goal", goal=(float(rng.uniform(xl, xh)),
+                                           float(rng.uniform(yl, yh))))
+
+    def _apply_task(self, task: Task) -> None:
+        if task.family == "ant_direction":
+            p = _check_params(task, ["direction"])
+            params = (_DIRECTION, _check_direction(p["direction"]), 0.0)
+        elif task.family == "ant_velocity":
+            p = _check_params(task, ["velocity"])
+            params = (_VELOCITY, check_range("velocity", p["velocity"], *VELOCITY_RANGE), 0.0)
+        else:
+            p = _check_params(task, ["goal"])
+            params = (_GOAL, *check_goal(p["goal"]))
+        self._pending = params  # takes effect at the next reset
+
+    # -- gymnasium API -----------------------------------------------------------------------
+    def reset(self, *, seed: Optional[int] = None,
+              options: Optional[dict[str, Any]] = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode of the current task (``options={"task": task}`` switches first)."""
+        super().reset(seed=seed)
+        if options:
+            unknown = sorted(set(options) - {"task"})
+            if unknown:
+                raise ValueError(f"unknown reset options {unknown}; allowed: ['task']")
+            if options.get("task") is not None:
+                self.set_task(options["task"])
+        self._code, self._p0, self._p1 = self._pending
+        m, d = self._model, self._data
+        mujoco.mj_resetData(m, d)
+        rng = self.np_random
+        s = RESET_NOISE_SCALE
+        self._qpos[:] = m.qpos0 + rng.uniform(-s, s, size=m.nq)
+        self._qvel[:] = s * rng.standard_normal(m.nv)
+        q = self._qpos[self._iquat]
+        q /= np.linalg.norm(q)
+        mujoco.mj_forward(m, d)
+        self._t = 0
+        if self.contact_forces_in_obs:
+            mujoco.mj_rnePostConstraint(m, d)
+            contact_cost(self._cfrc, 0.0, out=self._cbuf)
+        return self._observation(), {"task": self.task.name}
+
+    def _observation(self) -> np.ndarray:
+        if self._obs_parts:
+            return np.concatenate(self._obs_parts)
+        parts = [self._qpos[self._qpos_idx], self._qvel[self._qvel_idx]]
+        if self.contact_forces_in_obs:
+            parts.append(self._cbuf)
+        return np.concatenate(parts)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply ``action`` (8 normalised torques) for ``frame_skip`` physics steps.
+
+        The hot path: no name lookups, no allocation but the returned observation and info.
+        """
+        if self._t < 0:
+            raise RuntimeError("AntEnv.step() called before reset(); call reset() first")
+        a = action
+        if type(a) is not np.ndarray or a.dtype is not _F64:
+            a = np.asarray(a, dtype=np.float64)
+        if a.shape != self._act_shape:
+            raise ValueError(f"action must have shape {self._act_shape}, got {a.shape}")
+        c_ctrl = ctrl_cost(a, self.ctrl_cost_weight)
+        if not math.isfinite(c_ctrl):  # NaN/inf entries (checked elementwise only then)
+            self._reject_action(a)
+        qpos = self._qpos
+        ix = self._ix
+        x0 = qpos.item(ix)
+        m, d = self._model, self._data
+        _mju_copy(self._ctrl, a)
+        _mj_step(m, d, self.frame_skip)
+        if self._need_cfrc:
+            _mj_rnePostConstraint(m, d)  # fills cfrc_ext (mj_step leaves it empty)
+            c_contact = contact_cost(self._cfrc, self.contact_cost_weight, self._cbuf)
+        else:  # contact cost off and no contact forces observed: skip the extra pass
+            c_contact = 0.0
+        x = qpos.item(ix)
+        z = qpos.item(self._iz)
+        v_x = (x - x0) / self.dt
+        code = self._code
+        if code == _DIRECTION:
+            terms = {"forward": forward_reward(self._p0, v_x),
+                     "ctrl_cost": -c_ctrl, "contact_cost": -c_contact,
+                     "survive": survive_reward()}
+        elif code == _VELOCITY:
+            terms = {"velocity_error": velocity_error(v_x, self._p0),
+                     "velocity_bonus": VELOCITY_BONUS,
+                     "ctrl_cost": -c_ctrl, "contact_cost": -c_contact,
+                     "survive": survive_reward()}
+        else:
+            terms = {"goal_distance": goal_distance(x, qpos.item(self._iy), self._p0, self._p1),
+                     "goal_bonus": GOAL_BONUS,
+                     "ctrl_cost": -c_ctrl, "contact_cost": -c_contact,
+                     "survive": survive_reward()}
+        reward, info = reward_info(terms)
+        t = self._t = self._t + 1
+        obs = np.concatenate(self._obs_parts) if self._obs_parts else self._observation()
+        return obs, reward, not (self._zlo <= z <= self._zhi), t >= self.horizon, info
+
+    def _reject_action(self, a: np.ndarray) -> None:
+        self.check_action(a)  # raises for NaN / inf entries, naming how many
+        raise ValueError("action entries are finite but so large that sum(a^2) overflows; "
+                         "actions must be finite with magnitude below about 1e150 "
+                         f"(the motors clamp to {self.action_space.low[0]:g}.."
+                         f"{self.action_space.high[0]:g})")
+
+    def render(self) -> Optional[np.ndarray]:
+        """An RGB frame (H, W, 3) uint8 from a camera tracking the torso ("rgb_array" mode)."""
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            try:
+                self._renderer = mujoco.Renderer(self._model, 480, 480)
+            except Exception as exc:  # mujoco.FatalError when no OpenGL context can be made
+                raise RuntimeError(f"cannot create a MuJoCo renderer ({exc}); rendering needs an "
+                                   "OpenGL backend: set MUJOCO_GL=egl (GPU/headless) or "
+                                   "MUJOCO_GL=osmesa before importing mujoco") from None
+            cam = mujoco.MjvCamera()
+            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            cam.trackbodyid = self._torso_id
+            cam.distance, cam.elevation, cam.azimuth = 4.0, -25.0, 90.0
+            self._camera = cam
+        self._renderer.update_scene(self._data, camera=self._camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        """Release the renderer (if any)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def _check_weight(name: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if isinstance(value, bool) or not math.isfinite(v) or v < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v
