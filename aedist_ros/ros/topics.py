@@ -48,7 +48,7 @@ SRV_SIM_RESET = f"{NAMESPACE}/sim/reset"
 SRV_SIM_PAUSE = f"{NAMESPACE}/sim/pause"
 SRV_POLICY_ADAPT = f"{NAMESPACE}/policy/adapt"
 SRV_POLICY_RESET = f"{NAMESPACE}/policy/reset_adaptation"
-SRV_SCORE_NOW = f"{NAMESPACE}/aedist/score_now"
+SRV_SCORE_NOW = f"{NAMESPACE}/score_now"
 
 F64_ARRAY = "std_msgs/msg/Float64MultiArray"
 F64 = "std_msgs/msg/Float64"
