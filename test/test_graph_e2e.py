@@ -86,6 +86,7 @@ def recorded(tmp_path_factory):
                      what="recorder subscribed to the policy's actions")
             procs.append(spawn("sim_node", "--ros-args", "--params-file", params,
                                log_dir=str(d)))
+
             def finished():
                 m = status.get("m")
                 return m is not None and m.status[0].message == "finished"
@@ -93,10 +94,12 @@ def recorded(tmp_path_factory):
                      + " ".join(p.output() for p in procs[-1:]))
             sim = {v.key: v.value for v in status["m"].status[0].values}
             total = int(sim["steps"])
-            wait_for(lambda: "m" in scores and len(scores["m"].status) == len(POINT_TASKS)
-                     and all(v[3] == total and v[2] == "ok"
-                             for v in _scores_from(scores["m"]).values()), 30,
-                what="aedist_node scores over every transition")
+
+            def scored_everything():
+                m = scores.get("m")
+                return m is not None and len(m.status) == len(POINT_TASKS) and all(
+                    v[3] == total and v[2] == "ok" for v in _scores_from(m).values())
+            wait_for(scored_everything, 30, what="aedist_node scores over every transition")
         finally:
             codes = [p.stop(timeout=15) for p in procs]
     return {"bag": bag, "params": params, "steps": total, "sim": sim, "codes": codes,
@@ -154,7 +157,6 @@ def test_bag_holds_every_message_readable_by_independent_readers(recorded):
 
 
 def test_score_bag_then_replay_gives_identical_scores(recorded, tmp_path):
-    from aedist_ros.nodes.common import qos
     from aedist_ros.ros import topics as T
     from std_srvs.srv import Trigger
 

@@ -1,0 +1,102 @@
+"""Closed-loop lockstep control rate through the real nodes, against raw rclpy ping-pong.
+
+SimNode and PolicyNode (the production classes) run in one process on a
+SingleThreadedExecutor, like the ping-pong baseline (two nodes, one executor, an 80-double
+Float64MultiArray), measured in the same run. A lockstep step moves four messages out of the
+sim (observation, transition, reward, /clock) and one back (the action), and the policy
+evaluates its MLP, so the ratio measures the graph's overhead over the transport's ceiling.
+Prints one JSON object.
+
+    python benchmarks/bench_graph_lockstep.py [--seconds 5] [--tasks 1 4]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+
+def lockstep_rate(family_spec: str, n_tasks: int, seconds: float, obs_dim: int,
+                  act_dim: int, hidden=(100, 100), domain: int = 77) -> dict:
+    """Sim steps/s (all tasks together) of SimNode + PolicyNode in lockstep."""
+    import rclpy
+    import torch
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from aedist_ros.learn.checkpoint import save_checkpoint
+    from aedist_ros.learn.policy import GaussianMLPPolicy
+    from aedist_ros.nodes.policy_node import PolicyNode
+    from aedist_ros.nodes.sim_node import SimNode
+
+    torch.manual_seed(0)
+    ckpt = os.path.join(tempfile.mkdtemp(), "policy.safetensors")
+    save_checkpoint(ckpt, GaussianMLPPolicy(obs_dim, act_dim, hidden=hidden),
+                    config={"family": family_spec.split(":")[0]})
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    try:
+        ids = [f"t{i}" for i in range(n_tasks)]
+        sim = SimNode(context=ctx, parameter_overrides=[
+            Parameter("task_ids", value=ids),
+            Parameter("task_specs", value=[family_spec] * n_tasks),
+            Parameter("horizon", value=200), Parameter("max_episodes", value=0)])
+        pol = PolicyNode(context=ctx, parameter_overrides=[
+            Parameter("checkpoint", value=ckpt), Parameter("adapt_after_episodes", value=0)])
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(sim)
+        ex.add_node(pol)
+        deadline = time.monotonic() + 20
+        while not sim.started and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        for _ in range(200):   # warm-up
+            ex.spin_once(timeout_sec=0.1)
+        s0, t0 = sim.counters["steps"], time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            ex.spin_once(timeout_sec=0.1)
+        steps, wall = sim.counters["steps"] - s0, time.perf_counter() - t0
+        timeouts = sim.counters["lockstep_timeouts"]
+        ex.shutdown()
+        pol.destroy_node()
+        sim.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    return {"steps_per_s": steps / wall, "steps": steps, "lockstep_timeouts": timeouts,
+            "tasks": n_tasks}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--seconds", type=float, default=5.0)
+    p.add_argument("--tasks", type=int, nargs="+", default=[1, 4])
+    args = p.parse_args(argv)
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from bench_ros_pingpong import pingpong_rate
+
+    ping = pingpong_rate(args.seconds, 80)
+    out = {"machine": f"{platform.machine()} {os.cpu_count()} cores", "pingpong_rt_per_s": ping,
+           "seconds": args.seconds, "runs": []}
+    for spec, od, ad in (("point_goal:goal=(0.3,-0.2)", 2, 2),
+                         ("tensegrity_incline:incline=10", None, None)):
+        if od is None:
+            from aedist_ros.graph_tasks import parse_task_spec
+            from aedist_ros.sim import make_env
+            env = make_env("tensegrity_incline", task=parse_task_spec(spec))
+            od, ad = env.observation_space.shape[0], env.action_space.shape[0]
+        for n in args.tasks:
+            r = lockstep_rate(spec, n, args.seconds, od, ad)
+            r.update(task=spec.split(":")[0], ratio_to_pingpong=r["steps_per_s"] / ping)
+            out["runs"].append(r)
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
