@@ -242,15 +242,19 @@ def main(argv: Optional[list] = None) -> int:
                 lambda s: executor.spin_once(timeout_sec=s)):
             return 1
         start = time.monotonic()
-        total, passes = 0, 0
-        while context.ok():
-            total += player.play_once(args.rate, args.fast, context.ok)
-            passes += 1
-            if not args.loop:
-                break
+        passes = 0
+        try:
+            while context.ok():
+                player.play_once(args.rate, args.fast, context.ok)
+                passes += 1
+                if not args.loop:
+                    break
+        except KeyboardInterrupt:
+            log("replay_bag: interrupted")
         dt = time.monotonic() - start
+        total = sum(player.counts.values())
         log(f"replay_bag: published {total} messages on {len(player.publishers)} topics "
-            f"in {dt:.2f} s ({passes} pass{'es' if passes != 1 else ''})")
+            f"in {dt:.2f} s ({passes} full pass{'es' if passes != 1 else ''})")
         for name in sorted(player.counts):
             log(f"replay_bag:   {name}: {player.counts[name]}")
         if player.skipped:

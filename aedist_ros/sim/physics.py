@@ -98,6 +98,19 @@ class Physics:
         adr, dim = self.model.sensor_adr[i], self.model.sensor_dim[i]
         return self.data.sensordata[adr:adr + dim].copy()
 
+    def sensor_indices(self, names: list[str] | tuple[str, ...]) -> np.ndarray:
+        """Indices into ``data.sensordata`` of the named sensors' readings, concatenated in order.
+
+        Resolve once and read ``data.sensordata[idx]`` (or a slice, when contiguous) on hot
+        paths. KeyError names a missing sensor.
+        """
+        parts = []
+        for name in names:
+            i = self.id("sensor", name)
+            adr, dim = int(self.model.sensor_adr[i]), int(self.model.sensor_dim[i])
+            parts.append(np.arange(adr, adr + dim))
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.intp)
+
     def tendon_length(self, name: str) -> float:
         """Current length of a tendon."""
         return float(self.data.ten_length[self.id("tendon", name)])

@@ -1,0 +1,424 @@
+"""MAML-TRPO (Finn et al. 2017, as run in cbfinn/maml_rl), batched over tasks.
+
+Inner loop
+    ``num_inner_steps`` vanilla policy-gradient steps on *all* parameters (log-std included):
+    ``theta' = theta - alpha * grad L_in(theta)`` with the REINFORCE surrogate
+    ``L_in = -mean_valid(log pi(a|s) * A)``. :func:`adapt` returns new parameter tensors and
+    never writes into the policy; with ``first_order=False`` the update keeps its graph
+    (``create_graph=True``) so the meta-gradient differentiates through it.
+
+Outer loop
+    TRPO on the post-adaptation surrogate
+    ``L(theta) = (1/M) sum_i w_i * L_i``,
+    ``L_i = -mean_valid(pi_theta'_i(a|s) / pi_old_i(a|s) * A)`` on the validation episodes
+    ``D'_i`` sampled with the adapted policy ``theta'_i``; ``w_i`` are optional per-task weights
+    (default 1; the seed paper's Algorithm 1 line 16 uses ``b * (1 - AEDist_i)``). The trust
+    region is the unweighted mean over tasks of the mean KL(pi_old_i || pi_theta'_i); its
+    Hessian-vector products are exact and go through the inner step (second order), then
+    conjugate gradient, step scaling to ``max_kl`` and a backtracking line search that checks
+    surrogate improvement and the KL bound.
+
+All tasks are handled in one graph: the meta-parameters are expanded along a task axis, so
+the per-task inner gradients come from a single backward pass and every forward pass is one
+batched matrix product per layer.
+"""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Mapping, Optional, Sequence, Union
+
+import numpy as np
+import torch
+
+from aedist_ros.learn.policy import GaussianMLPPolicy, gaussian_kl, gaussian_log_prob
+from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch
+from aedist_ros.learn.trpo import (flat_grad, get_flat_params, line_search, natural_step)
+
+
+@dataclass
+class StackedEpisodes:
+    """Episodes of ``M`` tasks flattened to ``N = T * B`` rows per task.
+
+    ``obs (M, N, obs_dim)``, ``actions (M, N, act_dim)``, ``advantages``/``mask`` ``(M, N)``,
+    ``count (M,)`` valid steps per task (at least 1).
+    """
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    advantages: torch.Tensor
+    mask: torch.Tensor
+    count: torch.Tensor
+
+    @classmethod
+    def from_list(cls, episodes: Sequence[EpisodeBatch],
+                  dtype: torch.dtype = torch.float32) -> "StackedEpisodes":
+        """Stack per-task batches (they must share ``T`` and ``B``)."""
+        episodes = list(episodes)
+        if not episodes:
+            raise ValueError("need at least one EpisodeBatch")
+        shapes = {tuple(e.obs.shape[:2]) for e in episodes}
+        if len(shapes) != 1:
+            raise ValueError(f"all episode batches must share (T, B); got {sorted(shapes)}")
+
+        def st(name):
+            x = torch.stack([getattr(e, name) for e in episodes]).to(dtype)
+            return x.reshape(x.shape[0], -1, *x.shape[3:])
+        mask = st("mask")
+        obs, actions, adv = st("obs"), st("actions"), st("advantages")
+        # pack: move each task's valid rows to the front and drop the columns no task uses
+        # (episodes that ended early leave many masked rows; losses only sum valid rows)
+        valid = mask > 0
+        counts = valid.sum(1)
+        n_max = max(int(counts.max()), 1)
+        if n_max < mask.shape[1]:
+            order = torch.argsort((~valid).to(torch.int8), dim=1, stable=True)[:, :n_max]
+            mask = torch.gather(mask, 1, order)
+            adv = torch.gather(adv, 1, order)
+            obs = torch.gather(obs, 1, order[..., None].expand(-1, -1, obs.shape[-1]))
+            actions = torch.gather(actions, 1,
+                                   order[..., None].expand(-1, -1, actions.shape[-1]))
+        return cls(obs=obs, actions=actions, advantages=adv, mask=mask,
+                   count=mask.sum(1).clamp_min(1.0))
+
+    @property
+    def num_tasks(self) -> int:
+        """Number of tasks ``M``."""
+        return int(self.obs.shape[0])
+
+
+def _as_stacked(episodes, dtype) -> StackedEpisodes:
+    if isinstance(episodes, StackedEpisodes):
+        return episodes
+    return StackedEpisodes.from_list(episodes, dtype)
+
+
+#: ways to compute the KL Hessian-vector product (see :meth:`MAMLTRPO.kl_hvp`)
+HVP_METHODS = ("fisher", "autograd")
+
+
+# -- inner loop ------------------------------------------------------------------------------
+def inner_loss(policy: GaussianMLPPolicy, params: Optional[Mapping[str, torch.Tensor]],
+               episodes: EpisodeBatch) -> torch.Tensor:
+    """REINFORCE surrogate ``-mean_valid(log pi(a|s) * A)`` of one task (a scalar)."""
+    dtype = policy.dtype
+    lp = policy.log_prob(episodes.obs.to(dtype), episodes.actions.to(dtype), params)
+    mask = episodes.mask.to(dtype)
+    return -(lp * episodes.advantages.to(dtype) * mask).sum() / mask.sum().clamp_min(1.0)
+
+
+def inner_losses_stacked(policy: GaussianMLPPolicy, stacked: Mapping[str, torch.Tensor],
+                         episodes: StackedEpisodes) -> torch.Tensor:
+    """Per-task REINFORCE losses ``(M,)`` for stacked parameters and episodes."""
+    mean, log_std = policy.mean_log_std_stacked(episodes.obs, stacked)
+    lp = gaussian_log_prob(episodes.actions, mean, log_std)
+    return -(lp * episodes.advantages * episodes.mask).sum(1) / episodes.count
+
+
+def _require_grad(params: Mapping[str, torch.Tensor]) -> "OrderedDict[str, torch.Tensor]":
+    return OrderedDict((n, v if v.requires_grad else v.detach().requires_grad_())
+                       for n, v in params.items())
+
+
+def adapt(policy: GaussianMLPPolicy, params: Optional[Mapping[str, torch.Tensor]],
+          episodes: EpisodeBatch, step_size: float = 0.1, first_order: bool = False
+          ) -> "OrderedDict[str, torch.Tensor]":
+    """One VPG step on one task: ``theta - step_size * grad inner_loss(theta)``.
+
+    Returns NEW tensors (``params`` and the policy are untouched). ``first_order=False`` keeps
+    the graph of the gradient (``create_graph=True``) so the result can be differentiated
+    through; ``first_order=True`` treats the gradient as a constant.
+    """
+    _check_step(step_size)
+    params = _require_grad(policy._check(params))
+    loss = inner_loss(policy, params, episodes)
+    grads = torch.autograd.grad(loss, list(params.values()), create_graph=not first_order)
+    return OrderedDict((n, p - step_size * g) for (n, p), g in zip(params.items(), grads))
+
+
+def adapt_stacked(policy: GaussianMLPPolicy, stacked: Mapping[str, torch.Tensor],
+                  episodes: Union[StackedEpisodes, Sequence[EpisodeBatch]], step_size: float,
+                  first_order: bool = False) -> "OrderedDict[str, torch.Tensor]":
+    """One VPG step on each of ``M`` tasks at once (stacked parameters in and out)."""
+    _check_step(step_size)
+    st = _as_stacked(episodes, policy.dtype)
+    stacked = _require_grad(stacked)
+    losses = inner_losses_stacked(policy, stacked, st)
+    grads = torch.autograd.grad(losses.sum(), list(stacked.values()),
+                                create_graph=not first_order)
+    return OrderedDict((n, p - step_size * g) for (n, p), g in zip(stacked.items(), grads))
+
+
+def _check_step(step_size: float) -> None:
+    if not (isinstance(step_size, (int, float)) and math.isfinite(step_size)
+            and step_size >= 0):
+        raise ValueError(f"step_size must be a finite number >= 0, got {step_size!r}")
+
+
+def _normalize_train(train_episodes) -> list[list[EpisodeBatch]]:
+    """Accept ``[ep_task0, ep_task1, ...]`` (one inner step) or a list of such lists."""
+    train = list(train_episodes or [])
+    if train and isinstance(train[0], EpisodeBatch):
+        return [train]
+    return [list(t) for t in train]
+
+
+# -- outer loop ------------------------------------------------------------------------------
+class MAMLTRPO:
+    """MAML with a TRPO meta-update.
+
+    Parameters
+    ----------
+    policy:
+        The meta-policy; :meth:`step` updates its parameters in place.
+    fast_lr:
+        Inner step size ``alpha`` (default 0.1).
+    num_inner_steps:
+        Inner VPG steps (default 1; 0 turns the update into plain multi-task TRPO on the
+        pre-adaptation loss, the 'pretrained' baseline).
+    first_order:
+        First-order MAML: inner gradients are constants, the meta-gradient is the gradient
+        of the post-adaptation loss wrt the adapted parameters applied at the meta-parameters.
+    max_kl:
+        Trust-region bound on the mean KL (default 0.01).
+    cg_iters, cg_damping:
+        Conjugate-gradient iterations (10) and damping added to the Hessian (1e-5).
+    ls_backtrack_ratio, ls_max_steps:
+        Line-search shrink factor (0.8) and maximum number of candidates (15).
+    hvp_method:
+        How KL Hessian-vector products are computed (both exact, see :meth:`kl_hvp`):
+        ``'fisher'`` (default, faster) or ``'autograd'``.
+    """
+
+    def __init__(self, policy: GaussianMLPPolicy, fast_lr: float = 0.1,
+                 num_inner_steps: int = 1, first_order: bool = False, max_kl: float = 0.01,
+                 cg_iters: int = 10, cg_damping: float = 1e-5, ls_backtrack_ratio: float = 0.8,
+                 ls_max_steps: int = 15, hvp_method: str = "fisher") -> None:
+        _check_step(fast_lr)
+        if isinstance(num_inner_steps, bool) or not isinstance(num_inner_steps, int) \
+                or num_inner_steps < 0:
+            raise ValueError(f"num_inner_steps must be an integer >= 0, got {num_inner_steps!r}")
+        if not max_kl > 0:
+            raise ValueError(f"max_kl must be > 0, got {max_kl!r}")
+        if not 0 < ls_backtrack_ratio < 1:
+            raise ValueError(f"ls_backtrack_ratio must be in (0, 1), got {ls_backtrack_ratio!r}")
+        if int(cg_iters) < 1 or int(ls_max_steps) < 1:
+            raise ValueError("cg_iters and ls_max_steps must be positive integers")
+        if hvp_method not in HVP_METHODS:
+            raise ValueError(f"unknown hvp_method {hvp_method!r}; allowed: "
+                             f"{', '.join(HVP_METHODS)}")
+        self.policy = policy
+        self.fast_lr = float(fast_lr)
+        self.num_inner_steps = int(num_inner_steps)
+        self.first_order = bool(first_order)
+        self.max_kl = float(max_kl)
+        self.cg_iters = int(cg_iters)
+        self.cg_damping = float(cg_damping)
+        self.ls_backtrack_ratio = float(ls_backtrack_ratio)
+        self.ls_max_steps = int(ls_max_steps)
+        self.hvp_method = hvp_method
+
+    # -- adaptation --------------------------------------------------------------------------
+    def adapt(self, params: Optional[Mapping[str, torch.Tensor]], episodes: EpisodeBatch,
+              step_size: Optional[float] = None, first_order: Optional[bool] = None
+              ) -> "OrderedDict[str, torch.Tensor]":
+        """One inner step on one task (see :func:`adapt`); defaults from the constructor."""
+        return adapt(self.policy, params, episodes,
+                     self.fast_lr if step_size is None else step_size,
+                     self.first_order if first_order is None else first_order)
+
+    def adapt_step(self, stacked: Mapping[str, torch.Tensor],
+                   episodes: Sequence[EpisodeBatch], first_order: Optional[bool] = None
+                   ) -> "OrderedDict[str, torch.Tensor]":
+        """One inner step for all tasks from stacked parameters (used between samplings)."""
+        fo = self.first_order if first_order is None else first_order
+        return adapt_stacked(self.policy, stacked, episodes, self.fast_lr, fo)
+
+    def adapt_tasks(self, train_episodes, params: Optional[Mapping[str, torch.Tensor]] = None,
+                    first_order: Optional[bool] = None, num_tasks: Optional[int] = None
+                    ) -> "OrderedDict[str, torch.Tensor]":
+        """All inner steps for all tasks: stacked adapted parameters (leading task axis).
+
+        ``train_episodes`` is one list of per-task batches per inner step (a plain list of
+        batches is accepted for one step). With no inner steps the expanded meta-parameters
+        are returned (``num_tasks`` is then required).
+        """
+        steps = _normalize_train(train_episodes)
+        m = len(steps[0]) if steps else num_tasks
+        if m is None:
+            raise ValueError("num_tasks is required when there are no inner steps")
+        p = self.policy.expand_params(m, params)
+        for eps in steps:
+            p = self.adapt_step(p, eps, first_order)
+        return p
+
+    # -- outer objective ---------------------------------------------------------------------
+    def _weights(self, task_weights, m: int) -> torch.Tensor:
+        dtype = self.policy.dtype
+        if task_weights is None:
+            return torch.ones(m, dtype=dtype)
+        w = torch.as_tensor(np.asarray(task_weights, dtype=np.float64), dtype=dtype)
+        if w.shape != (m,):
+            raise ValueError(f"task_weights must have shape ({m},) (one per task), got "
+                             f"{tuple(w.shape)}")
+        if not torch.isfinite(w).all():
+            raise ValueError("task_weights must be finite")
+        return w
+
+    def _post(self, adapted, valid: StackedEpisodes):
+        mean, log_std = self.policy.mean_log_std_stacked(valid.obs, adapted)
+        return mean, log_std, gaussian_log_prob(valid.actions, mean, log_std)
+
+    def surrogate(self, adapted: Mapping[str, torch.Tensor], valid_episodes,
+                  old: Optional[tuple] = None, task_weights=None):
+        """Post-adaptation objective for stacked adapted params and validation episodes.
+
+        ``old`` = ``(mean, log_std, log_prob)`` of the sampling policy (default: the current
+        adapted policy, detached, so the ratio is 1 in value). Returns
+        ``(loss, kl, per_task_loss, old)``: ``loss = (1/M) sum_i w_i L_i`` and ``kl`` the
+        mean over tasks of each task's mean KL(old || new).
+        """
+        loss, kl, per_task, old, _ = self._objective(adapted, valid_episodes, old, task_weights)
+        return loss, kl, per_task, old
+
+    def _objective(self, adapted, valid_episodes, old, task_weights):
+        valid = _as_stacked(valid_episodes, self.policy.dtype)
+        m = valid.num_tasks
+        w = self._weights(task_weights, m)
+        mean, log_std, lp = self._post(adapted, valid)
+        if old is None:
+            old = (mean.detach(), log_std.detach(), lp.detach())
+        ratio = torch.exp(lp - old[2])
+        per_task = -(ratio * valid.advantages * valid.mask).sum(1) / valid.count
+        loss = (w * per_task).sum() / m
+        kl_steps = gaussian_kl(old[0], old[1], mean, log_std)
+        kl = ((kl_steps * valid.mask).sum(1) / valid.count).mean()
+        return loss, kl, per_task, old, (mean, log_std)
+
+    def meta_loss(self, train_episodes, valid_episodes, task_weights=None,
+                  params: Optional[Mapping[str, torch.Tensor]] = None,
+                  first_order: Optional[bool] = None) -> torch.Tensor:
+        """Post-adaptation surrogate as a differentiable function of ``params`` (default: the
+        meta-parameters), adaptation included. Value equals ``-mean_i w_i mean(A_i)``; its
+        gradient is the meta-gradient."""
+        valid = _as_stacked(valid_episodes, self.policy.dtype)
+        adapted = self.adapt_tasks(train_episodes, params, first_order, valid.num_tasks)
+        return self.surrogate(adapted, valid, task_weights=task_weights)[0]
+
+    # -- curvature ---------------------------------------------------------------------------
+    def kl_hvp(self, adapted, valid_episodes, params: Sequence[torch.Tensor],
+               method: Optional[str] = None):
+        """Hessian-vector product ``v -> (H + damping I) v`` of the mean KL at the current
+        parameters, through the inner step (``adapted`` must carry its graph to ``params``).
+
+        ``method='fisher'`` (default) uses that at ``theta = theta_old`` the KL Hessian is
+        exactly ``J^T F J`` (``J``: Jacobian of the per-step Gaussian mean and log-std wrt
+        ``params`` through the adaptation, ``F``: the Gaussian Fisher metric); ``Jv`` comes
+        from a double vector-Jacobian product. ``method='autograd'`` differentiates the KL
+        gradient again (same values, about twice the cost).
+        """
+        method = method or self.hvp_method
+        valid = _as_stacked(valid_episodes, self.policy.dtype)
+        damping = self.cg_damping
+        if method == "autograd":
+            _, kl, _, _, _ = self._objective(adapted, valid, None, None)
+            grad_kl = flat_grad(kl, params, create_graph=True)
+
+            def hvp(v: torch.Tensor) -> torch.Tensor:
+                return flat_grad(torch.dot(grad_kl, v), params, retain_graph=True) + damping * v
+            return hvp
+        if method != "fisher":
+            raise ValueError(f"unknown hvp method {method!r}; allowed: fisher, autograd")
+        m = valid.num_tasks
+        mean, log_std = self.policy.mean_log_std_stacked(valid.obs, adapted)
+        w_mean = (valid.mask / valid.count[:, None] / m)[..., None] \
+            * torch.exp(-2.0 * log_std.detach())
+        w_ls = (2.0 / m) * (valid.mask.sum(1) / valid.count)[:, None, None] \
+            * torch.ones_like(log_std)
+        u1 = torch.zeros_like(mean, requires_grad=True)
+        u2 = torch.zeros_like(log_std, requires_grad=True)
+        jtu = flat_grad((mean * u1).sum() + (log_std * u2).sum(), params, create_graph=True)
+
+        def fvp(v: torch.Tensor) -> torch.Tensor:
+            j1, j2 = torch.autograd.grad(torch.dot(jtu, v), [u1, u2], retain_graph=True)
+            out = (mean * (j1 * w_mean)).sum() + (log_std * (j2 * w_ls)).sum()
+            return flat_grad(out, params, retain_graph=True) + damping * v
+        return fvp
+
+    # -- TRPO meta-update --------------------------------------------------------------------
+    def step(self, train_episodes, valid_episodes: Sequence[EpisodeBatch], task_weights=None,
+             adapted: Optional[Mapping[str, torch.Tensor]] = None) -> dict:
+        """One TRPO meta-update of the policy in place; returns statistics.
+
+        ``adapted``: stacked adapted parameters computed earlier from the current
+        meta-parameters with the same ``train_episodes`` (reuses that graph; default:
+        recomputed). Statistics: ``loss_before``, ``loss_after``,
+        ``surrogate_improvement`` (``loss_before - loss_after``, > 0 is better), ``kl``,
+        ``accepted``, ``ls_steps``, ``step_fraction``, ``grad_norm``,
+        ``expected_improvement``.
+        """
+        policy = self.policy
+        params = list(policy.parameters())
+        valid = _as_stacked(valid_episodes, policy.dtype)
+        m = valid.num_tasks
+        weights = self._weights(task_weights, m)
+        if adapted is None:
+            adapted = self.adapt_tasks(train_episodes, None, None, m)
+        loss, _, _, old, _ = self._objective(adapted, valid, None, weights)
+        loss_before = float(loss.detach())
+        g = flat_grad(loss, params, retain_graph=True)
+        hvp = self.kl_hvp(adapted, valid, params)
+        stats = {"loss_before": loss_before, "grad_norm": float(g.norm())}
+        step, expected = natural_step(g, hvp, self.max_kl, self.cg_iters)
+        del hvp, loss, adapted
+        if step is None:
+            stats.update(loss_after=loss_before, surrogate_improvement=0.0, kl=0.0,
+                         accepted=False, ls_steps=0, step_fraction=0.0,
+                         expected_improvement=0.0)
+            return stats
+        old_flat = get_flat_params(params)
+
+        def evaluate() -> tuple[float, float]:
+            with torch.enable_grad():
+                ad = self.adapt_tasks(train_episodes, None, True, m)
+            with torch.no_grad():
+                ad = OrderedDict((n, v.detach()) for n, v in ad.items())
+                new_loss, new_kl, _, _ = self.surrogate(ad, valid, old, weights)
+            return float(new_loss), float(new_kl)
+
+        ls = line_search(evaluate, params, old_flat, step, loss_before, self.max_kl,
+                         self.ls_backtrack_ratio, self.ls_max_steps)
+        stats.update(loss_after=ls["loss"], surrogate_improvement=loss_before - ls["loss"],
+                     kl=ls["kl"], accepted=ls["accepted"], ls_steps=ls["ls_steps"],
+                     step_fraction=ls["step_fraction"], expected_improvement=expected)
+        return stats
+
+
+# -- evaluation ------------------------------------------------------------------------------
+def evaluate_adaptation(policy: GaussianMLPPolicy, sampler: BatchSampler, tasks,
+                        num_steps: int = 3, step_sizes: Sequence[float] = (0.1, 0.05),
+                        params: Optional[Mapping[str, torch.Tensor]] = None) -> np.ndarray:
+    """Few-shot evaluation: mean return after 0..``num_steps`` VPG steps on each task.
+
+    Step ``k`` (0-based) uses ``step_sizes[k]`` (the last entry repeats: 0.1 first, 0.05
+    after, as in the reference). Each step resamples ``sampler.trajs_per_task`` trajectories
+    with the current adapted policy. Returns ``(num_steps + 1, len(tasks))``.
+    """
+    tasks = list(tasks)
+    if isinstance(num_steps, bool) or not isinstance(num_steps, int) or num_steps < 0:
+        raise ValueError(f"num_steps must be an integer >= 0, got {num_steps!r}")
+    if len(step_sizes) == 0:
+        raise ValueError("step_sizes needs at least one step size")
+    out = np.zeros((num_steps + 1, len(tasks)))
+    expanded = policy.expand_params(len(tasks), params)
+    p = OrderedDict((n, v.detach()) for n, v in expanded.items())
+    for k in range(num_steps + 1):
+        eps = sampler.sample(policy, tasks, params=p)
+        out[k] = [e.mean_return() for e in eps]
+        if k < num_steps:
+            lr = float(step_sizes[min(k, len(step_sizes) - 1)])
+            with torch.enable_grad():
+                p = adapt_stacked(policy, p, eps, lr, first_order=True)
+            p = OrderedDict((n, v.detach()) for n, v in p.items())
+    return out

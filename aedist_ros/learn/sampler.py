@@ -1,0 +1,386 @@
+"""Batched policy rollouts over many tasks and trajectories at once.
+
+:class:`BatchSampler` owns one :class:`~aedist_ros.sim.base.VectorTaskEnv` of
+``num_tasks * trajs_per_task`` environments (or per-task chunks of at most ``max_envs``
+environments) laid out task-major: environment ``i * B + b`` runs trajectory ``b`` of task
+``i``. Every time step does one batched policy forward for all environments (one batched
+matrix product per layer even when every task has its own adapted parameters), so policy
+inference costs little next to stepping the environments.
+
+Each task's rollouts come back as an :class:`EpisodeBatch` of time-major tensors ``(T, B, .)``
+with the validity mask (the vector env does not auto-reset; steps after an episode ended are
+masked out), discounted returns, a per-task linear feature baseline and GAE advantages.
+"""
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass
+from typing import Any, Mapping, Optional, Sequence, Union
+
+import numpy as np
+import torch
+from scipy.signal import lfilter
+
+from aedist_ros.learn.baseline import fit_predict
+from aedist_ros.learn.policy import GaussianMLPPolicy
+from aedist_ros.seeding import make_rng
+from aedist_ros.sim import Task, VectorTaskEnv, env_class
+
+ParamsArg = Union[None, Mapping[str, torch.Tensor], Sequence[Mapping[str, torch.Tensor]]]
+
+
+def discount_cumsum(x: np.ndarray, discount: float, axis: int = 0) -> np.ndarray:
+    """``y[t] = sum_k discount^k x[t + k]`` along ``axis`` (vectorised, scipy lfilter)."""
+    x = np.asarray(x, dtype=np.float64)
+    rev = np.flip(x, axis=axis)
+    return np.flip(lfilter([1.0], [1.0, -float(discount)], rev, axis=axis), axis=axis).copy()
+
+
+def compute_advantages(obs: np.ndarray, rewards: np.ndarray, mask: np.ndarray, *,
+                       gamma: float = 0.99, gae_lambda: float = 1.0,
+                       baseline_reg: float = 1e-5, normalize: bool = True):
+    """Returns, baseline values and GAE advantages for ``M`` tasks at once.
+
+    ``obs (M, T, B, obs_dim)``, ``rewards``/``mask`` ``(M, T, B)``. The value after an
+    episode's last valid step is 0 (time-limit ends are treated as terminal, as in the
+    reference implementations). With ``normalize`` advantages are centred and scaled to unit
+    variance per task over its valid steps. Returns ``(returns, values, advantages)``.
+    """
+    mask = np.asarray(mask, dtype=np.float64)
+    rewards = np.asarray(rewards, dtype=np.float64) * mask
+    returns = discount_cumsum(rewards, gamma, axis=1) * mask
+    values = fit_predict(obs, returns, mask, baseline_reg)
+    next_values = np.zeros_like(values)
+    next_values[:, :-1] = values[:, 1:]
+    deltas = (rewards + gamma * next_values - values) * mask
+    adv = discount_cumsum(deltas, gamma * gae_lambda, axis=1) * mask
+    if normalize:
+        count = np.maximum(mask.sum(axis=(1, 2), keepdims=True), 1.0)
+        mean = adv.sum(axis=(1, 2), keepdims=True) / count
+        var = (((adv - mean) * mask) ** 2).sum(axis=(1, 2), keepdims=True) / count
+        adv = (adv - mean) / (np.sqrt(var) + 1e-8) * mask
+    return returns, values, adv
+
+
+@dataclass
+class EpisodeBatch:
+    """``B`` trajectories of one task, time-major, padded to ``T`` steps.
+
+    Attributes
+    ----------
+    task:
+        The task the trajectories were sampled on (None for hand-built batches).
+    obs, next_obs:
+        ``(T, B, obs_dim)`` observation before / after each step.
+    actions:
+        ``(T, B, act_dim)`` actions as sampled from the policy (before any clipping the
+        environment applies).
+    rewards:
+        ``(T, B)`` rewards (0 at invalid steps).
+    mask:
+        ``(T, B)`` 1.0 at valid steps, 0.0 after the episode ended.
+    terminated:
+        ``(T, B)`` True at the step where the environment terminated (not truncation).
+    returns:
+        ``(T, B)`` discounted returns-to-go.
+    values:
+        ``(T, B)`` linear-baseline value estimates.
+    advantages:
+        ``(T, B)`` GAE advantages (normalised per task when the sampler normalises).
+    gamma, gae_lambda:
+        Discount and GAE lambda used for ``returns`` / ``advantages``.
+    """
+
+    task: Optional[Task]
+    obs: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    mask: torch.Tensor
+    next_obs: torch.Tensor
+    terminated: torch.Tensor
+    returns: torch.Tensor
+    values: torch.Tensor
+    advantages: torch.Tensor
+    gamma: float = 0.99
+    gae_lambda: float = 1.0
+
+    @classmethod
+    def from_arrays(cls, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+                    mask: np.ndarray, next_obs: Optional[np.ndarray] = None,
+                    terminated: Optional[np.ndarray] = None, *, task: Optional[Task] = None,
+                    gamma: float = 0.99, gae_lambda: float = 1.0, baseline_reg: float = 1e-5,
+                    normalize: bool = True, dtype: torch.dtype = torch.float32
+                    ) -> "EpisodeBatch":
+        """Build a batch from time-major numpy arrays; computes returns and advantages."""
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.ndim != 3:
+            raise ValueError(f"obs must be (T, B, obs_dim), got shape {obs.shape}")
+        t_len, b = obs.shape[:2]
+        actions = np.asarray(actions, dtype=np.float64)
+        rewards = np.asarray(rewards, dtype=np.float64)
+        mask = np.asarray(mask, dtype=np.float64)
+        if actions.ndim != 3 or actions.shape[:2] != (t_len, b):
+            raise ValueError(f"actions must be ({t_len}, {b}, act_dim), got {actions.shape}")
+        for name, arr in (("rewards", rewards), ("mask", mask)):
+            if arr.shape != (t_len, b):
+                raise ValueError(f"{name} must have shape ({t_len}, {b}), got {arr.shape}")
+        if next_obs is None:
+            next_obs = np.concatenate([obs[1:], obs[-1:]], axis=0)
+        if terminated is None:
+            terminated = np.zeros((t_len, b), dtype=bool)
+        ret, val, adv = compute_advantages(obs[None], rewards[None], mask[None], gamma=gamma,
+                                           gae_lambda=gae_lambda, baseline_reg=baseline_reg,
+                                           normalize=normalize)
+        return cls._make(task, obs, actions, rewards, mask, np.asarray(next_obs), terminated,
+                         ret[0], val[0], adv[0], gamma, gae_lambda, dtype)
+
+    @classmethod
+    def _make(cls, task, obs, actions, rewards, mask, next_obs, terminated, ret, val, adv,
+              gamma, gae_lambda, dtype) -> "EpisodeBatch":
+        def t(x):
+            return torch.as_tensor(np.ascontiguousarray(x), dtype=dtype)
+        return cls(task=task, obs=t(obs), actions=t(actions), rewards=t(rewards * mask),
+                   mask=t(mask), next_obs=t(next_obs),
+                   terminated=torch.as_tensor(np.ascontiguousarray(terminated), dtype=torch.bool),
+                   returns=t(ret), values=t(val), advantages=t(adv), gamma=float(gamma),
+                   gae_lambda=float(gae_lambda))
+
+    # -- shape -------------------------------------------------------------------------------
+    @property
+    def horizon(self) -> int:
+        """Padded length ``T``."""
+        return int(self.obs.shape[0])
+
+    @property
+    def batch_size(self) -> int:
+        """Number of trajectories ``B``."""
+        return int(self.obs.shape[1])
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """Valid steps of each trajectory, ``(B,)`` int."""
+        return self.mask.sum(0).round().to(torch.int64).numpy()
+
+    @property
+    def num_steps(self) -> int:
+        """Total valid steps (environment steps)."""
+        return int(round(float(self.mask.sum())))
+
+    # -- returns -----------------------------------------------------------------------------
+    def episode_returns(self) -> np.ndarray:
+        """Undiscounted return of each trajectory, ``(B,)`` float64."""
+        return (self.rewards.double() * self.mask.double()).sum(0).numpy()
+
+    def mean_return(self) -> float:
+        """Mean undiscounted episode return."""
+        return float(self.episode_returns().mean())
+
+    # -- export ------------------------------------------------------------------------------
+    def to_transitions(self) -> dict[str, np.ndarray]:
+        """Valid steps as flat numpy arrays, ordered by episode then step.
+
+        Keys: ``s (N, obs_dim)``, ``a (N, act_dim)``, ``s_next (N, obs_dim)``,
+        ``episode (N,)`` int (trajectory index ``b``), ``step (N,)`` int (time index ``t``),
+        ``reward (N,)``. Float arrays are float64.
+        """
+        valid = self.mask.numpy().T > 0.5          # (B, T), episode-major order
+        ep, st = np.nonzero(valid)
+
+        def take(x):
+            return np.asarray(x.numpy().swapaxes(0, 1)[valid], dtype=np.float64)
+        return {"s": take(self.obs), "a": take(self.actions), "s_next": take(self.next_obs),
+                "episode": ep.astype(np.int64), "step": st.astype(np.int64),
+                "reward": take(self.rewards)}
+
+
+def _is_stacked(policy: GaussianMLPPolicy, params: Mapping[str, torch.Tensor]) -> bool:
+    return params["log_std"].dim() == 2
+
+
+class BatchSampler:
+    """Sample ``trajs_per_task`` trajectories on each of many tasks in one vector env.
+
+    Parameters
+    ----------
+    family:
+        Task family (see :data:`aedist_ros.sim.FAMILIES`).
+    trajs_per_task:
+        Trajectories per task (MAML's ``fast_batch_size``, ``K`` in the paper).
+    horizon:
+        Maximum steps per trajectory ``T``; also passed to the env as ``horizon=`` when its
+        constructor takes that keyword and ``env_kwargs`` does not set it.
+    env_kwargs:
+        Extra keyword arguments for the environment constructor.
+    gamma, gae_lambda:
+        Discount and GAE lambda (defaults 0.99 and 1.0).
+    baseline_reg:
+        Ridge coefficient of the linear feature baseline (default 1e-5).
+    normalize_advantages:
+        Centre and scale advantages per task (default True).
+    max_envs:
+        At most this many environments are stepped together; tasks are split into chunks of
+        ``max(1, max_envs // trajs_per_task)`` tasks (default None: all tasks at once).
+    seed, rng:
+        The sampler's random stream (environment reset seeds and action noise): a numpy
+        ``Generator`` (``rng``) or a seed for a new one.
+    """
+
+    def __init__(self, family: str, trajs_per_task: int, horizon: int,
+                 env_kwargs: Optional[Mapping[str, Any]] = None, *, gamma: float = 0.99,
+                 gae_lambda: float = 1.0, baseline_reg: float = 1e-5,
+                 normalize_advantages: bool = True, max_envs: Optional[int] = None,
+                 seed: Optional[int] = None, rng: Optional[np.random.Generator] = None) -> None:
+        for name, v in (("trajs_per_task", trajs_per_task), ("horizon", horizon)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if max_envs is not None and (isinstance(max_envs, bool) or max_envs < 1):
+            raise ValueError(f"max_envs must be a positive integer or None, got {max_envs!r}")
+        if not 0.0 <= gamma <= 1.0 or not 0.0 <= gae_lambda <= 1.0:
+            raise ValueError(f"gamma and gae_lambda must be in [0, 1], got {gamma}, "
+                             f"{gae_lambda}")
+        self.family = family
+        self.cls = env_class(family)
+        kwargs = dict(env_kwargs or {})
+        if "horizon" not in kwargs and _accepts(self.cls, "horizon"):
+            kwargs["horizon"] = int(horizon)
+        self.env_kwargs = kwargs
+        self.trajs_per_task = int(trajs_per_task)
+        self.horizon = int(horizon)
+        self.gamma, self.gae_lambda = float(gamma), float(gae_lambda)
+        self.baseline_reg = float(baseline_reg)
+        self.normalize_advantages = bool(normalize_advantages)
+        self.max_envs = max_envs
+        self.rng = rng if rng is not None else make_rng(seed)
+        self.env = self._make_env()
+        self.obs_dim = int(np.prod(self.env.observation_space.shape))
+        self.act_dim = int(np.prod(self.env.action_space.shape))
+        self.obs_names = tuple(self.env.obs_names)
+        self._venvs: dict[int, VectorTaskEnv] = {}
+
+    def _make_env(self):
+        return self.cls(family=self.family, **self.env_kwargs)
+
+    def _venv(self, n: int) -> VectorTaskEnv:
+        if n not in self._venvs:
+            self._venvs[n] = VectorTaskEnv(self._make_env, n)
+        return self._venvs[n]
+
+    def vector_env(self, num_tasks: int) -> VectorTaskEnv:
+        """The vector env used for ``num_tasks`` tasks (``num_tasks * trajs_per_task`` envs)."""
+        return self._venv(num_tasks * self.trajs_per_task)
+
+    def sample_tasks(self, n: int, rng: Optional[np.random.Generator] = None) -> list[Task]:
+        """Draw ``n`` tasks of the family (MAML's ``sample_tasks``)."""
+        return self.env.sample_tasks(n, rng if rng is not None else self.rng)
+
+    # -- sampling ----------------------------------------------------------------------------
+    def sample(self, policy: GaussianMLPPolicy, tasks: Sequence[Task],
+               params: ParamsArg = None, deterministic: bool = False) -> list[EpisodeBatch]:
+        """Roll out ``trajs_per_task`` trajectories of ``policy`` on every task.
+
+        ``params``: None (the policy's own parameters), one parameter dict shared by all
+        tasks, a list of one dict per task, or a stacked dict (leading task axis). Returns one
+        :class:`EpisodeBatch` per task, in task order.
+        """
+        tasks = list(tasks)
+        m = len(tasks)
+        if m == 0:
+            raise ValueError("sample needs at least one task")
+        if policy.obs_dim != self.obs_dim or policy.act_dim != self.act_dim:
+            raise ValueError(f"policy has obs/act dims {policy.obs_dim}/{policy.act_dim}, "
+                             f"the {self.family} env has {self.obs_dim}/{self.act_dim}")
+        with torch.no_grad():
+            stacked = self._stacked_params(policy, params, m)
+        b = self.trajs_per_task
+        chunk = m if self.max_envs is None else max(1, min(m, self.max_envs // b))
+        parts = []
+        for start in range(0, m, chunk):
+            sl = slice(start, min(m, start + chunk))
+            sp = {k: v[sl] for k, v in stacked.items()}
+            parts.append(self._rollout(policy, tasks[sl], sp, deterministic))
+        arrays = [np.concatenate([p[i] for p in parts], axis=0) for i in range(6)]
+        obs, act, rew, mask, nxt, term = arrays
+        ret, val, adv = compute_advantages(obs, rew, mask, gamma=self.gamma,
+                                           gae_lambda=self.gae_lambda,
+                                           baseline_reg=self.baseline_reg,
+                                           normalize=self.normalize_advantages)
+        dtype = policy.dtype
+        return [EpisodeBatch._make(tasks[i], obs[i], act[i], rew[i], mask[i], nxt[i], term[i],
+                                   ret[i], val[i], adv[i], self.gamma, self.gae_lambda, dtype)
+                for i in range(m)]
+
+    def _stacked_params(self, policy, params, m):
+        if params is None:
+            return {k: v.detach() for k, v in policy.expand_params(m).items()}
+        if isinstance(params, Mapping):
+            if _is_stacked(policy, params):
+                if params["log_std"].shape[0] != m:
+                    raise ValueError(f"stacked params have {params['log_std'].shape[0]} tasks, "
+                                     f"expected {m}")
+                return {k: params[k].detach() for k in policy.param_names()}
+            return {k: v.detach() for k, v in policy.expand_params(m, params).items()}
+        params = list(params)
+        if len(params) != m:
+            raise ValueError(f"got {len(params)} parameter dicts for {m} tasks; pass one per "
+                             "task, one shared dict, or None")
+        return {k: v.detach() for k, v in policy.stack_params(params).items()}
+
+    def _rollout(self, policy, tasks, sp, deterministic):
+        c, b, t_len = len(tasks), self.trajs_per_task, self.horizon
+        n = c * b
+        d, a_dim = self.obs_dim, self.act_dim
+        venv = self._venv(n)
+        venv.set_tasks([task for task in tasks for _ in range(b)])
+        obs = venv.reset(seed=int(self.rng.integers(0, 2 ** 31 - 1)))
+        obs_buf = np.zeros((t_len, n, d))
+        nxt_buf = np.zeros((t_len, n, d))
+        act_buf = np.zeros((t_len, n, a_dim))
+        rew_buf = np.zeros((t_len, n))
+        mask_buf = np.zeros((t_len, n))
+        term_buf = np.zeros((t_len, n), dtype=bool)
+        std = np.exp(sp["log_std"].double().numpy())[:, None, :]     # (c, 1, A)
+        dtype = policy.dtype
+        for t in range(t_len):
+            active = venv.active.copy()
+            if not active.any():
+                break
+            mask_buf[t] = active
+            obs_buf[t] = obs
+            with torch.no_grad():
+                x = torch.from_numpy(obs).to(dtype).view(c, b, d)
+                mean = policy.mean_log_std_stacked(x, sp)[0].double().numpy()
+            if deterministic:
+                act = mean.reshape(n, a_dim)
+            else:
+                act = (mean + std * self.rng.standard_normal((c, b, a_dim))).reshape(n, a_dim)
+            act_buf[t] = act
+            obs, rew, term, _, _ = venv.step(act)
+            rew_buf[t] = rew
+            nxt_buf[t] = obs
+            term_buf[t] = term & active
+
+        def task_major(x):
+            x = x.reshape((t_len, c, b) + x.shape[2:])
+            return np.moveaxis(x, 1, 0)
+        bufs = (obs_buf, act_buf, rew_buf, mask_buf, nxt_buf, term_buf)
+        return tuple(task_major(x) for x in bufs)
+
+    def close(self) -> None:
+        """Close every environment the sampler created."""
+        for venv in self._venvs.values():
+            venv.close()
+        self._venvs.clear()
+        self.env.close()
+
+
+def _accepts(cls: type, name: str) -> bool:
+    try:
+        sig = inspect.signature(cls.__init__)
+    except (TypeError, ValueError):  # pragma: no cover - builtins
+        return False
+    return name in sig.parameters
+
+
+def total_steps(episodes: Sequence[EpisodeBatch]) -> int:
+    """Sum of valid environment steps over a list of batches."""
+    return int(sum(e.num_steps for e in episodes))

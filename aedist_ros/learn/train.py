@@ -1,0 +1,459 @@
+"""MAML-TRPO trainer: the :class:`Trainer` class (hooks plug in here) and the ``train_maml`` CLI.
+
+One meta-iteration (Finn et al.; the seed paper's Algorithm 1 with its hooks):
+
+1. sample ``meta_batch_size`` tasks; hooks' ``on_iteration_start``;
+2. sample ``trajs_per_task`` trajectories per task with the meta-policy (``D_Ti``), take the
+   inner VPG step(s) (resampling with the adapted policy before each further step);
+3. sample trajectories with the adapted policies (``D'_i``);
+4. hooks' ``task_weights`` -> per-task weights of the outer loss;
+5. TRPO outer step; hooks' ``on_iteration_end``; learning-curve row, checkpoints.
+
+With ``algo='pretrain'`` step 2 is skipped and the TRPO step optimises the pre-adaptation
+loss of the sampled tasks (the multi-task 'pretrained' baseline).
+
+Run directory layout (``--out``): ``config.json``, ``curve.csv`` / ``curve.json`` (one row per
+iteration), ``curve.png``, ``eval.csv`` / ``eval.json`` (when evaluation is on) and
+``checkpoints/{iter_NNNNNN,best,last}.safetensors``.
+
+Command line::
+
+    train_maml --preset smoke --out runs/x [--iterations N] [--seed S] [--algo pretrain]
+               [--resume] [--set key=value ...] [--no-progress]
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Optional, Sequence, Union
+
+import numpy as np
+import torch
+
+from aedist_ros.learn.checkpoint import (CheckpointError, load_checkpoint, restore_rng,
+                                         save_checkpoint)
+from aedist_ros.learn.config import (ConfigError, MAMLConfig, load_preset, parse_overrides)
+from aedist_ros.learn.hooks import MetaHook, combine_task_weights
+from aedist_ros.learn.maml import MAMLTRPO, evaluate_adaptation
+from aedist_ros.learn.policy import GaussianMLPPolicy
+from aedist_ros.learn.sampler import BatchSampler, total_steps
+from aedist_ros.seeding import make_rng, seed_everything, spawn_seeds
+
+#: columns of the learning curve (curve.csv / curve.json), in order
+CURVE_COLUMNS = ("iteration", "env_steps", "wall_time", "pre_return", "post_return", "kl",
+                 "surrogate_improvement", "loss_before", "loss_after", "accepted", "ls_steps",
+                 "grad_norm", "weight_mean", "time_sample", "time_inner", "time_outer")
+#: config fields that may differ between a run and its resumption
+RESUMABLE_FIELDS = ("num_iterations", "checkpoint_interval", "eval_interval", "torch_threads",
+                    "description", "max_envs")
+
+
+class Trainer:
+    """MAML-TRPO / multi-task TRPO trainer usable from Python.
+
+    Parameters
+    ----------
+    config:
+        The run's :class:`MAMLConfig`.
+    out_dir:
+        Run directory (curves, plots, checkpoints); None keeps everything in memory.
+    hooks:
+        :class:`~aedist_ros.learn.hooks.MetaHook` instances (see that module for the calls).
+    resume:
+        Continue the run saved in ``out_dir/checkpoints/last.safetensors`` (parameters,
+        iteration, RNG streams, best return, learning curve). ``config`` may only differ from
+        the saved one in :data:`RESUMABLE_FIELDS`.
+    progress:
+        Show a tqdm progress bar on stderr.
+
+    Attributes: ``policy``, ``sampler``, ``maml``, ``iteration`` (completed iterations),
+    ``env_steps``, ``history`` (curve rows), ``eval_history``, ``best_return``,
+    ``last_stats`` (statistics of the latest iteration).
+    """
+
+    def __init__(self, config: MAMLConfig, out_dir: Union[str, Path, None] = None,
+                 hooks: Sequence[MetaHook] = (), resume: bool = False,
+                 progress: bool = False) -> None:
+        if not isinstance(config, MAMLConfig):
+            raise TypeError(f"config must be a MAMLConfig, got {type(config).__name__}")
+        config.validate()
+        self.config = config
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.hooks: list[MetaHook] = []
+        for h in hooks:
+            self.add_hook(h)
+        self.progress = bool(progress)
+        torch.set_num_threads(config.torch_threads)
+        seed_everything(config.seed)
+        s_task, s_sample, s_eval_tasks, s_eval = spawn_seeds(config.seed, 4)
+        self.task_rng = make_rng(s_task)
+        self._eval_seed = s_eval
+        self.sampler = BatchSampler(
+            config.family, config.trajs_per_task, config.horizon, config.env_kwargs,
+            gamma=config.gamma, gae_lambda=config.gae_lambda, baseline_reg=config.baseline_reg,
+            normalize_advantages=config.normalize_advantages, max_envs=config.max_envs,
+            rng=make_rng(s_sample))
+        self.policy = GaussianMLPPolicy(self.sampler.obs_dim, self.sampler.act_dim,
+                                        config.hidden_sizes, config.activation,
+                                        config.init_std)
+        self.num_inner_steps = 0 if config.algo == "pretrain" else config.num_inner_steps
+        self.maml = MAMLTRPO(self.policy, config.fast_lr, self.num_inner_steps,
+                             config.first_order, config.max_kl, config.cg_iters,
+                             config.cg_damping, config.ls_backtrack_ratio, config.ls_max_steps,
+                             config.hvp_method)
+        self.eval_tasks = self.sampler.sample_tasks(config.eval_num_tasks,
+                                                    make_rng(s_eval_tasks))
+        self._eval_sampler: Optional[BatchSampler] = None
+        self.iteration = 0
+        self.env_steps = 0
+        self.wall_time = 0.0
+        self.best_return = -math.inf
+        self.best_iteration = -1
+        self.history: list[dict] = []
+        self.eval_history: list[dict] = []
+        self.last_stats: dict = {}
+        if resume:
+            if self.out_dir is None:
+                raise ValueError("resume=True needs out_dir (the run directory to continue)")
+            self._resume()
+
+    # -- hooks -------------------------------------------------------------------------------
+    def add_hook(self, hook: MetaHook) -> None:
+        """Register a hook (called in registration order)."""
+        if not isinstance(hook, MetaHook):
+            raise TypeError(f"hooks must be MetaHook instances, got {type(hook).__name__}")
+        self.hooks.append(hook)
+
+    # -- one meta-iteration ------------------------------------------------------------------
+    def run_iteration(self) -> dict:
+        """Run one meta-iteration; returns its learning-curve row (also in ``history``)."""
+        cfg = self.config
+        it = self.iteration
+        t_start = time.perf_counter()
+        tasks = self.sampler.sample_tasks(cfg.meta_batch_size, self.task_rng)
+        for h in self.hooks:
+            h.on_iteration_start(it, tasks)
+        t_sample = t_inner = 0.0
+        inner_eps: list[list] = []
+        adapted = None
+        for k in range(self.num_inner_steps):
+            t0 = time.perf_counter()
+            sample_params = None if adapted is None else \
+                {n: v.detach() for n, v in adapted.items()}
+            eps = self.sampler.sample(self.policy, tasks, params=sample_params)
+            t1 = time.perf_counter()
+            inner_eps.append(eps)
+            if adapted is None:
+                adapted = self.policy.expand_params(len(tasks))
+            adapted = self.maml.adapt_step(adapted, eps)
+            t_sample += t1 - t0
+            t_inner += time.perf_counter() - t1
+        t0 = time.perf_counter()
+        valid_params = None if adapted is None else {n: v.detach() for n, v in adapted.items()}
+        valid = self.sampler.sample(self.policy, tasks, params=valid_params)
+        t_sample += time.perf_counter() - t0
+        train = inner_eps[0] if inner_eps else valid
+        weights = combine_task_weights(self.hooks, tasks, train, valid)
+        t0 = time.perf_counter()
+        stats = self.maml.step(inner_eps, valid, task_weights=weights, adapted=adapted)
+        del adapted
+        t_outer = time.perf_counter() - t0
+        steps = total_steps(valid) + sum(total_steps(e) for e in inner_eps)
+        self.env_steps += steps
+        self.wall_time += time.perf_counter() - t_start
+        pre = np.array([e.mean_return() for e in train])
+        post = np.array([e.mean_return() for e in valid]) if inner_eps else \
+            np.full(len(tasks), np.nan)
+        row = {"iteration": it, "env_steps": self.env_steps,
+               "wall_time": round(self.wall_time, 4),
+               "pre_return": float(pre.mean()), "post_return": float(np.mean(post)),
+               "kl": stats["kl"], "surrogate_improvement": stats["surrogate_improvement"],
+               "loss_before": stats["loss_before"], "loss_after": stats["loss_after"],
+               "accepted": bool(stats["accepted"]), "ls_steps": int(stats["ls_steps"]),
+               "grad_norm": stats["grad_norm"],
+               "weight_mean": float(np.mean(weights)) if weights is not None else 1.0,
+               "time_sample": round(t_sample, 4), "time_inner": round(t_inner, 4),
+               "time_outer": round(t_outer, 4)}
+        stats = dict(stats)
+        stats.update(row)
+        stats.update(pre_returns=pre, post_returns=post, task_weights=weights,
+                     inner_episodes=inner_eps, tasks=tasks)
+        self.last_stats = stats
+        self.iteration += 1
+        self.history.append(row)
+        for h in self.hooks:
+            h.on_iteration_end(it, tasks, train, valid, stats)
+        return row
+
+    # -- training loop -----------------------------------------------------------------------
+    def train(self, num_iterations: Optional[int] = None) -> list[dict]:
+        """Run until ``num_iterations`` iterations are complete in total (default: the
+        config's); writes curves and checkpoints when ``out_dir`` is set. Returns the
+        learning curve."""
+        total = self.config.num_iterations if num_iterations is None else int(num_iterations)
+        cfg = self.config
+        for h in self.hooks:
+            h.on_train_start(self)
+        if self.out_dir is not None:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            (self.out_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
+        from tqdm import tqdm
+        bar = tqdm(total=total, initial=min(self.iteration, total), file=sys.stderr,
+                   disable=not self.progress, desc=f"{cfg.algo}:{cfg.family}", unit="it",
+                   dynamic_ncols=True)
+        try:
+            while self.iteration < total:
+                row = self.run_iteration()
+                score = row["pre_return"] if self.num_inner_steps == 0 else row["post_return"]
+                improved = score > self.best_return
+                if improved:
+                    self.best_return, self.best_iteration = score, row["iteration"]
+                if cfg.eval_interval and (self.iteration % cfg.eval_interval == 0
+                                          or self.iteration == total):
+                    self.evaluate()
+                if self.out_dir is not None:
+                    self._write_curves()
+                    if improved:
+                        self.save("best")
+                    if cfg.checkpoint_interval and self.iteration % cfg.checkpoint_interval == 0:
+                        self.save(f"iter_{self.iteration:06d}")
+                        self.plot()
+                    self.save("last")
+                bar.update(1)
+                bar.set_postfix(pre=f"{row['pre_return']:.2f}", post=f"{row['post_return']:.2f}",
+                                kl=f"{row['kl']:.4f}")
+        finally:
+            bar.close()
+        if self.out_dir is not None:
+            self._write_curves()
+            self.plot()
+        for h in self.hooks:
+            h.on_train_end(self)
+        return self.history
+
+    # -- evaluation --------------------------------------------------------------------------
+    def evaluate(self, tasks: Optional[Sequence[Any]] = None,
+                 num_steps: Optional[int] = None) -> np.ndarray:
+        """Few-shot evaluation on the fixed test tasks (or ``tasks``): mean return after
+        0..``num_steps`` VPG steps, ``(num_steps + 1, n_tasks)``. Same noise every call, so
+        two evaluations differ only through the policy. Appends a row to ``eval_history``
+        when run on the default tasks."""
+        cfg = self.config
+        if self._eval_sampler is None:
+            self._eval_sampler = BatchSampler(
+                cfg.family, cfg.eval_trajs_per_task, cfg.horizon, cfg.env_kwargs,
+                gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, baseline_reg=cfg.baseline_reg,
+                normalize_advantages=cfg.normalize_advantages, max_envs=cfg.max_envs)
+        self._eval_sampler.rng = make_rng(self._eval_seed)
+        k = cfg.eval_inner_steps if num_steps is None else int(num_steps)
+        res = evaluate_adaptation(self.policy, self._eval_sampler,
+                                  self.eval_tasks if tasks is None else tasks, k,
+                                  cfg.eval_step_sizes)
+        if tasks is None:
+            row = {"iteration": self.iteration, "env_steps": self.env_steps}
+            row.update({f"return_step{j}": float(res[j].mean()) for j in range(k + 1)})
+            self.eval_history.append(row)
+        return res
+
+    # -- persistence -------------------------------------------------------------------------
+    @property
+    def checkpoint_dir(self) -> Path:
+        """``out_dir / 'checkpoints'``."""
+        if self.out_dir is None:
+            raise ValueError("this trainer has no out_dir")
+        return self.out_dir / "checkpoints"
+
+    def state_dict(self) -> dict:
+        """JSON trainer state saved in checkpoints."""
+        return {"iteration": self.iteration, "env_steps": self.env_steps,
+                "wall_time": self.wall_time, "best_return": self.best_return,
+                "best_iteration": self.best_iteration, "algo": self.config.algo}
+
+    def save(self, name: str) -> Path:
+        """Write ``checkpoints/<name>.safetensors``."""
+        return save_checkpoint(self.checkpoint_dir / f"{name}.safetensors", self.policy,
+                               self.config, self.state_dict(),
+                               {"task": self.task_rng, "sampler": self.sampler.rng})
+
+    def _resume(self) -> None:
+        path = self.checkpoint_dir / "last.safetensors"
+        ckpt = load_checkpoint(path)
+        saved = MAMLConfig.from_dict(ckpt.config)
+        diff = [k for k, v in self.config.to_dict().items()
+                if k not in RESUMABLE_FIELDS and saved.to_dict().get(k) != v]
+        if diff:
+            raise CheckpointError(
+                f"cannot resume {str(path)!r} with a different config: {diff} differ "
+                f"(only {', '.join(RESUMABLE_FIELDS)} may change on resume)")
+        ckpt.load_into(self.policy)
+        for name, gen in (("task", self.task_rng), ("sampler", self.sampler.rng)):
+            if name not in ckpt.rng_states:
+                raise CheckpointError(f"checkpoint {str(path)!r} lacks the rng state {name!r}")
+            restore_rng(gen, ckpt.rng_states[name])
+        st = ckpt.state
+        try:
+            self.iteration = int(st["iteration"])
+            self.env_steps = int(st["env_steps"])
+            self.wall_time = float(st["wall_time"])
+            self.best_return = float(st["best_return"])
+            self.best_iteration = int(st["best_iteration"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CheckpointError(f"checkpoint {str(path)!r} has an incomplete trainer state "
+                                  f"({exc!r})") from None
+        self.history = [r for r in _read_json_rows(self.out_dir / "curve.json")
+                        if r.get("iteration", math.inf) < self.iteration]
+        self.eval_history = [r for r in _read_json_rows(self.out_dir / "eval.json")
+                             if r.get("iteration", math.inf) <= self.iteration]
+
+    def _write_curves(self) -> None:
+        assert self.out_dir is not None
+        _write_rows(self.out_dir / "curve", self.history, CURVE_COLUMNS)
+        if self.eval_history:
+            cols = list(self.eval_history[-1].keys())
+            _write_rows(self.out_dir / "eval", self.eval_history, cols)
+
+    def plot(self, path: Union[str, Path, None] = None) -> Optional[Path]:
+        """Plot the learning curve (returns, KL, surrogate improvement) to a PNG."""
+        if not self.history:
+            return None
+        if path is None:
+            if self.out_dir is None:
+                raise ValueError("plot needs a path when the trainer has no out_dir")
+            path = self.out_dir / "curve.png"
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        it = [r["iteration"] for r in self.history]
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        ax1.plot(it, [r["pre_return"] for r in self.history], label="pre-adaptation")
+        if self.num_inner_steps:
+            ax1.plot(it, [r["post_return"] for r in self.history], label="post-adaptation")
+        for r_key in sorted({k for r in self.eval_history for k in r if k.startswith("return")}):
+            ax1.plot([r["iteration"] - 1 for r in self.eval_history],
+                     [r[r_key] for r in self.eval_history], "o--", ms=3,
+                     label=f"eval {r_key.replace('return_', '')}")
+        ax1.set_ylabel("mean return")
+        ax1.set_title(f"{self.config.algo} on {self.config.family}")
+        ax1.legend(fontsize=8)
+        ax1.grid(alpha=0.3)
+        ax2.plot(it, [r["kl"] for r in self.history], label="mean KL")
+        ax2.plot(it, [r["surrogate_improvement"] for r in self.history],
+                 label="surrogate improvement")
+        ax2.set_xlabel("meta-iteration")
+        ax2.legend(fontsize=8)
+        ax2.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        return Path(path)
+
+
+def _clean(v: Any) -> Any:
+    """Non-finite floats -> None (strict JSON)."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _write_rows(stem: Path, rows: list[dict], columns: Sequence[str]) -> None:
+    tmp = stem.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps([{k: _clean(v) for k, v in r.items()} for r in rows], indent=1,
+                              allow_nan=False))
+    tmp.replace(stem.with_suffix(".json"))
+    tmp = stem.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore")
+        w.writeheader()
+        w.writerows([{k: _clean(v) for k, v in r.items()} for r in rows])
+    tmp.replace(stem.with_suffix(".csv"))
+
+
+def _read_json_rows(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    try:
+        rows = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(f"{str(path)!r} is not valid JSON ({exc}); cannot continue its "
+                              "learning curve") from None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        raise CheckpointError(f"{str(path)!r} must hold a JSON list of row objects")
+    return rows
+
+
+# -- command line -----------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    """Argument parser of ``train_maml``."""
+    p = argparse.ArgumentParser(
+        prog="train_maml",
+        description="Train a MAML-TRPO meta-policy (or a multi-task 'pretrained' TRPO "
+                    "policy) on an aedist_ros task family.")
+    p.add_argument("--preset", help="preset name in params/maml (smoke, point_goal, "
+                   "ant_direction, ...) or a YAML path; optional with --resume")
+    p.add_argument("--out", required=True, help="run directory (curves, plot, checkpoints)")
+    p.add_argument("--iterations", type=int, help="total meta-iterations (num_iterations)")
+    p.add_argument("--seed", type=int, help="master seed")
+    p.add_argument("--algo", choices=("maml", "pretrain"),
+                   help="maml (default) or pretrain (multi-task TRPO baseline)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from checkpoints/last.safetensors")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key (value parsed as YAML); repeatable")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of ``train_maml``; returns the exit status (0 ok, 2 bad input)."""
+    args = build_parser().parse_args(argv)
+    out = Path(args.out)
+    try:
+        overrides = parse_overrides(args.overrides)
+        if args.iterations is not None:
+            overrides["num_iterations"] = args.iterations
+        if args.seed is not None:
+            overrides["seed"] = args.seed
+        if args.algo is not None:
+            overrides["algo"] = args.algo
+        last = out / "checkpoints" / "last.safetensors"
+        if args.resume:
+            if args.preset is not None:
+                config = load_preset(args.preset, overrides)
+            else:
+                saved = load_checkpoint(last).config
+                config = MAMLConfig.from_dict(_merge(saved, overrides))
+        else:
+            if args.preset is None:
+                raise ConfigError("--preset is required (unless --resume)")
+            if last.exists():
+                raise ConfigError(f"{str(out)!r} already holds a run; pass --resume to "
+                                  "continue it or choose another --out")
+            config = load_preset(args.preset, overrides)
+        trainer = Trainer(config, out, resume=args.resume, progress=not args.no_progress)
+        trainer.train()
+    except (ConfigError, CheckpointError, FileNotFoundError) as exc:
+        print(f"train_maml: error: {exc}", file=sys.stderr)
+        return 2
+    last_row = trainer.history[-1] if trainer.history else {}
+    summary = {"out": str(out), "iterations": trainer.iteration,
+               "env_steps": trainer.env_steps, "best_return": trainer.best_return,
+               "best_iteration": trainer.best_iteration,
+               "last_pre_return": last_row.get("pre_return"),
+               "last_post_return": last_row.get("post_return")}
+    print(json.dumps({k: _clean(v) for k, v in summary.items()}, allow_nan=False))
+    return 0
+
+
+def _merge(saved: dict, overrides: dict) -> dict:
+    from aedist_ros.learn.config import apply_overrides
+    return apply_overrides(saved, overrides)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,764 @@
+"""The MuJoCo 6-bar tensegrity robot (``mjcf/tensegrity_6bar.xml``) and its incline task family.
+
+Robot: the icosahedral 6-bar (three pairs of parallel 1.5 m, 3.5 kg struts along x, y, z; 24
+tension-only cables, each driven by one actuator whose control is the cable's rest length).
+The physical parameters, with units, are documented in the MJCF file's header comment.
+
+Task family ``tensegrity_incline`` (parameters in degrees):
+
+* ``incline`` in [-30, 30]: slope of the ground along the heading; positive = the heading points
+  uphill, negative = downhill.
+* ``heading`` in [-180, 180] (default 0): the direction of travel in the world x-y plane.
+
+MAML's ``sample_tasks`` draws from the distribution in ``params/tasks/tensegrity.yaml``
+(:func:`load_family_config`; by default incline ~ U(-30, 30), heading fixed at 0).
+
+**Inclines by tilting gravity.** The ground stays the plane z = 0 and, at each reset, the
+gravity vector is tilted by the slope: ``g = 9.81 * (-sin(i) cos(h), -sin(i) sin(h), -cos(i))``
+m/s^2 for incline i and heading h. For a uniform, rigid, infinite plane this is physically exact
+in the plane's frame (the robot cannot tell the plane is level and gravity tilted from a tilted
+plane under vertical gravity), and it lets :meth:`TensegrityEnv.set_task` change the incline
+without recompiling the model. The robot's initial pose is turned by the heading, so every
+heading gives the same dynamics in the task frame (below).
+
+**Task frame.** x along the heading (uphill for a positive incline), z the plane normal, y = z x x.
+Observations and the reward are expressed in it.
+
+Reward (every term in ``info`` through :func:`~aedist_ros.sim.base.reward_info`; they sum to
+the reward):
+
+* ``forward``: the centre of mass's mean velocity along the heading over the environment step,
+  ``(x_after - x_before) / dt`` in m/s, ``dt = frame_skip * timestep`` (0.05 s by default).
+* ``ctrl_cost``: ``-ctrl_cost_weight * sum(a^2)`` over the 24 actions as given (weight 0.5e-2,
+  as the project's Ant).
+
+The centre of mass is the mean of the 12 end-cap centres (all struts have equal mass and are
+symmetric about their midpoints, so this is exact). Episodes never terminate (a tensegrity
+cannot fall over), except when MuJoCo reports a diverged simulation (``info["sim_diverged"]``);
+they are truncated at ``horizon`` steps.
+
+Action (``action_names`` = the 24 actuator names ``cable_<end>_<end>``, float32 in [-1, 1]):
+``rest_length = L0 + a * span`` with ``L0`` the pretensioned nominal rest length and ``span``
+half the actuator's control range (from the MJCF: L0 = 0.785 m, span = 0.286 m, so a = -1 reels
+the cable in to 0.499 m, a = +1 pays it out to 1.072 m). Entries beyond [-1, 1] are clipped; the
+control cost uses the action as given.
+
+Observation (``obs_names``, float64, 100 dimensions, task frame):
+
+====== ============================== ======================================================
+index  names                          meaning
+====== ============================== ======================================================
+0      com_z                          height of the centre of mass above the ground (m)
+1-3    com_vx, com_vy, com_vz         centre-of-mass velocity (m/s)
+4-39   pos_<end>_x/y/z                the 12 end-cap centres relative to the centre of mass
+                                      (m), ends x0m, x0p, x1m, ... z1p (strut + m/p end)
+40-75  vel_<end>_x/y/z                their velocities relative to the centre-of-mass
+                                      velocity (m/s)
+76-99  len_<cable>                    the 24 cable lengths, anchor to anchor (m)
+====== ============================== ======================================================
+
+The absolute position in the plane is left out: the dynamics do not depend on it.
+
+Initial state: the robot at rest on its closed cable triangle (x0m, y0m, z0m) on level ground
+(found once per model file by letting it settle under neutral actions), turned by the heading,
+with seeded noise: every strut centre moved by U(-s, s) m per axis and every velocity component
+drawn from U(-s, s) (m/s, rad/s), s = ``reset_noise_scale`` (0.005), then lifted so the lowest
+end cap sits as deep as at rest.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Optional
+
+import mujoco
+import numpy as np
+import yaml
+from gymnasium import spaces
+
+from aedist_ros.seeding import make_rng, spawn_seeds
+from aedist_ros.sim.base import Task, TaskEnv, check_range, reward_info
+from aedist_ros.sim.physics import MJCFError, Physics
+
+# -- constants --------------------------------------------------------------------------------
+FAMILY = "tensegrity_incline"
+FAMILIES = (FAMILY,)
+#: Allowed incline (degrees; positive = uphill along the heading).
+INCLINE_RANGE = (-30.0, 30.0)
+#: Allowed heading (degrees, direction of travel in the world x-y plane).
+HEADING_RANGE = (-180.0, 180.0)
+#: Task parameters and their defaults (degrees).
+TASK_PARAMS = {"incline": None, "heading": 0.0}
+#: Magnitude of gravity (m/s^2); its direction is set by the task.
+GRAVITY = 9.81
+#: Default control-cost weight (the project's Ant uses the same 0.5e-2 on sum(a^2)).
+CTRL_COST_WEIGHT = 0.5e-2
+#: Default MuJoCo steps per environment step: 40 x 1.25 ms = 50 ms, 20 Hz control.
+FRAME_SKIP = 40
+#: Default episode length in environment steps (200 x 50 ms = 10 s).
+HORIZON = 200
+#: Default reset noise scale (m for strut-centre offsets; m/s and rad/s for velocities).
+RESET_NOISE_SCALE = 0.005
+#: Simulated time (s) the robot is left to settle, under neutral actions on level ground, to find
+#: the resting pose of a model file.
+SETTLE_SECONDS = 2.5
+
+#: Struts: pairs x0/x1, y0/y1, z0/z1 (parallel to x, y, z in the canonical frame).
+BARS = ("x0", "x1", "y0", "y1", "z0", "z1")
+#: End caps: strut name + "m" (the end at -L/2 along the strut) or "p" (at +L/2).
+ENDS = tuple(b + s for b in BARS for s in "mp")
+AXES = ("x", "y", "z")
+
+#: Default task distribution (used when ``params/tasks/tensegrity.yaml`` cannot be found; the
+#: shipped YAML holds the same values).
+DEFAULT_FAMILY_CONFIG: dict[str, Any] = {
+    "incline": {"distribution": "uniform", "low": -30.0, "high": 30.0},
+    "heading": {"distribution": "fixed", "value": 0.0},
+    "sweep": {"incline": [-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0], "heading": 0.0},
+}
+
+
+# -- data files ------------------------------------------------------------------------------
+def _data_file(*parts: str) -> Path:
+    """Locate a shipped data file: the source tree first, then installed ``share/aedist_ros``."""
+    candidates = [Path(__file__).resolve().parents[2].joinpath(*parts)]
+    prefixes = [sys.prefix] + os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+    candidates += [Path(p, "share", "aedist_ros", *parts) for p in prefixes if p]
+    for c in candidates:
+        if c.is_file():
+            return c
+    return candidates[0]
+
+
+#: Default MJCF model of the robot.
+DEFAULT_MODEL_PATH = _data_file("mjcf", "tensegrity_6bar.xml")
+#: Default task-distribution file.
+DEFAULT_CONFIG_PATH = _data_file("params", "tasks", "tensegrity.yaml")
+
+
+# -- task parameters -------------------------------------------------------------------------
+def check_task_params(params: Mapping[str, Any]) -> tuple[float, float]:
+    """Validate ``{"incline": deg, "heading": deg}``; return ``(incline, heading)`` in degrees.
+
+    ``incline`` is required and must lie in [-30, 30]; ``heading`` defaults to 0 and must lie in
+    [-180, 180]. Unknown parameters raise ValueError.
+    """
+    unknown = sorted(set(map(str, params)) - set(TASK_PARAMS))
+    if unknown:
+        raise ValueError(f"unknown {FAMILY} task parameters {unknown}; allowed: "
+                         f"{', '.join(TASK_PARAMS)}")
+    if "incline" not in params:
+        raise ValueError(f"a {FAMILY} task needs 'incline' (degrees in "
+                         f"[{INCLINE_RANGE[0]:g}, {INCLINE_RANGE[1]:g}])")
+    incline = check_range("incline", params["incline"], *INCLINE_RANGE)
+    heading = check_range("heading", params.get("heading", 0.0), *HEADING_RANGE)
+    return incline, heading
+
+
+def make_task(incline: float, heading: float = 0.0) -> Task:
+    """A validated ``tensegrity_incline`` task (degrees)."""
+    incline, heading = check_task_params({"incline": incline, "heading": heading})
+    return Task.make(FAMILY, incline=incline, heading=heading)
+
+
+def gravity_vector(incline_deg: float, heading_deg: float = 0.0,
+                   g: float = GRAVITY) -> np.ndarray:
+    """World gravity (m/s^2) that makes the level floor an ``incline_deg`` slope along the heading.
+
+    ``g * (-sin(i) cos(h), -sin(i) sin(h), -cos(i))``: a positive incline pulls the robot back
+    against the heading (uphill ahead).
+    """
+    i, h = math.radians(incline_deg), math.radians(heading_deg)
+    return np.array([-g * math.sin(i) * math.cos(h), -g * math.sin(i) * math.sin(h),
+                     -g * math.cos(i)])
+
+
+# -- task distribution config ----------------------------------------------------------------
+_DIST_KEYS = {"fixed": {"value"}, "uniform": {"low", "high"}, "choice": {"values"}}
+_PARAM_RANGE = {"incline": INCLINE_RANGE, "heading": HEADING_RANGE}
+
+
+def _validate_dist(name: str, spec: Any) -> dict[str, Any]:
+    low, high = _PARAM_RANGE[name]
+    if isinstance(spec, (int, float)) and not isinstance(spec, bool):
+        spec = {"distribution": "fixed", "value": spec}
+    if not isinstance(spec, Mapping):
+        raise ValueError(f"config '{name}' must be a number or a mapping with 'distribution' "
+                         f"(fixed, uniform or choice), got {spec!r}")
+    kind = spec.get("distribution")
+    if kind not in _DIST_KEYS:
+        raise ValueError(f"config '{name}.distribution' must be one of "
+                         f"{', '.join(_DIST_KEYS)}, got {kind!r}")
+    keys = set(map(str, spec)) - {"distribution"}
+    need = _DIST_KEYS[kind]
+    if keys != need:
+        raise ValueError(f"config '{name}' with distribution {kind!r} takes exactly the keys "
+                         f"{sorted(need)}, got {sorted(keys)}")
+    if kind == "fixed":
+        return {"distribution": kind, "value": check_range(f"{name}.value", spec["value"],
+                                                           low, high)}
+    if kind == "uniform":
+        lo = check_range(f"{name}.low", spec["low"], low, high)
+        hi = check_range(f"{name}.high", spec["high"], low, high)
+        if lo > hi:
+            raise ValueError(f"config '{name}' needs low <= high, got low={lo:g}, high={hi:g}")
+        return {"distribution": kind, "low": lo, "high": hi}
+    values = spec["values"]
+    if not isinstance(values, (list, tuple)) or not values:
+        raise ValueError(f"config '{name}.values' must be a non-empty list of numbers in "
+                         f"[{low:g}, {high:g}], got {values!r}")
+    return {"distribution": kind,
+            "values": [check_range(f"{name}.values[{i}]", v, low, high)
+                       for i, v in enumerate(values)]}
+
+
+def validate_family_config(config: Any) -> dict[str, Any]:
+    """Validate a task-distribution mapping; return it completed with the defaults.
+
+    Keys: ``incline`` and ``heading`` (degrees), each a number (fixed) or a mapping
+    ``{distribution: fixed, value: v}``, ``{distribution: uniform, low: a, high: b}`` or
+    ``{distribution: choice, values: [...]}``, within [-30, 30] and [-180, 180]; ``sweep``
+    (``{incline: [...], heading: h}``, the evaluation grid of :func:`sweep_tasks`); and an
+    optional ``family: tensegrity_incline``. Missing keys take :data:`DEFAULT_FAMILY_CONFIG`;
+    unknown keys or out-of-range values raise ValueError.
+    """
+    if config is None:
+        config = {}
+    if not isinstance(config, Mapping):
+        raise ValueError(f"the tensegrity task config must be a mapping, "
+                         f"got {type(config).__name__}")
+    allowed = {"family", "incline", "heading", "sweep"}
+    unknown = sorted(set(map(str, config)) - allowed)
+    if unknown:
+        raise ValueError(f"unknown keys {unknown} in the tensegrity task config; allowed: "
+                         f"{', '.join(sorted(allowed))}")
+    if config.get("family", FAMILY) != FAMILY:
+        raise ValueError(f"the tensegrity task config is for family {FAMILY!r}, "
+                         f"got family {config.get('family')!r}")
+    merged = {**DEFAULT_FAMILY_CONFIG, **{k: v for k, v in config.items() if k != "family"}}
+    out: dict[str, Any] = {"family": FAMILY,
+                           "incline": _validate_dist("incline", merged["incline"]),
+                           "heading": _validate_dist("heading", merged["heading"])}
+    sweep = merged["sweep"]
+    if not isinstance(sweep, Mapping):
+        raise ValueError(f"config 'sweep' must be a mapping {{incline: [...], heading: h}}, "
+                         f"got {sweep!r}")
+    bad = sorted(set(map(str, sweep)) - {"incline", "heading"})
+    if bad:
+        raise ValueError(f"unknown keys {bad} in config 'sweep'; allowed: heading, incline")
+    incl = sweep.get("incline", DEFAULT_FAMILY_CONFIG["sweep"]["incline"])
+    if not isinstance(incl, (list, tuple)) or not incl:
+        raise ValueError(f"config 'sweep.incline' must be a non-empty list of degrees in "
+                         f"[{INCLINE_RANGE[0]:g}, {INCLINE_RANGE[1]:g}], got {incl!r}")
+    out["sweep"] = {
+        "incline": [check_range(f"sweep.incline[{i}]", v, *INCLINE_RANGE)
+                    for i, v in enumerate(incl)],
+        "heading": check_range("sweep.heading", sweep.get("heading", 0.0), *HEADING_RANGE)}
+    return out
+
+
+def load_family_config(path: Optional[str | os.PathLike] = None) -> dict[str, Any]:
+    """Read and validate the tensegrity task distribution from YAML (``yaml.safe_load``).
+
+    ``path=None`` reads the shipped ``params/tasks/tensegrity.yaml`` (or uses
+    :data:`DEFAULT_FAMILY_CONFIG` when the file is not installed). A missing explicit path raises
+    FileNotFoundError; bad YAML, unknown keys or out-of-range values raise ValueError.
+    """
+    if path is None:
+        if not DEFAULT_CONFIG_PATH.is_file():
+            return validate_family_config(DEFAULT_FAMILY_CONFIG)
+        path = DEFAULT_CONFIG_PATH
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"tensegrity task config not found: {path}")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"malformed YAML in tensegrity task config {path}: {exc}") from None
+    return validate_family_config(raw)
+
+
+def _draw(spec: Mapping[str, Any], rng: np.random.Generator) -> float:
+    kind = spec["distribution"]
+    if kind == "fixed":
+        return float(spec["value"])
+    if kind == "uniform":
+        return float(rng.uniform(spec["low"], spec["high"]))
+    values = spec["values"]
+    return float(values[int(rng.integers(len(values)))])
+
+
+def sample_task(config: Mapping[str, Any], rng: np.random.Generator) -> Task:
+    """Draw one task from a validated config (incline first, then heading)."""
+    incline = _draw(config["incline"], rng)
+    heading = _draw(config["heading"], rng)
+    return Task.make(FAMILY, incline=incline, heading=heading)
+
+
+def sweep_tasks(config: Optional[Mapping[str, Any]] = None) -> list[Task]:
+    """The evaluation grid ``config["sweep"]`` as tasks (default: the shipped YAML)."""
+    cfg = load_family_config() if config is None else validate_family_config(config)
+    sw = cfg["sweep"]
+    return [Task.make(FAMILY, incline=i, heading=sw["heading"]) for i in sw["incline"]]
+
+
+# -- reward terms (each returns a plain float) -----------------------------------------------
+def forward_reward(x_before: float, x_after: float, dt: float) -> float:
+    """Mean centre-of-mass velocity along the heading over one step (m/s)."""
+    return (x_after - x_before) / dt
+
+
+def ctrl_cost(action: np.ndarray, weight: float) -> float:
+    """Actuation cost (positive): ``weight * sum(a^2)`` for a 1-d float64 action."""
+    return weight * _mju_dot(action, action)
+
+
+# -- model loading and the resting pose ------------------------------------------------------
+_mju_dot = mujoco.mju_dot
+_mj_step, _mj_step1, _mj_step2 = mujoco.mj_step, mujoco.mj_step1, mujoco.mj_step2
+_F64 = np.dtype(np.float64)
+_W = mujoco.mjtWarning
+_DIVERGED = (int(_W.mjWARN_BADQPOS), int(_W.mjWARN_BADQVEL), int(_W.mjWARN_BADQACC))
+_clip_ufunc = getattr(getattr(np, "_core", None), "umath", None)
+_clip_ufunc = getattr(_clip_ufunc, "clip", None) or np.clip
+
+
+class TensegrityLayout:
+    """Indices of the robot's elements in a compiled model (resolved once, by name).
+
+    Attributes: ``cables`` (actuator names without the ``cable_`` prefix, actuator order),
+    ``ctrl_mid``/``ctrl_half`` (rest-length range centre and half-width per actuator, m),
+    ``len_idx``/``pos_idx``/``vel_idx`` (sensordata indices of the cable lengths, end
+    positions, end velocities), ``bar_qpos``/``bar_qvel`` (qpos / qvel address of each strut's
+    free joint), ``cap_radius`` (m), ``bar_length`` (m, end-cap centre to centre).
+    """
+
+    def __init__(self, physics: Physics, source: str = "model") -> None:
+        m = physics.model
+        try:
+            act = physics.names("actuator")
+            if len(act) != 24 or not all(n.startswith("cable_") for n in act):
+                raise MJCFError(f"{source}: needs 24 actuators named cable_<end>_<end>, "
+                                f"found {len(act)}: {act[:4]}...")
+            self.cables = tuple(n[len("cable_"):] for n in act)
+            self.len_idx = physics.sensor_indices([f"len_{c}" for c in self.cables])
+            self.pos_idx = physics.sensor_indices([f"pos_{e}" for e in ENDS])
+            self.vel_idx = physics.sensor_indices([f"vel_{e}" for e in ENDS])
+            joints = [physics.id("joint", f"bar_{b}") for b in BARS]
+            caps = [physics.id("geom", f"cap_{e}") for e in ENDS]
+            end_sites = [physics.id("site", f"end_{e}") for e in ENDS]
+        except KeyError as exc:
+            raise MJCFError(f"{source} lacks a required element ({exc}); a tensegrity model "
+                            f"needs free joints bar_<b> for b in {', '.join(BARS)}, geoms "
+                            "cap_<end> and sites end_<end> for the 12 ends, actuators "
+                            "cable_<cable> and sensors len_<cable>, pos_<end>, vel_<end>"
+                            ) from None
+        for j in joints:
+            if int(m.jnt_type[j]) != int(mujoco.mjtJoint.mjJNT_FREE):
+                raise MJCFError(f"{source}: joint {physics.names('joint')[j]!r} must be free")
+        if not m.actuator_ctrllimited.all():
+            raise MJCFError(f"{source}: every cable actuator needs ctrlrange (rest-length range)")
+        lo, hi = m.actuator_ctrlrange[:, 0].copy(), m.actuator_ctrlrange[:, 1].copy()
+        self.ctrl_mid = 0.5 * (lo + hi)
+        self.ctrl_half = 0.5 * (hi - lo)
+        self.bar_qpos = np.array([int(m.jnt_qposadr[j]) for j in joints])
+        self.bar_qvel = np.array([int(m.jnt_dofadr[j]) for j in joints])
+        self.cap_radius = float(m.geom_size[caps[0], 0])
+        site_z = m.site_pos[end_sites, 2]
+        self.bar_length = float(site_z[1] - site_z[0])
+
+
+def _contiguous(idx: np.ndarray):
+    """A slice equal to ``idx`` when it is a contiguous ascending run, else ``idx``."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
+
+
+_REST_CACHE: dict[tuple, tuple[np.ndarray, float]] = {}
+
+
+def rest_pose(physics: Physics, layout: TensegrityLayout,
+              key: Optional[tuple] = None) -> tuple[np.ndarray, float]:
+    """The resting qpos on level ground (centre of mass at x = y = 0) and its lowest cap height.
+
+    Found by letting the model's initial pose settle for :data:`SETTLE_SECONDS` under neutral
+    actions (mid rest lengths) and vertical gravity; cached under ``key`` (e.g. the file path
+    and modification time). Leaves ``physics`` reset.
+    """
+    if key is not None and key in _REST_CACHE:
+        q, z = _REST_CACHE[key]
+        return q.copy(), z
+    m, d = physics.model, physics.data
+    gravity = m.opt.gravity.copy()
+    mujoco.mj_resetData(m, d)
+    m.opt.gravity[:] = (0.0, 0.0, -GRAVITY)
+    d.ctrl[:] = layout.ctrl_mid
+    mujoco.mj_step(m, d, nstep=max(1, int(round(SETTLE_SECONDS / m.opt.timestep))))
+    mujoco.mj_forward(m, d)
+    q = d.qpos.copy()
+    pos = d.sensordata[layout.pos_idx].reshape(12, 3)
+    com = pos.mean(axis=0)
+    for a in layout.bar_qpos:
+        q[a:a + 2] -= com[:2]
+    z = float(pos[:, 2].min())
+    m.opt.gravity[:] = gravity
+    mujoco.mj_resetData(m, d)
+    if not np.isfinite(q).all():
+        raise MJCFError("the tensegrity model does not come to rest (non-finite state)")
+    if key is not None:
+        _REST_CACHE[key] = (q.copy(), z)
+    return q, z
+
+
+def load_physics(model_path: Optional[str | os.PathLike] = None) -> Physics:
+    """Compile the tensegrity MJCF (None: the shipped file).
+
+    Missing file: FileNotFoundError; malformed: :class:`~aedist_ros.sim.physics.MJCFError`.
+    """
+    return Physics.from_xml_path(DEFAULT_MODEL_PATH if model_path is None else model_path)
+
+
+# -- environment -----------------------------------------------------------------------------
+def _check_int(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def _check_weight(name: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if isinstance(value, bool) or not math.isfinite(v) or v < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v
+
+
+class TensegrityEnv(TaskEnv):
+    """The 6-bar tensegrity on an incline: Gymnasium environment of ``tensegrity_incline``.
+
+    See the module docstring for the task, reward, action and observation layout.
+
+    Parameters
+    ----------
+    family:
+        Task family; only ``"tensegrity_incline"``. When ``task`` is given its family is used.
+    task:
+        Initial task (a :class:`~aedist_ros.sim.base.Task` or its dict); None: incline 0,
+        heading 0 (level ground).
+    horizon:
+        Episode length in environment steps; ``truncated`` is True at step ``horizon``
+        (200 = 10 s at the default 20 Hz control).
+    frame_skip:
+        MuJoCo steps per environment step (40; with the model's 1.25 ms timestep one action lasts
+        50 ms, 20 Hz control).
+    ctrl_cost_weight:
+        Weight of the actuation cost ``sum(a^2)`` (0.5e-2).
+    model_path:
+        MJCF file (None: the shipped ``mjcf/tensegrity_6bar.xml``). A missing file raises
+        FileNotFoundError, a malformed one or one lacking the robot's named elements
+        :class:`~aedist_ros.sim.physics.MJCFError`.
+    render_mode:
+        None or ``"rgb_array"`` (needs an OpenGL backend: ``MUJOCO_GL=egl`` or ``osmesa``).
+    seed:
+        Seeds the reset noise and the task sampler (None: OS entropy); ``reset(seed=)`` reseeds
+        the reset noise only.
+    reset_noise_scale:
+        Initial-state noise ``s`` (0.005): strut centres move by U(-s, s) m per axis, velocities
+        are drawn from U(-s, s) m/s or rad/s.
+    task_config:
+        Task distribution for ``sample_tasks``: a mapping like :func:`load_family_config`'s result
+        or a YAML path; None reads ``params/tasks/tensegrity.yaml``. Exposed as
+        ``family_config``.
+    """
+
+    families = FAMILIES
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(self, family: Optional[str] = FAMILY, task: Optional[Task] = None,
+                 horizon: int = HORIZON, frame_skip: int = FRAME_SKIP,
+                 ctrl_cost_weight: float = CTRL_COST_WEIGHT,
+                 model_path: Optional[str | os.PathLike] = None,
+                 render_mode: Optional[str] = None, seed: Optional[int] = None,
+                 reset_noise_scale: float = RESET_NOISE_SCALE,
+                 task_config: Optional[Mapping[str, Any] | str | os.PathLike] = None) -> None:
+        self.horizon = _check_int("horizon", horizon)
+        self.frame_skip = _check_int("frame_skip", frame_skip)
+        self.ctrl_cost_weight = _check_weight("ctrl_cost_weight", ctrl_cost_weight)
+        self.reset_noise_scale = _check_weight("reset_noise_scale", reset_noise_scale)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of "
+                             f"{self.metadata['render_modes']}, got {render_mode!r}")
+        if isinstance(task_config, Mapping):
+            self.family_config = validate_family_config(task_config)
+        else:
+            self.family_config = load_family_config(task_config)
+        make_rng(seed)  # validates the seed (non-negative integer or None)
+        seeds = spawn_seeds(seed, 2)  # independent streams: reset noise, task sampling
+        self.render_mode = render_mode
+
+        self.model_path = Path(DEFAULT_MODEL_PATH if model_path is None else model_path)
+        self.physics = Physics.from_xml_path(self.model_path)
+        self.layout = TensegrityLayout(self.physics, source=str(self.model_path))
+        st = os.stat(self.model_path)
+        self._rest_qpos, self._rest_zmin = rest_pose(
+            self.physics, self.layout,
+            key=(str(self.model_path.resolve()), st.st_mtime_ns, st.st_size))
+        self._setup()
+        self.dt = self.physics.timestep * self.frame_skip  # seconds per environment step
+        self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / self.dt))}
+        self._renderer = None
+        self._camera = None
+
+        super().__init__(family=family, task=task)
+        self._task_rng = make_rng(seeds[1])
+        self._np_random = make_rng(seeds[0])  # gymnasium's Env.np_random (reset noise)
+        self._t = -1  # -1: not reset yet
+
+    @property
+    def task_config(self) -> dict[str, Any]:
+        """Alias of ``family_config`` (the name the Ant environment uses)."""
+        return self.family_config
+
+    # -- set-up ------------------------------------------------------------------------------
+    def _setup(self) -> None:
+        lay = self.layout
+        m, d = self.physics.model, self.physics.data
+        self._model, self._data = m, d
+        self._ctrl = d.ctrl  # view, valid for d's life
+        sd = d.sensordata
+        pi, vi, li = (_contiguous(lay.pos_idx), _contiguous(lay.vel_idx),
+                      _contiguous(lay.len_idx))
+        self._sensor_views = all(isinstance(s, slice) for s in (pi, vi, li))
+        if self._sensor_views:  # views into MjData memory: read in place, no gather
+            self._P = sd[pi].reshape(12, 3)
+            self._V = sd[vi].reshape(12, 3)
+            self._L = sd[li]
+        self._pi, self._vi, self._li = pi, vi, li
+        self._mid = lay.ctrl_mid
+        self._half = lay.ctrl_half
+        self._abuf = np.empty(24)
+        self._obs = np.empty(100)
+        self._obs_pos = self._obs[4:40].reshape(12, 3)
+        self._obs_vel = self._obs[40:76].reshape(12, 3)
+        self._tmp = np.empty((12, 3))
+        self._com = np.empty(3)
+        self._x_fwd = 0.0
+        self._heading = 0.0
+        self._cos, self._sin = 1.0, 0.0
+        # live views of MuJoCo's bad qpos / qvel / qacc warning counters (MuJoCo resets the
+        # state when it diverges; a changed count marks the step)
+        self._warns = tuple(d.warning[i] for i in _DIVERGED)
+
+        names = ["com_z", "com_vx", "com_vy", "com_vz"]
+        names += [f"pos_{e}_{a}" for e in ENDS for a in AXES]
+        names += [f"vel_{e}_{a}" for e in ENDS for a in AXES]
+        names += [f"len_{c}" for c in lay.cables]
+        self.obs_names = tuple(names)
+        self.action_names = tuple(f"cable_{c}" for c in lay.cables)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(24,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(100,), dtype=np.float64)
+
+    # -- tasks -------------------------------------------------------------------------------
+    def default_task(self) -> Task:
+        """Level ground, heading 0."""
+        return Task.make(FAMILY, incline=0.0, heading=0.0)
+
+    def _sample_task(self, rng: np.random.Generator) -> Task:
+        return sample_task(self.family_config, rng)
+
+    def set_task(self, task: Task | Mapping[str, Any]) -> None:
+        """Switch to ``task`` at the next reset; stored normalised (heading filled in, floats)."""
+        if isinstance(task, Mapping):
+            task = Task.from_dict(task)
+        if isinstance(task, Task) and task.family == FAMILY:
+            incline, heading = check_task_params(task.p)
+            task = Task.make(FAMILY, incline=incline, heading=heading)
+        super().set_task(task)
+
+    def _apply_task(self, task: Task) -> None:
+        self._pending = check_task_params(task.p)  # (incline, heading), used at the next reset
+
+    @property
+    def incline(self) -> float:
+        """Incline (degrees) of the running episode (or of the pending task before a reset)."""
+        return self._active[0] if self._t >= 0 else self._pending[0]
+
+    @property
+    def heading(self) -> float:
+        """Heading (degrees) of the running episode (or of the pending task before a reset)."""
+        return self._active[1] if self._t >= 0 else self._pending[1]
+
+    @property
+    def bar_length(self) -> float:
+        """Strut length (m, end-cap centre to centre)."""
+        return self.layout.bar_length
+
+    # -- gymnasium API -----------------------------------------------------------------------
+    def reset(self, *, seed: Optional[int] = None,
+              options: Optional[dict[str, Any]] = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode of the current task (``options={"task": task}`` switches first)."""
+        super().reset(seed=seed)
+        if options:
+            unknown = sorted(set(options) - {"task"})
+            if unknown:
+                raise ValueError(f"unknown reset options {unknown}; allowed: ['task']")
+            if options.get("task") is not None:
+                self.set_task(options["task"])
+        incline, heading = self._active = self._pending
+        m, d = self._model, self._data
+        mujoco.mj_resetData(m, d)
+        m.opt.gravity[:] = gravity_vector(incline, heading)
+        h = math.radians(heading)
+        self._heading = h
+        c, s = math.cos(h), math.sin(h)
+        self._cos, self._sin = c, s
+        qz = np.array([math.cos(h / 2), 0.0, 0.0, math.sin(h / 2)])
+        q = self._rest_qpos.copy()
+        rng = self.np_random
+        ns = self.reset_noise_scale
+        quat = np.empty(4)
+        for a in self.layout.bar_qpos:
+            x, y = q[a], q[a + 1]
+            q[a], q[a + 1] = c * x - s * y, s * x + c * y
+            mujoco.mju_mulQuat(quat, qz, q[a + 3:a + 7])
+            q[a + 3:a + 7] = quat
+        # noise drawn in the task frame (and turned with the heading), so that every heading
+        # starts from the same state in the task frame; free-joint angular velocities are in
+        # the strut's own frame and need no turning
+        dq = rng.uniform(-ns, ns, size=(len(self.layout.bar_qpos), 3))
+        dv = rng.uniform(-ns, ns, size=m.nv)
+        for k, (a, v) in enumerate(zip(self.layout.bar_qpos, self.layout.bar_qvel)):
+            x, y, z = dq[k]
+            q[a] += c * x - s * y
+            q[a + 1] += s * x + c * y
+            q[a + 2] += z
+            x, y = dv[v], dv[v + 1]
+            dv[v], dv[v + 1] = c * x - s * y, s * x + c * y
+        d.qpos[:] = q
+        d.qvel[:] = dv
+        d.ctrl[:] = self._mid
+        mujoco.mj_forward(m, d)
+        zmin = float(d.sensordata[self._pi].reshape(12, 3)[:, 2].min())
+        for a in self.layout.bar_qpos:
+            d.qpos[a + 2] += self._rest_zmin - zmin
+        mujoco.mj_forward(m, d)  # sensors now describe the initial state
+        self._warn0 = self._warn_count()
+        self._t = 0
+        return self._observe(), {"task": self.task.name}
+
+    def _observe(self) -> np.ndarray:
+        """Fill the observation buffer from the sensors; return a copy."""
+        if self._sensor_views:
+            P, V, L = self._P, self._V, self._L
+        else:
+            sd = self._data.sensordata
+            P, V, L = (sd[self._pi].reshape(12, 3), sd[self._vi].reshape(12, 3), sd[self._li])
+        obs, tmp = self._obs, self._tmp
+        com = np.add.reduce(P, axis=0, out=self._com)
+        com *= 1.0 / 12.0
+        comv = np.add.reduce(V, axis=0) * (1.0 / 12.0)
+        c, s = self._cos, self._sin
+        obs[0] = com[2]
+        if s == 0.0 and c == 1.0:
+            self._x_fwd = com[0]
+            obs[1:4] = comv
+            np.subtract(P, com, out=self._obs_pos)
+            np.subtract(V, comv, out=self._obs_vel)
+        else:  # rotate world x-y into the task frame (elementwise: no BLAS on the hot path)
+            self._x_fwd = c * com[0] + s * com[1]
+            obs[1] = c * comv[0] + s * comv[1]
+            obs[2] = c * comv[1] - s * comv[0]
+            obs[3] = comv[2]
+            for src, mean, dst in ((P, com, self._obs_pos), (V, comv, self._obs_vel)):
+                np.subtract(src, mean, out=tmp)
+                dst[:, 0] = tmp[:, 0] * c + tmp[:, 1] * s
+                dst[:, 1] = tmp[:, 1] * c - tmp[:, 0] * s
+                dst[:, 2] = tmp[:, 2]
+        obs[76:100] = L
+        return obs.copy()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply ``action`` (24 values in [-1, 1] -> rest lengths) for ``frame_skip`` steps.
+
+        The hot path: no name lookups; sensors are read in place. The MuJoCo steps are split as
+        ``mj_step2, mj_step x (frame_skip - 1), mj_step1`` (the same arithmetic as
+        ``frame_skip`` calls of ``mj_step``) so the sensors describe the state after the step,
+        not the one before the last substep.
+        """
+        if self._t < 0:
+            raise RuntimeError("TensegrityEnv.step() called before reset(); call reset() first")
+        a = action
+        if type(a) is not np.ndarray or a.dtype is not _F64:
+            a = np.asarray(a, dtype=np.float64)
+        if a.shape != (24,):
+            raise ValueError(f"action must have shape (24,), got {a.shape}")
+        c_ctrl = ctrl_cost(a, self.ctrl_cost_weight) if a.flags.c_contiguous else \
+            ctrl_cost(np.ascontiguousarray(a), self.ctrl_cost_weight)
+        if not math.isfinite(c_ctrl):
+            self._reject_action(a)
+        ab = _clip_ufunc(a, -1.0, 1.0, out=self._abuf)
+        ctrl = self._ctrl
+        np.multiply(ab, self._half, out=ctrl)
+        ctrl += self._mid
+        m, d = self._model, self._data
+        x0 = self._x_fwd
+        _mj_step2(m, d)
+        if self.frame_skip > 1:
+            _mj_step(m, d, self.frame_skip - 1)
+        _mj_step1(m, d)
+        obs = self._observe()
+        reward, info = reward_info({"forward": forward_reward(x0, self._x_fwd, self.dt),
+                                    "ctrl_cost": -c_ctrl})
+        t = self._t = self._t + 1
+        diverged = self._warn_count() != self._warn0
+        if diverged:
+            info["sim_diverged"] = True
+        return obs, reward, diverged, t >= self.horizon, info
+
+    def _warn_count(self) -> int:
+        w0, w1, w2 = self._warns
+        return w0.number + w1.number + w2.number
+
+    def _reject_action(self, a: np.ndarray) -> None:
+        self.check_action(a)  # raises for NaN / inf entries, naming how many
+        raise ValueError("action entries are finite but so large that sum(a^2) overflows; "
+                         "actions must be finite (entries beyond [-1, 1] are clipped)")
+
+    # -- extras ------------------------------------------------------------------------------
+    def com(self) -> np.ndarray:
+        """Centre of mass in the world frame (m), from the latest observation."""
+        return self._com.copy()
+
+    def com_forward(self) -> float:
+        """Centre-of-mass coordinate along the heading (m), the quantity ``forward`` uses."""
+        return float(self._x_fwd)
+
+    def end_positions(self) -> np.ndarray:
+        """The 12 end-cap centres, world frame (12, 3), order :data:`ENDS` (copy)."""
+        return self._data.sensordata[self._pi].reshape(12, 3).copy()
+
+    def rest_lengths(self) -> np.ndarray:
+        """Commanded cable rest lengths (m), actuator order (copy)."""
+        return self._ctrl.copy()
+
+    def render(self) -> Optional[np.ndarray]:
+        """An RGB frame (H, W, 3) uint8 from a camera tracking the robot ("rgb_array" mode)."""
+        if self.render_mode is None:
+            return None
+        from aedist_ros.sim import render as _render
+        if self._renderer is None:
+            self._renderer, self._camera = _render.make_renderer(self._model, 480, 480)
+        return _render.render_frame(self._renderer, self._camera, self._data,
+                                    self._pending[0] if self._t < 0 else self._active[0],
+                                    self.heading)
+
+    def close(self) -> None:
+        """Release the renderer (if any)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

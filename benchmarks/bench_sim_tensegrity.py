@@ -1,0 +1,108 @@
+"""Benchmark: TensegrityEnv.step against raw MuJoCo stepping, and batched stepping.
+
+Prints one JSON object:
+
+* ``env_step_us`` / ``raw_step_us``: microseconds per environment step of
+  ``TensegrityEnv.step`` and of the bare physics it wraps on the same model in the same run
+  (``data.ctrl[:] = u; mujoco.mj_step(model, data, nstep=frame_skip)`` with the same actions
+  mapped to rest lengths), measured in alternating rounds; medians over the rounds.
+* ``overhead_ratio = env_step_us / raw_step_us`` (goal: at most 1.15).
+* ``env_steps_per_s`` (single environment) and ``vector_steps_per_s`` for VectorTaskEnv with 8
+  and 40 environments (environment steps per second summed over the batch).
+
+Usage: ``python benchmarks/bench_sim_tensegrity.py [--steps N] [--rounds R]``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+
+import mujoco
+import numpy as np
+
+from aedist_ros.sim.base import VectorTaskEnv
+from aedist_ros.sim.tensegrity import TensegrityEnv, make_task
+
+
+def _time_env(env: TensegrityEnv, actions: np.ndarray) -> float:
+    env.reset(seed=0)
+    t = time.perf_counter()
+    for a in actions:
+        env.step(a)
+    return (time.perf_counter() - t) / len(actions)
+
+
+def _time_raw(env: TensegrityEnv, actions: np.ndarray) -> float:
+    env.reset(seed=0)  # same start state and model as the environment's run
+    m, d = env.physics.model, env.physics.data
+    ctrl = env.layout.ctrl_mid + np.clip(actions, -1, 1) * env.layout.ctrl_half
+    fs = env.frame_skip
+    t = time.perf_counter()
+    for u in ctrl:
+        d.ctrl[:] = u
+        mujoco.mj_step(m, d, nstep=fs)
+    return (time.perf_counter() - t) / len(actions)
+
+
+def _time_vector(n: int, steps: int, rng: np.random.Generator) -> float:
+    inclines = np.linspace(-20, 20, n)
+    vec = VectorTaskEnv(lambda: TensegrityEnv(horizon=10 ** 9), n)
+    vec.set_tasks([make_task(float(i)) for i in inclines])
+    vec.reset(seed=0)
+    actions = rng.uniform(-1, 1, size=(steps, n, 24))
+    t = time.perf_counter()
+    for a in actions:
+        vec.step(a)
+    el = time.perf_counter() - t
+    vec.close()
+    return steps * n / el
+
+
+def main(argv=None) -> dict:
+    """Run the benchmark and print (and return) one JSON object."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--steps", type=int, default=200, help="environment steps per round")
+    p.add_argument("--rounds", type=int, default=7, help="alternating env/raw rounds")
+    p.add_argument("--vector-steps", type=int, default=25,
+                   help="batched steps per VectorTaskEnv size")
+    args = p.parse_args(argv)
+    rng = np.random.default_rng(0)
+    env = TensegrityEnv(task=make_task(10.0, 30.0), horizon=10 ** 9, seed=0)
+    actions = rng.uniform(-1, 1, size=(args.steps, 24))
+    _time_env(env, actions[:20])  # warm-up
+    _time_raw(env, actions[:20])
+    env_t, raw_t = [], []
+    for _ in range(args.rounds):
+        env_t.append(_time_env(env, actions))
+        raw_t.append(_time_raw(env, actions))
+    env_us = statistics.median(env_t) * 1e6
+    raw_us = statistics.median(raw_t) * 1e6
+    ratios = [e / r for e, r in zip(env_t, raw_t)]
+    result = {
+        "benchmark": "sim_tensegrity",
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "frame_skip": env.frame_skip,
+        "timestep_s": env.physics.timestep,
+        "steps_per_round": args.steps,
+        "rounds": args.rounds,
+        "env_step_us": round(env_us, 1),
+        "raw_step_us": round(raw_us, 1),
+        "overhead_ratio": round(env_us / raw_us, 4),
+        "overhead_ratio_per_round": [round(r, 3) for r in ratios],
+        "python_overhead_us": round(env_us - raw_us, 1),
+        "overhead_goal": 1.15,
+        "env_steps_per_s": round(1e6 / env_us, 1),
+        "raw_substeps_per_s": round(env.frame_skip * 1e6 / raw_us, 1),
+        "vector_steps_per_s": {str(n): round(_time_vector(n, args.vector_steps, rng), 1)
+                               for n in (8, 40)},
+    }
+    env.close()
+    print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,20 @@
+# Ant goal position (g ~ U(-3, 3)^2), the seed paper's 'target pose goal'; same budget as
+# the velocity task (meta-batch 40, 20 trajectories per task, horizon 200).
+description: MAML-TRPO on Ant goal position
+algo: maml
+family: ant_goal
+meta_batch_size: 40
+trajs_per_task: 20
+horizon: 200
+num_iterations: 500
+fast_lr: 0.1
+num_inner_steps: 1
+hidden_sizes: [100, 100]
+init_std: 1.0
+seed: 0
+eval_interval: 25
+eval_num_tasks: 40
+eval_trajs_per_task: 20
+eval_inner_steps: 3
+eval_step_sizes: [0.1, 0.05]
+checkpoint_interval: 25

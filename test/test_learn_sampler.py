@@ -1,0 +1,160 @@
+"""BatchSampler / EpisodeBatch / baseline: shapes, masks, returns, advantages, transitions."""
+from collections import OrderedDict
+
+import numpy as np
+import pytest
+import torch
+
+from aedist_ros.learn.baseline import LinearFeatureBaseline, features, fit_predict
+from aedist_ros.learn.policy import GaussianMLPPolicy
+from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch, discount_cumsum
+from aedist_ros.sim import Task
+
+torch.set_num_threads(1)
+
+
+def policy():
+    torch.manual_seed(0)
+    return GaussianMLPPolicy(2, 2, hidden=(16,))
+
+
+def test_sample_shapes_and_tasks():
+    s = BatchSampler("point_goal", trajs_per_task=4, horizon=30, seed=0)
+    tasks = s.sample_tasks(3, np.random.default_rng(0))
+    eps = s.sample(policy(), tasks)
+    assert len(eps) == 3
+    for e, t in zip(eps, tasks):
+        assert e.task == t
+        assert e.obs.shape == (30, 4, 2) and e.next_obs.shape == (30, 4, 2)
+        assert e.actions.shape == (30, 4, 2)
+        for name in ("rewards", "mask", "returns", "advantages", "values", "terminated"):
+            assert getattr(e, name).shape == (30, 4)
+        assert e.horizon == 30 and e.batch_size == 4
+
+
+def test_rewards_match_the_task_goal():
+    s = BatchSampler("point_goal", trajs_per_task=2, horizon=10, seed=0,
+                     env_kwargs={"goal_tolerance": 0.0})
+    goal = (0.4, -0.3)
+    e = s.sample(policy(), [Task.make("point_goal", goal=goal)])[0]
+    dist = np.linalg.norm(e.next_obs.numpy() - np.array(goal), axis=-1)
+    assert np.allclose(e.rewards.numpy(), -dist, atol=1e-5)
+    assert np.all(e.mask.numpy() == 1.0)
+    # positions move by the clipped actions
+    step = np.clip(e.actions.numpy(), -0.1, 0.1)
+    assert np.allclose(e.next_obs.numpy() - e.obs.numpy(), step, atol=1e-5)
+
+
+def test_mask_after_termination_and_returns():
+    # goal at the origin-adjacent point so that a deterministic policy pushing +x terminates
+    pol = policy()
+    with torch.no_grad():
+        for p in pol.parameters():
+            p.zero_()
+        pol.mu.bias.copy_(torch.tensor([1.0, 0.0]))
+    s = BatchSampler("point_goal", trajs_per_task=2, horizon=12, seed=0, gamma=0.9)
+    e = s.sample(pol, [Task.make("point_goal", goal=(0.3, 0.0))], deterministic=True)[0]
+    assert e.lengths.tolist() == [3, 3]
+    assert e.terminated[2].all() and not e.terminated[:2].any()
+    assert float(e.mask[3:].sum()) == 0.0 and float(e.rewards[3:].abs().sum()) == 0.0
+    r = e.rewards.numpy()[:, 0].astype(np.float64)
+    ret = [sum(0.9 ** k * r[t + k] for k in range(3 - t)) for t in range(3)]
+    assert np.allclose(e.returns.numpy()[:3, 0], ret, atol=1e-5)
+    assert e.mean_return() == pytest.approx(float(r.sum()), rel=1e-6)
+    assert e.num_steps == 6
+
+
+def test_advantages_normalised_over_valid_steps():
+    s = BatchSampler("point_goal", trajs_per_task=5, horizon=20, seed=1)
+    for e in s.sample(policy(), s.sample_tasks(2, np.random.default_rng(1))):
+        m = e.mask.numpy() > 0
+        adv = e.advantages.numpy()
+        assert abs(adv[m].mean()) < 1e-5 and abs(adv[m].std() - 1.0) < 1e-3
+        assert np.all(adv[~m] == 0.0)
+
+
+def test_per_task_params_list_and_validation():
+    pol = policy()
+    s = BatchSampler("point_goal", trajs_per_task=3, horizon=8, seed=0)
+    tasks = s.sample_tasks(2, np.random.default_rng(0))
+    far = OrderedDict((k, v.detach().clone()) for k, v in pol.params().items())
+    far["log_std"] = torch.full((2,), -20.0)      # nearly deterministic
+    eps = s.sample(pol, tasks, params=[pol.params(), far])
+    a0 = eps[0].actions.numpy()
+    a1 = eps[1].actions.numpy()
+    assert a0.std() > 0.5 and a1.std(axis=1).max() < 1e-6
+    with pytest.raises(ValueError, match="parameter dicts"):
+        s.sample(pol, tasks, params=[far])
+    with pytest.raises(ValueError, match="at least one task"):
+        s.sample(pol, [])
+    with pytest.raises(ValueError, match="obs/act dims"):
+        s.sample(GaussianMLPPolicy(3, 2), tasks)
+
+
+def test_seeded_sampling_is_reproducible_and_chunking_equal():
+    tasks = BatchSampler("point_goal", 2, 5).sample_tasks(4, np.random.default_rng(0))
+    a = BatchSampler("point_goal", 3, 15, seed=7).sample(policy(), tasks)
+    b = BatchSampler("point_goal", 3, 15, seed=7).sample(policy(), tasks)
+    assert all(torch.equal(x.actions, y.actions) for x, y in zip(a, b))
+    c = BatchSampler("point_goal", 3, 15, seed=7, max_envs=6).sample(policy(), tasks)
+    assert all(x.obs.shape == y.obs.shape for x, y in zip(a, c))
+
+
+def test_to_transitions_order_and_consistency():
+    s = BatchSampler("point_goal", trajs_per_task=3, horizon=6, seed=0)
+    e = s.sample(policy(), s.sample_tasks(1, np.random.default_rng(2)))[0]
+    tr = e.to_transitions()
+    n = e.num_steps
+    assert tr["s"].shape == (n, 2) and tr["a"].shape == (n, 2) and tr["s_next"].shape == (n, 2)
+    assert tr["s"].dtype == np.float64 and tr["episode"].dtype == np.int64
+    order = tr["episode"] * 1000 + tr["step"]
+    assert np.all(np.diff(order) > 0)                     # episode-major, time ascending
+    same = (tr["episode"][1:] == tr["episode"][:-1])
+    assert np.allclose(tr["s_next"][:-1][same], tr["s"][1:][same])
+    assert np.allclose(tr["reward"].sum(), e.episode_returns().sum(), atol=1e-4)
+
+
+def test_discount_cumsum():
+    x = np.array([[1.0, 2.0, 3.0]]).T
+    assert np.allclose(discount_cumsum(x, 0.5)[:, 0], [1 + 1 + 0.75, 2 + 1.5, 3])
+
+
+def test_linear_baseline_fits_linear_targets_exactly():
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(1, 15, 4, 2))
+    w = rng.normal(size=8)
+    target = features(obs) @ w
+    mask = np.ones((1, 15, 4))
+    pred = fit_predict(obs, target, mask)
+    assert np.allclose(pred, target, atol=1e-3)
+    mask[0, 10:, 2] = 0.0
+    pred = fit_predict(obs, target, mask)
+    assert np.all(pred[0, 10:, 2] == 0.0)
+    b = LinearFeatureBaseline()
+    assert np.all(b.predict(obs[0]) == 0.0)
+    b.fit(obs[0], target[0], np.ones((15, 4)))
+    assert np.allclose(b.predict(obs[0]), target[0], atol=1e-3)
+    with pytest.raises(ValueError, match="reg_coeff"):
+        LinearFeatureBaseline(reg_coeff=-1.0)
+
+
+def test_episode_batch_from_arrays_validation():
+    obs = np.zeros((5, 2, 3))
+    with pytest.raises(ValueError, match="actions"):
+        EpisodeBatch.from_arrays(obs, np.zeros((4, 2, 1)), np.zeros((5, 2)), np.ones((5, 2)))
+    with pytest.raises(ValueError, match="mask"):
+        EpisodeBatch.from_arrays(obs, np.zeros((5, 2, 1)), np.zeros((5, 2)), np.ones((5, 3)))
+    e = EpisodeBatch.from_arrays(obs, np.zeros((5, 2, 1)), np.ones((5, 2)), np.ones((5, 2)),
+                                 dtype=torch.float64)
+    assert e.obs.dtype == torch.float64 and e.mean_return() == 5.0
+
+
+def test_bad_sampler_args():
+    with pytest.raises(ValueError, match="trajs_per_task"):
+        BatchSampler("point_goal", 0, 10)
+    with pytest.raises(ValueError, match="horizon"):
+        BatchSampler("point_goal", 2, 0)
+    with pytest.raises(ValueError, match="unknown task family"):
+        BatchSampler("pointy", 2, 10)
+    with pytest.raises(ValueError, match="gamma"):
+        BatchSampler("point_goal", 2, 10, gamma=1.5)

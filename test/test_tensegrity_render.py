@@ -1,0 +1,62 @@
+"""Offscreen rendering (``render_tensegrity``): the no-OpenGL exit path and, where a backend
+exists, a real PNG strip."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from aedist_ros.sim import render
+
+
+def _run_cli(args, extra_env=None, timeout=240):
+    env = dict(os.environ)
+    env.pop("DISPLAY", None)
+    env.pop("WAYLAND_DISPLAY", None)
+    env.update(extra_env or {})
+    return subprocess.run([sys.executable, "-m", "aedist_ros.sim.render", *args], env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def test_no_gl_backend_exits_2_naming_backends_and_packages(tmp_path):
+    # GLFW needs a display; with none it cannot work here: the forced unavailable backend
+    res = _run_cli(["--gl-backends", "glfw", "-o", str(tmp_path / "x.png")])
+    assert res.returncode == render.EXIT_NO_GL, res.stderr
+    assert "MUJOCO_GL=glfw" in res.stderr
+    assert "apt-get install -y" in res.stderr and "libosmesa6" in res.stderr
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_select_backend_raises_for_unknown_backend():
+    with pytest.raises(render.NoGLBackend, match="MUJOCO_GL=nosuchgl"):
+        render.select_backend(["nosuchgl"])
+
+
+def test_bad_arguments_exit_2(tmp_path):
+    res = _run_cli(["--frames", "0", "-o", str(tmp_path / "x.png")])
+    assert res.returncode == 2 and "--frames" in res.stderr
+
+
+def _working_backend():
+    for b in render.DEFAULT_BACKENDS:
+        if render.probe_backend(b) is None:
+            return b
+    return None
+
+
+def test_png_strip_and_gif(tmp_path):
+    backend = _working_backend()
+    if backend is None:
+        pytest.skip("no OpenGL backend here (apt-get install -y libosmesa6)")
+    png, gif = tmp_path / "strip.png", tmp_path / "roll.gif"
+    res = _run_cli(["-o", str(png), "--gif", str(gif), "--gif-fps", "4", "--seconds", "1",
+                    "--frames", "3", "--width", "64", "--height", "48", "--incline", "10"])
+    assert res.returncode == 0, res.stderr
+    assert f'"gl_backend": "{backend}"' in res.stdout
+    from PIL import Image
+    img = np.asarray(Image.open(png))
+    assert img.shape[:2] == (48, 3 * 64 + 2 * 4)
+    assert img.std() > 10  # not a blank frame
+    frames = Image.open(gif)
+    assert frames.n_frames == 5  # t = 0, 0.25, ..., 1 s
