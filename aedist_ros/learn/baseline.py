@@ -5,11 +5,13 @@ Features of a step at time ``t`` with observation ``s`` are
 estimate is a ridge-regularised least-squares fit of the discounted returns on these features
 over a task's valid steps: ``w = (X^T X + reg I)^-1 X^T y``; when the solve fails or yields
 non-finite weights the regulariser is multiplied by 10 (at most 5 tries), as in the reference.
-Everything is numpy float64 and batched over tasks (one ``(F, F)`` solve per task).
+Inputs and outputs are numpy; the fit runs in float64 and batched over tasks (one
+``(F, F)`` solve per task).
 """
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 #: time-feature scale: ``u = t / TIME_SCALE`` (rllab uses 100)
 TIME_SCALE = 100.0
@@ -48,32 +50,39 @@ def fit_predict(obs: np.ndarray, returns: np.ndarray, mask: np.ndarray,
     """
     if not (reg_coeff > 0 and np.isfinite(reg_coeff)):
         raise ValueError(f"reg_coeff must be a positive finite number, got {reg_coeff!r}")
-    x = features(obs)
-    m = np.asarray(mask, dtype=np.float64)
-    y = np.asarray(returns, dtype=np.float64)
+    # torch (float64) instead of numpy for the products and solves: it honours
+    # torch.set_num_threads, while numpy's BLAS may spin extra threads on a busy machine
+    x = torch.from_numpy(features(obs))
+    m = torch.from_numpy(np.asarray(mask, dtype=np.float64))
+    y = torch.from_numpy(np.asarray(returns, dtype=np.float64))
     n_tasks, f = x.shape[0], x.shape[-1]
     xf = x.reshape(n_tasks, -1, f)
     mf = m.reshape(n_tasks, -1)
     yf = y.reshape(n_tasks, -1)
-    xm = xf * mf[..., None]
-    xmt = xm.transpose(0, 2, 1)
-    xtx = np.matmul(xmt, xf)                                   # (M, F, F), BLAS
-    xty = np.matmul(xmt, yf[..., None])[..., 0]                # (M, F)
-    eye = np.eye(f)
-    coeffs = np.zeros((n_tasks, f))
-    for i in range(n_tasks):
-        reg = float(reg_coeff)
-        for _ in range(5):
-            try:
-                w = np.linalg.solve(xtx[i] + reg * eye, xty[i])
-            except np.linalg.LinAlgError:
-                w = None
-            if w is not None and np.isfinite(w).all():
-                coeffs[i] = w
-                break
-            reg *= 10.0
-    values = np.matmul(xf, coeffs[..., None])[..., 0].reshape(y.shape)
-    return values * m
+    xp, mp, yp = xf, mf, yf
+    valid = mf > 0
+    n_max = max(int(valid.sum(1).max()), 1)
+    if n_max < mf.shape[1]:      # early-ended episodes: regress on the valid rows only
+        order = torch.argsort((~valid).to(torch.int8), dim=1, stable=True)[:, :n_max]
+        xp = torch.gather(xf, 1, order[..., None].expand(-1, -1, f))
+        mp, yp = torch.gather(mf, 1, order), torch.gather(yf, 1, order)
+    xmt = (xp * mp[..., None]).transpose(1, 2)
+    xtx = xmt @ xp                                             # (M, F, F)
+    xty = (xmt @ yp[..., None])[..., 0]                        # (M, F)
+    eye = torch.eye(f, dtype=torch.float64)
+    coeffs = torch.zeros(n_tasks, f, dtype=torch.float64)
+    todo = torch.ones(n_tasks, dtype=torch.bool)
+    reg = float(reg_coeff)
+    for _ in range(5):
+        w, info = torch.linalg.solve_ex(xtx + reg * eye, xty)
+        ok = todo & (info == 0) & torch.isfinite(w).all(dim=1)
+        coeffs[ok] = w[ok]
+        todo &= ~ok
+        if not bool(todo.any()):
+            break
+        reg *= 10.0
+    values = (xf @ coeffs[..., None])[..., 0].reshape(y.shape)
+    return (values * m).numpy()
 
 
 class LinearFeatureBaseline:
