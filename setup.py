@@ -34,6 +34,7 @@ CONSOLE_SCRIPTS = [
     "adapt_maml = aedist_ros.learn.adapt:main",
     "train_experts = aedist_ros.learn.experts:main",
     "aedist_score = aedist_ros.metric.cli:main",
+    "aedist_sanity = aedist_ros.experiments.sanity:main",
     "tensegrity_demo = aedist_ros.sim.gait:main",
     "render_tensegrity = aedist_ros.sim.render:main",
     "main_job = aedist_ros.tools.main_job:main",
