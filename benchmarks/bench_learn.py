@@ -4,8 +4,10 @@
    inference for every env each step, action noise, buffers, baseline fit and GAE) against
    raw batched ``VectorTaskEnv.step`` with zero actions on the *same* vector env (same
    environments, same batch), measured alternately in the same process; the ratio
-   ``sampler / raw`` (goal >= 0.7) is the median over rounds. On point_goal and, when
-   ``aedist_ros.sim.ant`` exists, on ant_direction.
+   ``sampler / raw`` (goal >= 0.7) is the median over rounds of the ratio of steps per
+   second of *process CPU time* (``ratio``; the machine is shared, and CPU time is far less
+   disturbed by other processes than wall time; ``ratio_wall`` is the wall-clock one). On
+   point_goal and, when ``aedist_ros.sim.ant`` exists, on ant_direction.
 2. Wall-time split of one MAML-TRPO meta-iteration (``Trainer.run_iteration``) into sampling,
    inner step and outer (TRPO) step, on ant_direction with the reference preset (meta-batch
    40, 40 trajectories per task, horizon 200) and on point_goal's reference preset. With
@@ -16,6 +18,7 @@ Usage: ``.venv/bin/python benchmarks/bench_learn.py [--rounds 3] [--quick]``
 from __future__ import annotations
 
 import argparse
+import copy
 import importlib.util
 import json
 import platform
@@ -31,8 +34,9 @@ from aedist_ros.learn.sampler import BatchSampler, total_steps
 from aedist_ros.learn.train import Trainer
 
 
-def _raw_round(venv, tasks, trajs, horizon, seed, actions_fn) -> tuple[int, float]:
+def _raw_round(venv, tasks, trajs, horizon, seed, actions_fn) -> tuple[int, float, float]:
     steps = 0
+    c0 = time.process_time()
     t0 = time.perf_counter()
     venv.set_tasks([t for t in tasks for _ in range(trajs)])
     venv.reset(seed=seed)
@@ -42,16 +46,18 @@ def _raw_round(venv, tasks, trajs, horizon, seed, actions_fn) -> tuple[int, floa
             break
         venv.step(actions_fn())
         steps += n
-    return steps, time.perf_counter() - t0
+    return steps, time.perf_counter() - t0, time.process_time() - c0
 
 
 def bench_sampler(family: str, num_tasks: int, trajs: int, horizon: int, rounds: int) -> dict:
     """Sampler steps/s vs raw zero-action VectorTaskEnv steps/s on the same vector env.
 
-    Also reports raw steps/s with N(0, 1) actions and no policy (the initial policy's action
-    distribution): on the Ant, zero actions keep the robot standing for the whole horizon
-    while random actions make it fall and terminate, and the physics cost per step differs
-    between the two states, which the zero-action ratio mixes with the sampler overhead."""
+    Also reports a *replay* baseline: the raw vector env stepped from the same reset seed with
+    the actions the sampler drew (no policy, no buffers, no post-processing), i.e. the same
+    physics as the sampler round. On the Ant, zero actions keep the robot standing for the
+    whole horizon while the initial policy's actions make it fall and terminate early, and the
+    physics cost per step differs between those states; the replay ratio isolates the
+    sampler's own overhead."""
     sampler = BatchSampler(family, trajs, horizon, seed=0)
     torch.manual_seed(0)
     policy = GaussianMLPPolicy(sampler.obs_dim, sampler.act_dim)
@@ -59,35 +65,55 @@ def bench_sampler(family: str, num_tasks: int, trajs: int, horizon: int, rounds:
     venv = sampler.vector_env(num_tasks)
     zero = np.zeros((venv.num_envs, venv.act_dim))
     sampler.sample(policy, tasks)                      # warm-up (allocations, caches)
-    noise_rng = np.random.default_rng(1)
-    raw_sps, smp_sps, ratios, raw_steps, smp_steps = [], [], [], [], []
-    gauss_sps, gauss_ratios = [], []
+    keys = ("raw", "replay", "smp", "raw_cpu", "replay_cpu", "smp_cpu", "raw_steps",
+            "replay_steps", "smp_steps")
+    rec: dict = {k: [] for k in keys}
     for r in range(rounds):
-        steps, dt_raw = _raw_round(venv, tasks, trajs, horizon, r, lambda: zero)
-        g_steps, dt_g = _raw_round(venv, tasks, trajs, horizon, r,
-                                   lambda: noise_rng.standard_normal(zero.shape))
+        steps, dt, cpu = _raw_round(venv, tasks, trajs, horizon, r, lambda: zero)
+        rec["raw"].append(steps / dt)
+        rec["raw_cpu"].append(steps / cpu)
+        rec["raw_steps"].append(steps)
+        state = copy.deepcopy(sampler.rng.bit_generator.state)
+        c0 = time.process_time()
         t0 = time.perf_counter()
         eps = sampler.sample(policy, tasks)
-        dt_smp = time.perf_counter() - t0
-        s_steps = total_steps(eps)
-        raw_sps.append(steps / dt_raw)
-        smp_sps.append(s_steps / dt_smp)
-        ratios.append(smp_sps[-1] / raw_sps[-1])
-        gauss_sps.append(g_steps / dt_g)
-        gauss_ratios.append(smp_sps[-1] / gauss_sps[-1])
-        raw_steps.append(steps)
-        smp_steps.append(s_steps)
+        dt, cpu = time.perf_counter() - t0, time.process_time() - c0
+        steps = total_steps(eps)
+        rec["smp"].append(steps / dt)
+        rec["smp_cpu"].append(steps / cpu)
+        rec["smp_steps"].append(steps)
+        g = np.random.default_rng()
+        g.bit_generator.state = state
+        seed = int(g.integers(0, 2 ** 31 - 1))          # the sampler's reset seed
+        acts = np.concatenate([e.actions.double().numpy() for e in eps], axis=1)
+        it = iter(acts)
+        steps, dt, cpu = _raw_round(venv, tasks, trajs, horizon, seed, lambda: next(it))
+        rec["replay"].append(steps / dt)
+        rec["replay_cpu"].append(steps / cpu)
+        rec["replay_steps"].append(steps)
     sampler.close()
+
+    def med(key):
+        return statistics.median(rec[key])
+
+    def ratio(a, b):
+        return round(statistics.median(x / y for x, y in zip(rec[a], rec[b])), 3)
     return {"family": family, "num_tasks": num_tasks, "trajs_per_task": trajs,
             "num_envs": num_tasks * trajs, "horizon": horizon, "rounds": rounds,
-            "raw_steps_per_s": round(statistics.median(raw_sps)),
-            "sampler_steps_per_s": round(statistics.median(smp_sps)),
-            "ratio": round(statistics.median(ratios), 3),
-            "ratios": [round(x, 3) for x in ratios],
-            "raw_gaussian_steps_per_s": round(statistics.median(gauss_sps)),
-            "ratio_vs_gaussian": round(statistics.median(gauss_ratios), 3),
-            "raw_steps_per_round": int(statistics.median(raw_steps)),
-            "sampler_steps_per_round": int(statistics.median(smp_steps))}
+            "raw_steps_per_s": round(med("raw")), "sampler_steps_per_s": round(med("smp")),
+            "replay_steps_per_s": round(med("replay")),
+            "ratio_wall": ratio("smp", "raw"), "ratio_wall_vs_replay": ratio("smp", "replay"),
+            "raw_steps_per_cpu_s": round(med("raw_cpu")),
+            "sampler_steps_per_cpu_s": round(med("smp_cpu")),
+            "replay_steps_per_cpu_s": round(med("replay_cpu")),
+            "ratio": ratio("smp_cpu", "raw_cpu"),
+            "ratio_vs_replay": ratio("smp_cpu", "replay_cpu"),
+            "ratios_cpu": [round(x / y, 3) for x, y in zip(rec["smp_cpu"], rec["raw_cpu"])],
+            "ratios_cpu_vs_replay": [round(x / y, 3) for x, y in
+                                     zip(rec["smp_cpu"], rec["replay_cpu"])],
+            "raw_steps_per_round": int(med("raw_steps")),
+            "replay_steps_per_round": int(med("replay_steps")),
+            "sampler_steps_per_round": int(med("smp_steps"))}
 
 
 def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 1) -> dict:

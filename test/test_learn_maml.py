@@ -306,3 +306,12 @@ def test_packing_of_masked_rows_preserves_losses():
     packed = inner_losses_stacked(pol, pol.expand_params(2), st)
     for i, e in enumerate(batches):
         assert torch.allclose(packed[i], inner_loss(pol, None, e), atol=1e-12)
+
+
+def test_step_checks_number_of_inner_steps():
+    pol = tiny_policy()
+    train, valid = fake_tasks()
+    with pytest.raises(ValueError, match="num_inner_steps=2"):
+        MAMLTRPO(pol, num_inner_steps=2).step(train, valid)
+    stats = MAMLTRPO(pol, num_inner_steps=0).step([], valid)    # multi-task TRPO
+    assert stats["accepted"]

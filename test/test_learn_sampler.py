@@ -128,8 +128,14 @@ def test_linear_baseline_fits_linear_targets_exactly():
     pred = fit_predict(obs, target, mask)
     assert np.allclose(pred, target, atol=1e-3)
     mask[0, 10:, 2] = 0.0
-    pred = fit_predict(obs, target, mask)
-    assert np.all(pred[0, 10:, 2] == 0.0)
+    mask[0, 3:, 0] = 0.0
+    noisy = target + np.random.default_rng(1).normal(size=target.shape)
+    pred = fit_predict(obs, noisy, mask)
+    assert np.all(pred[0, 10:, 2] == 0.0) and np.all(pred[0, 3:, 0] == 0.0)
+    ref = LinearFeatureBaseline()
+    ref.fit(obs[0], noisy[0], mask[0])         # unbatched fit over the same valid rows
+    valid = mask[0] > 0
+    assert np.allclose(pred[0][valid], ref.predict(obs[0])[valid], atol=1e-6)
     b = LinearFeatureBaseline()
     assert np.all(b.predict(obs[0]) == 0.0)
     b.fit(obs[0], target[0], np.ones((15, 4)))

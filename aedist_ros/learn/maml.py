@@ -176,7 +176,8 @@ class MAMLTRPO:
         Inner step size ``alpha`` (default 0.1).
     num_inner_steps:
         Inner VPG steps (default 1; 0 turns the update into plain multi-task TRPO on the
-        pre-adaptation loss, the 'pretrained' baseline).
+        pre-adaptation loss, the 'pretrained' baseline). :meth:`step` expects one list of
+        per-task train episodes per inner step (``[]`` for 0 steps).
     first_order:
         First-order MAML: inner gradients are constants, the meta-gradient is the gradient
         of the post-adaptation loss wrt the adapted parameters applied at the meta-parameters.
@@ -360,6 +361,10 @@ class MAMLTRPO:
         """
         policy = self.policy
         params = list(policy.parameters())
+        n_steps = len(_normalize_train(train_episodes))
+        if n_steps != self.num_inner_steps:
+            raise ValueError(f"train_episodes holds {n_steps} inner step(s) of episodes, this "
+                             f"MAMLTRPO takes num_inner_steps={self.num_inner_steps}")
         valid = _as_stacked(valid_episodes, policy.dtype)
         m = valid.num_tasks
         weights = self._weights(task_weights, m)
