@@ -312,7 +312,9 @@ class Trainer:
 
     def _write_curves(self) -> None:
         assert self.out_dir is not None
-        _write_rows(self.out_dir / "curve", self.history, CURVE_COLUMNS)
+        extra = [k for r in self.history for k in r if k not in CURVE_COLUMNS]
+        _write_rows(self.out_dir / "curve", self.history,
+                    list(CURVE_COLUMNS) + list(dict.fromkeys(extra)))
         if self.eval_history:
             cols = list(self.eval_history[-1].keys())
             _write_rows(self.out_dir / "eval", self.eval_history, cols)
@@ -361,6 +363,13 @@ def _clean(v: Any) -> Any:
     return v
 
 
+def _csv_value(v: Any) -> Any:
+    """A CSV cell: lists and dicts (e.g. per-task hook values) as JSON text."""
+    if isinstance(v, (list, tuple, dict)):
+        return json.dumps(v, allow_nan=False)
+    return _clean(v)
+
+
 def _write_rows(stem: Path, rows: list[dict], columns: Sequence[str]) -> None:
     tmp = stem.with_suffix(".json.tmp")
     tmp.write_text(json.dumps([{k: _clean(v) for k, v in r.items()} for r in rows], indent=1,
@@ -370,7 +379,7 @@ def _write_rows(stem: Path, rows: list[dict], columns: Sequence[str]) -> None:
     with open(tmp, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore")
         w.writeheader()
-        w.writerows([{k: _clean(v) for k, v in r.items()} for r in rows])
+        w.writerows([{k: _csv_value(v) for k, v in r.items()} for r in rows])
     tmp.replace(stem.with_suffix(".csv"))
 
 
@@ -406,6 +415,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key (value parsed as YAML); repeatable")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--mode", default="vanilla",
+                   choices=("vanilla", "guided_ae", "aedist_guided_maml", "mutual"),
+                   help="the seed paper's Algorithm 1 scheme: vanilla (plain MAML), guided_ae, "
+                        "aedist_guided_maml, mutual (see docs/algorithm1.md)")
+    p.add_argument("--a1-config", metavar="YAML",
+                   help="YAML file of Algorithm1Config fields (aedist_ros.learn.algorithm1)")
+    p.add_argument("--a1", dest="a1_overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="override an Algorithm1Config key (value parsed "
+                   "as YAML, e.g. c=0.5, metric_config.latent=4); repeatable")
+    p.add_argument("--experts", metavar="DIR",
+                   help="expert cache (train_experts) giving R_expert(T_i) and expert "
+                        "rollouts; required by --mode guided_ae and mutual")
+    p.add_argument("--expert-trajs", type=int, default=10,
+                   help="expert rollouts per task for AEDist scoring (default 10)")
     return p
 
 
@@ -435,7 +458,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 raise ConfigError(f"{str(out)!r} already holds a run; pass --resume to "
                                   "continue it or choose another --out")
             config = load_preset(args.preset, overrides)
-        trainer = Trainer(config, out, resume=args.resume, progress=not args.no_progress)
+        from aedist_ros.learn.algorithm1 import (expert_protocol, load_algorithm1_config,
+                                                 make_hooks)
+        a1_config = load_algorithm1_config(args.a1_config, parse_overrides(args.a1_overrides),
+                                           mode=args.mode)
+        expert_return = expert_rollouts = None
+        if args.experts is not None:
+            from aedist_ros.learn.experts import ExpertLibrary
+            library = ExpertLibrary.open(args.experts, config.family, train_missing=False)
+            expert_return, expert_rollouts = expert_protocol(
+                library, n_trajs=args.expert_trajs, seed=config.seed)
+        hooks = make_hooks(a1_config, expert_return, expert_rollouts)
+        trainer = Trainer(config, out, hooks=hooks, resume=args.resume,
+                          progress=not args.no_progress)
         trainer.train()
     except (ConfigError, CheckpointError, FileNotFoundError) as exc:
         print(f"train_maml: error: {exc}", file=sys.stderr)
