@@ -6,7 +6,9 @@ Prints one JSON object:
   ``TensegrityEnv.step`` and of the bare physics it wraps on the same model in the same run
   (``data.ctrl[:] = u; mujoco.mj_step(model, data, nstep=frame_skip)`` with the same actions
   mapped to rest lengths), measured in alternating rounds; medians over the rounds.
-* ``overhead_ratio = env_step_us / raw_step_us`` (goal: at most 1.15).
+* ``overhead_ratio = env_step_us / raw_step_us`` (goal: at most 1.15), for incline 10 deg at
+  heading 0 (the default family's heading) and, under ``per_task``, also at heading 30 (the
+  observation is then turned into the task frame).
 * ``env_steps_per_s`` (single environment) and ``vector_steps_per_s`` for VectorTaskEnv with 8
   and 40 environments (environment steps per second summed over the batch).
 
@@ -70,17 +72,29 @@ def main(argv=None) -> dict:
                    help="batched steps per VectorTaskEnv size")
     args = p.parse_args(argv)
     rng = np.random.default_rng(0)
-    env = TensegrityEnv(task=make_task(10.0, 30.0), horizon=10 ** 9, seed=0)
     actions = rng.uniform(-1, 1, size=(args.steps, 24))
-    _time_env(env, actions[:20])  # warm-up
-    _time_raw(env, actions[:20])
-    env_t, raw_t = [], []
-    for _ in range(args.rounds):
-        env_t.append(_time_env(env, actions))
-        raw_t.append(_time_raw(env, actions))
-    env_us = statistics.median(env_t) * 1e6
-    raw_us = statistics.median(raw_t) * 1e6
-    ratios = [e / r for e, r in zip(env_t, raw_t)]
+    per_task = {}
+    for name, task in (("incline10_heading0", make_task(10.0, 0.0)),
+                       ("incline10_heading30", make_task(10.0, 30.0))):
+        env = TensegrityEnv(task=task, horizon=10 ** 9, seed=0)
+        _time_env(env, actions[:20])  # warm-up
+        _time_raw(env, actions[:20])
+        env_t, raw_t = [], []
+        for _ in range(args.rounds):
+            env_t.append(_time_env(env, actions))
+            raw_t.append(_time_raw(env, actions))
+        env.close()
+        env_us = statistics.median(env_t) * 1e6
+        raw_us = statistics.median(raw_t) * 1e6
+        per_task[name] = {
+            "env_step_us": round(env_us, 1),
+            "raw_step_us": round(raw_us, 1),
+            "overhead_ratio": round(env_us / raw_us, 4),
+            "overhead_ratio_per_round": [round(e / r, 3) for e, r in zip(env_t, raw_t)],
+            "python_overhead_us": round(env_us - raw_us, 1),
+            "env_steps_per_s": round(1e6 / env_us, 1),
+        }
+    main_task = per_task["incline10_heading0"]
     result = {
         "benchmark": "sim_tensegrity",
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
@@ -88,18 +102,15 @@ def main(argv=None) -> dict:
         "timestep_s": env.physics.timestep,
         "steps_per_round": args.steps,
         "rounds": args.rounds,
-        "env_step_us": round(env_us, 1),
-        "raw_step_us": round(raw_us, 1),
-        "overhead_ratio": round(env_us / raw_us, 4),
-        "overhead_ratio_per_round": [round(r, 3) for r in ratios],
-        "python_overhead_us": round(env_us - raw_us, 1),
+        "env_step_us": main_task["env_step_us"],
+        "raw_step_us": main_task["raw_step_us"],
+        "overhead_ratio": main_task["overhead_ratio"],
         "overhead_goal": 1.15,
-        "env_steps_per_s": round(1e6 / env_us, 1),
-        "raw_substeps_per_s": round(env.frame_skip * 1e6 / raw_us, 1),
+        "env_steps_per_s": main_task["env_steps_per_s"],
+        "per_task": per_task,
         "vector_steps_per_s": {str(n): round(_time_vector(n, args.vector_steps, rng), 1)
                                for n in (8, 40)},
     }
-    env.close()
     print(json.dumps(result))
     return result
 

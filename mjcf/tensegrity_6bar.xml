@@ -28,30 +28,39 @@
       F = k*u - k*L - c*dL/dt,  clamped to [-Fmax, 0]   (negative = pulling; it never pushes)
     k    = 3000 N/m    series-elastic cable stiffness (SUPERball: 3,150 N/m actuated,
                         1,000 N/m passive; one value here since all 24 are actuated)
-    c    = 200 N s/m  cable damping (SUPERball NTRT model: about 200 N s/m); acts only
+    c    = 200 N s/m   cable damping (SUPERball NTRT model: about 200 N s/m); acts only
                         while the cable is taut because of the clamp
-    Fmax = 500 N   motor stall tension. The robot's own weight already loads cables to
-                        about 105 N at rest, so the ~40 N of the SUPERball reference could not
+    Fmax = 500 N       motor stall tension. The robot's own weight already loads cables to
+                        up to 125 N at rest, so the ~40 N of the SUPERball reference could not
                         hold a 21 kg robot in this geometry; 500 N is about 2.4 x robot weight.
     pretension T0 = 100 N at the nominal shape: rest length L0 = Lc - T0/k = 0.7852 m
                         (10 N as on SUPERball lets the 21 kg robot sag and cables go slack;
-                        with 100 N every cable stays taut at rest: 51-105 N measured).
+                        with 100 N every cable stays taut at rest: 54-125 N measured).
     ctrlrange = L0 -/+ 0.35 Lc = [0.4987, 1.0717] m: reel in up to 0.286 m or pay
                         out the same. Motor reel speed is not modelled (the rest length follows
                         the command at once); the force limit and cable damping bound how fast
                         the shape can change.
 
   Contact: only the 12 end caps touch the floor (explicit pairs; every geom has contype =
-  conaffinity = 0, so strut-strut and cable contacts are off). condim 6: sliding friction 1.0,
-  torsional 0.01 m, rolling 0.01 m (rubber end caps). solref "0.0025 1" (time constant = 2 x
-  timestep, the stiffest MuJoCo allows): worst end-cap penetration measured 1.4 cm over 60 s of
-  random actions at inclines -30..30 deg (tested tolerance 2 cm).
+  conaffinity = 0, so strut-strut and cable contacts are off). condim 6 with elliptic friction
+  cones (isotropic, so the dynamics do not depend on the heading): sliding friction 1.0,
+  torsional 0.01 m, rolling 0.01 m (rubber end caps). solref "0.0025 1": time constant = 2 x
+  timestep, the stiffest MuJoCo allows.
+
+  Air: density 1.2 kg/m^3, viscosity 1.8e-5 Pa s (MuJoCo's inertia-box drag). Negligible at
+  rolling speeds (about 0.1 N at 0.5 m/s) but it bounds passive tumbling down a 30 deg slope to
+  about 10 m/s (about 20 m/s without it), where end-cap impacts would otherwise sink the caps
+  up to 2.7 cm into the ground. Measured over 60 s of random actions at -30, 0, 15 and 30 deg
+  (6 seeds each) the worst end-cap penetration is 1.3 cm (1.7 cm under bang-bang actions);
+  the tests allow 2 cm.
 
   Inclines: the floor stays the plane z = 0 and aedist_ros.sim.tensegrity tilts the gravity
   vector by the slope at reset (exact for a uniform rigid plane, in the plane's frame).
 
-  Timestep 0.00125 s with implicitfast integration (cable damping treated implicitly); the
-  environment steps it 40 times per control step (20 Hz control).
+  Integration: timestep 0.00125 s, semi-implicit Euler. The cable damping is then explicit; with
+  c dt / m at most about 0.9 for a strut end it is stable (tested: 60 s of random and of
+  bang-bang actions at every incline), and a step costs about 25 % less than with implicitfast.
+  The environment steps it 40 times per control step (50 ms, 20 Hz control).
 
   Sensors: len_<cable> (tendonpos, m), pos_<end> (framepos of the end-cap centre site, m),
   vel_<end> (framelinvel, m/s), all in the world frame.

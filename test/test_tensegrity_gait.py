@@ -23,15 +23,17 @@ def test_phase_maps_reproduce_the_primary_cable_sequence():
     for sigma, ck in zip(maps, gait.PRIMARY_CABLES):
         assert frozenset(sigma[e] for e in c0) == frozenset(ck)
     env = TensegrityEnv()
-    pats = gait.phase_patterns(env.layout.cables)
-    assert pats.shape == (6, 24)
-    # the primary cable of every phase is reeled in fully
+    index = [frozenset(n.split("_")) for n in env.layout.cables]
+    plain = gait.phase_patterns(env.layout.cables, gait.PHASE0_PRIMARY)
+    tuned = gait.phase_patterns(env.layout.cables)
+    assert plain.shape == tuned.shape == (6, 24)
     for k, ck in enumerate(gait.PRIMARY_CABLES):
-        i = [frozenset(n.split("_")) for n in env.layout.cables].index(frozenset(ck))
-        assert pats[k, i] == -1.0
+        i = index.index(frozenset(ck))
+        assert plain[k, i] == -1.0 and np.count_nonzero(plain[k]) == 1
+        assert tuned[k, i] == gait.PHASE0[("x0m", "z0m")] < 0  # primary reeled in
     # every phase pattern is a relabelling of phase 0
     for k in range(6):
-        assert sorted(pats[k]) == sorted(pats[0])
+        assert sorted(tuned[k]) == sorted(tuned[0])
 
 
 def test_open_loop_gait_is_periodic():
@@ -47,12 +49,17 @@ def test_open_loop_gait_is_periodic():
         gait.OpenLoopGait(env.layout.cables, env.dt, contract_s=0.0)
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_gait_rolls_a_bar_length_in_ten_seconds_on_flat_ground(seed):
-    r = gait.gait_speed(0.0, 10.0, seed)
-    assert r["seconds"] == pytest.approx(10.0)
+@pytest.mark.parametrize("seed, name", [(0, "tuned"), (1, "tuned"), (0, "primary")])
+def test_gait_rolls_a_bar_length_in_ten_seconds_on_flat_ground(seed, name):
+    r = gait.gait_speed(0.0, 10.0, seed, gait=name)
+    assert r["seconds"] == pytest.approx(10.0) and r["gait"] == name
     assert r["distance_m"] >= r["bar_length_m"] == pytest.approx(1.5)
     assert r["bar_lengths_per_s"] == pytest.approx(r["distance_m"] / 10.0 / 1.5)
+
+
+def test_tuned_gait_climbs_ten_degrees():
+    r = gait.gait_speed(10.0, 10.0, seed=2)
+    assert r["distance_m"] >= r["bar_length_m"]
 
 
 def test_without_actions_the_robot_stays():
@@ -83,3 +90,5 @@ def test_demo_cli_rejects_bad_input(capsys):
     assert "incline must be in [-30, 30]" in capsys.readouterr().err
     with pytest.raises(ValueError, match="seconds"):
         gait.gait_speed(0.0, 0.0)
+    with pytest.raises(ValueError, match="unknown gait"):
+        gait.gait_speed(0.0, 1.0, gait="moonwalk")

@@ -27,7 +27,9 @@ def test_model_compiles_with_the_robot(physics):
     assert DEFAULT_MODEL_PATH.is_file()
     assert m.nu == 24 and m.ntendon == 24 and m.njnt == 6 and m.nbody == 7
     assert all(int(t) == int(mujoco.mjtJoint.mjJNT_FREE) for t in m.jnt_type)
-    assert m.opt.integrator == int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
+    assert m.opt.timestep == pytest.approx(0.00125)
+    assert m.opt.cone == int(mujoco.mjtCone.mjCONE_ELLIPTIC)  # isotropic: heading-invariant
+    assert m.opt.density == pytest.approx(1.2)  # air drag
     lay = TensegrityLayout(physics)
     assert lay.bar_length == pytest.approx(1.5)
     assert lay.cap_radius == pytest.approx(0.05)

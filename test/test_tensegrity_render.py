@@ -1,5 +1,6 @@
 """Offscreen rendering (``render_tensegrity``): the no-OpenGL exit path and, where a backend
 exists, a real PNG strip."""
+import functools
 import os
 import subprocess
 import sys
@@ -38,6 +39,7 @@ def test_bad_arguments_exit_2(tmp_path):
     assert res.returncode == 2 and "--frames" in res.stderr
 
 
+@functools.lru_cache(maxsize=None)
 def _working_backend():
     for b in render.DEFAULT_BACKENDS:
         if render.probe_backend(b) is None:
@@ -60,3 +62,51 @@ def test_png_strip_and_gif(tmp_path):
     assert img.std() > 10  # not a blank frame
     frames = Image.open(gif)
     assert frames.n_frames == 5  # t = 0, 0.25, ..., 1 s
+
+
+_ENV_RENDER = ("import numpy as np\n"
+               "from aedist_ros.sim.tensegrity import TensegrityEnv, make_task\n"
+               "env = TensegrityEnv(task=make_task(10.0), render_mode='rgb_array')\n"
+               "env.reset(seed=0)\n"
+               "try:\n"
+               "    img = env.render()\n"
+               "except RuntimeError as exc:\n"
+               "    print('ERR', exc)\n"
+               "    raise SystemExit(3)\n"
+               "print('SHAPE', img.shape, img.dtype, int(img.std() > 5))\n")
+
+
+def _env_render(backend):
+    env = dict(os.environ)
+    env.pop("DISPLAY", None)
+    env.pop("WAYLAND_DISPLAY", None)
+    env["MUJOCO_GL"] = backend
+    env.pop("PYOPENGL_PLATFORM", None)
+    return subprocess.run([sys.executable, "-c", _ENV_RENDER], env=env, capture_output=True,
+                          text=True, timeout=240)
+
+
+def test_env_render_without_gl_raises_a_clear_error():
+    res = _env_render("glfw")
+    assert res.returncode == 3, res.stderr
+    assert "OpenGL backend" in res.stdout and "MUJOCO_GL=egl" in res.stdout
+
+
+def test_env_render_rgb_array():
+    backend = _working_backend()
+    if backend is None:
+        pytest.skip("no OpenGL backend here (apt-get install -y libosmesa6)")
+    res = _env_render(backend)
+    assert res.returncode == 0, res.stderr + res.stdout
+    assert "SHAPE (480, 480, 3) uint8 1" in res.stdout
+
+
+def test_main_in_a_process_that_already_imported_mujoco(tmp_path):
+    """mujoco is imported here without a GL backend: main renders in a fresh interpreter."""
+    import mujoco  # noqa: F401
+    if _working_backend() is None:
+        pytest.skip("no OpenGL backend here (apt-get install -y libosmesa6)")
+    png = tmp_path / "s.png"
+    assert render.main(["-o", str(png), "--seconds", "0.5", "--frames", "2", "--width", "32",
+                        "--height", "32"]) == 0
+    assert png.is_file()

@@ -10,12 +10,25 @@ order x -> y -> z -> x, and that cap stays on the ground (found by simulation, s
 robot most nearly forward gives a sequence of six cables after which the robot stands on its
 starting triangle again (:data:`PRIMARY_CABLES`): the gait is periodic in six flips.
 
-The open-loop gait plays that sequence with fixed timing: phase k reels cable ``k`` in for
-``contract_s`` seconds, then returns every cable to its neutral rest length for ``release_s``
-seconds. The phase patterns are images of one 24-value pattern for phase 0 (:data:`PHASE0`)
-under the robot's symmetries: phase k uses the symmetry of the icosahedral 6-bar that maps the
-phase-0 support triangle and cable onto phase k's, so every flip sees the same relative
-actuation. ``PHASE0`` reels in the primary cable alone (action -1 on it, 0 elsewhere).
+The open-loop gait plays that sequence with fixed timing: phase k holds its pattern for
+``contract_s`` seconds (1.25), then returns every cable to its neutral rest length for
+``release_s`` seconds (0.75) while the robot lands: 2 s a flip, 12 s a cycle. The six phase
+patterns are images of one 24-value pattern for phase 0 under the robot's symmetries: phase k uses
+the symmetry of the icosahedral 6-bar (one of the 24 signed axis permutations that map the robot
+onto itself) that takes the phase-0 support triangle and cable onto phase k's, so every flip sees
+the same actuation relative to its support triangle.
+
+Two phase-0 patterns are provided:
+
+* :data:`PHASE0_PRIMARY`: reel in the primary cable alone (action -1, all others 0); the
+  plain "shrink the support triangle" gait. Level ground: about 0.33 m/s.
+* :data:`PHASE0` (default, "tuned"): all 24 cables, found offline by a cross-entropy search over
+  the 24 phase-0 values (symmetric six-phase structure and timing kept fixed; 12 iterations of
+  16 candidates; objective: mean + 0.5 x worst distance along the heading over 20 s on 0 and 10
+  degree inclines, reset seeds 0-2), rounded to two decimals. It reels in the primary cable and
+  two others, pays out the support triangle's other edges, and climbs: about 0.40 m/s on level
+  ground and 0.36 m/s up 10 degrees (see ``benchmarks/results/tensegrity.md``). It drifts
+  sideways by about 30 degrees on level ground (the distance reported is along the heading).
 
 The gait is open loop: it assumes the robot starts on its resting triangle (x0m, y0m, z0m), as
 :class:`~aedist_ros.sim.tensegrity.TensegrityEnv` resets it, and that every flip finishes within
@@ -40,8 +53,21 @@ from aedist_ros.sim.tensegrity import BARS, ENDS, TensegrityEnv, make_task
 PRIMARY_CABLES: tuple[tuple[str, str], ...] = (
     ("x0m", "z0m"), ("x0p", "y1m"), ("y1p", "z1m"), ("x1p", "z1p"), ("x1m", "y0p"), ("y0m", "z0p"))
 
-#: Phase-0 action pattern as {cable (end, end): action}; unnamed cables get 0 (neutral).
-PHASE0: dict[tuple[str, str], float] = {("x0m", "z0m"): -1.0}
+#: Phase-0 pattern of the plain gait {cable (end, end): action}; unnamed cables get 0.
+PHASE0_PRIMARY: dict[tuple[str, str], float] = {("x0m", "z0m"): -1.0}
+
+#: Phase-0 pattern of the tuned gait (cross-entropy search, see the module docstring).
+PHASE0: dict[tuple[str, str], float] = {
+    ("x0m", "y0m"): -0.28, ("x0m", "y0p"): +0.50, ("x0m", "z0m"): -0.90, ("x0m", "z1m"): +0.43,
+    ("x0p", "y1m"): +0.72, ("x0p", "y1p"): -0.68, ("x0p", "z0m"): +0.22, ("x0p", "z1m"): -0.49,
+    ("x1m", "y0m"): +0.04, ("x1m", "y0p"): +0.41, ("x1m", "z0p"): +0.23, ("x1m", "z1p"): -0.31,
+    ("x1p", "y1m"): +0.19, ("x1p", "y1p"): +0.08, ("x1p", "z0p"): +0.02, ("x1p", "z1p"): -0.12,
+    ("y0m", "z0m"): +0.54, ("y0m", "z0p"): +0.90, ("y0p", "z1m"): -0.13, ("y0p", "z1p"): -0.07,
+    ("y1m", "z0m"): +0.61, ("y1m", "z0p"): -0.23, ("y1p", "z1m"): +0.41, ("y1p", "z1p"): -0.62,
+}
+
+#: Named phase-0 patterns (``--gait`` of the CLI).
+GAITS = {"tuned": PHASE0, "primary": PHASE0_PRIMARY}
 
 
 # -- symmetry of the icosahedral 6-bar -------------------------------------------------------
@@ -144,17 +170,17 @@ class OpenLoopGait:
     dt:
         Environment step length (s).
     contract_s:
-        Seconds each phase holds its pattern (1.5).
+        Seconds each phase holds its pattern (1.25).
     release_s:
-        Seconds of neutral actions after it, while the robot lands (1.0).
+        Seconds of neutral actions after it, while the robot lands (0.75).
     phase0:
-        Phase-0 pattern {cable: action} (default :data:`PHASE0`).
+        Phase-0 pattern {cable: action} (default :data:`PHASE0`, the tuned gait).
     """
 
     cable_names: Sequence[str]
     dt: float
-    contract_s: float = 1.5
-    release_s: float = 1.0
+    contract_s: float = 1.25
+    release_s: float = 0.75
     phase0: Optional[dict] = None
     patterns: np.ndarray = field(init=False)
 
@@ -179,28 +205,32 @@ class OpenLoopGait:
 
 
 def gait_speed(incline_deg: float = 0.0, seconds: float = 10.0, seed: int = 0,
-               contract_s: float = 1.5, release_s: float = 1.0) -> dict:
+               gait: str = "tuned", contract_s: float = 1.25, release_s: float = 0.75) -> dict:
     """Run the open-loop gait on ``incline_deg`` (uphill along heading 0) for ``seconds``.
 
-    Returns ``incline_deg``, ``seconds``, ``seed``, ``distance_m`` (centre of mass along the
-    heading; negative = slid or rolled downhill), ``lateral_m``, ``speed_mps``,
+    ``gait`` names the phase-0 pattern (:data:`GAITS`: ``"tuned"`` or ``"primary"``). Returns
+    ``incline_deg``, ``seconds``, ``seed``, ``gait``, ``distance_m`` (centre of mass along the
+    heading; negative = rolled back downhill), ``lateral_m``, ``speed_mps``,
     ``bar_lengths_per_s`` and ``bar_length_m``.
     """
     if not seconds > 0:
         raise ValueError(f"seconds must be > 0, got {seconds!r}")
+    if gait not in GAITS:
+        raise ValueError(f"unknown gait {gait!r}; allowed: {', '.join(GAITS)}")
     env = TensegrityEnv(task=make_task(incline_deg, 0.0), seed=seed, horizon=10 ** 9)
     try:
         env.reset(seed=seed)
-        gait = OpenLoopGait(env.layout.cables, env.dt, contract_s=contract_s,
-                            release_s=release_s)
+        player = OpenLoopGait(env.layout.cables, env.dt, contract_s=contract_s,
+                              release_s=release_s, phase0=GAITS[gait])
         start = env.com()
         n = int(math.ceil(seconds / env.dt - 1e-9))
         for t in range(n):
-            env.step(gait.action(t))
+            env.step(player.action(t))
         end = env.com()
         dist, lateral = float(end[0] - start[0]), float(end[1] - start[1])
         elapsed = n * env.dt
         return {"incline_deg": float(incline_deg), "seconds": elapsed, "seed": int(seed),
+                "gait": gait,
                 "distance_m": dist, "lateral_m": lateral, "speed_mps": dist / elapsed,
                 "bar_lengths_per_s": dist / elapsed / env.bar_length,
                 "bar_length_m": env.bar_length}
@@ -219,13 +249,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="reset-noise seed (default 0)")
     parser.add_argument("--inclines", type=float, nargs="+", default=[0.0, 10.0, 20.0],
                         help="inclines in degrees, uphill along the heading (default 0 10 20)")
+    parser.add_argument("--gait", choices=sorted(GAITS), default="tuned",
+                        help="phase-0 pattern: tuned (default) or primary (one cable)")
     args = parser.parse_args(argv)
     if not args.seconds > 0:
         parser.error(f"--seconds must be > 0, got {args.seconds}")
     rows = []
     try:
         for inc in args.inclines:
-            rows.append(gait_speed(inc, args.seconds, args.seed))
+            rows.append(gait_speed(inc, args.seconds, args.seed, gait=args.gait))
     except ValueError as exc:
         parser.error(str(exc))
     print(f"{'incline (deg)':>13} {'distance (m)':>12} {'speed (m/s)':>11} "
@@ -233,7 +265,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     for r in rows:
         print(f"{r['incline_deg']:13.1f} {r['distance_m']:12.3f} {r['speed_mps']:11.3f} "
               f"{r['bar_lengths_per_s']:13.3f} {r['lateral_m']:11.3f}")
-    print(json.dumps({"gait": "open_loop", "results": rows}))
+    print(json.dumps({"gait": f"open_loop_{args.gait}", "results": rows}))
     return 0
 
 

@@ -59,6 +59,12 @@ index  names                          meaning
 
 The absolute position in the plane is left out: the dynamics do not depend on it.
 
+Passive behaviour (neutral actions, measured): the robot stays put on inclines from -20 to
++17.5 degrees (it sags by a few cm); from +20 degrees it rolls back down the slope and at -30
+degrees it rolls forward down it, reaching about 8 m/s within 20 s (air drag bounds it near
+10 m/s). Tasks with |incline| >= 20 therefore start a passive tumble the policy has to fight
+(or may exploit, downhill).
+
 Initial state: the robot at rest on its closed cable triangle (x0m, y0m, z0m) on level ground
 (found once per model file by letting it settle under neutral actions), turned by the heading,
 with seeded noise: every strut centre moved by U(-s, s) m per axis and every velocity component
@@ -531,25 +537,29 @@ class TensegrityEnv(TaskEnv):
         self._model, self._data = m, d
         self._ctrl = d.ctrl  # view, valid for d's life
         sd = d.sensordata
-        pi, vi, li = (_contiguous(lay.pos_idx), _contiguous(lay.vel_idx),
-                      _contiguous(lay.len_idx))
-        self._sensor_views = all(isinstance(s, slice) for s in (pi, vi, li))
-        if self._sensor_views:  # views into MjData memory: read in place, no gather
-            self._P = sd[pi].reshape(12, 3)
-            self._V = sd[vi].reshape(12, 3)
-            self._L = sd[li]
-        self._pi, self._vi, self._li = pi, vi, li
+        self._pi, self._vi, self._li = lay.pos_idx, lay.vel_idx, lay.len_idx
+        pv = _contiguous(np.concatenate([lay.pos_idx, lay.vel_idx]))
+        li = _contiguous(lay.len_idx)
+        # views into MjData memory (valid for d's life): the 12 end positions followed by the 12
+        # end velocities as one (2, 12, 3) block, and the cable lengths; read in place, no
+        # gather, when the model lays its sensors out like the shipped one
+        self._PV = sd[pv].reshape(2, 12, 3) if isinstance(pv, slice) else None
+        self._L = sd[li] if isinstance(li, slice) else None
         self._mid = lay.ctrl_mid
         self._half = lay.ctrl_half
         self._abuf = np.empty(24)
         self._obs = np.empty(100)
-        self._obs_pos = self._obs[4:40].reshape(12, 3)
-        self._obs_vel = self._obs[40:76].reshape(12, 3)
-        self._tmp = np.empty((12, 3))
-        self._com = np.empty(3)
+        self._obs_pv = self._obs[4:76].reshape(2, 12, 3)  # relative positions, velocities
+        self._obs_pv2 = self._obs[4:76].reshape(24, 3)
+        self._tmp = np.empty((2, 12, 3))
+        self._tmp2 = self._tmp.reshape(24, 3)
+        self._means = np.zeros((2, 3))  # centre-of-mass position and velocity, world frame
+        self._means_b = self._means[:, None, :]
+        self._com = self._means[0]
         self._x_fwd = 0.0
         self._heading = 0.0
         self._cos, self._sin = 1.0, 0.0
+        self._rot = None  # world -> task frame (3, 3) for v @ rot; None for heading 0
         # live views of MuJoCo's bad qpos / qvel / qacc warning counters (MuJoCo resets the
         # state when it diverges; a changed count marks the step)
         self._warns = tuple(d.warning[i] for i in _DIVERGED)
@@ -617,6 +627,8 @@ class TensegrityEnv(TaskEnv):
         self._heading = h
         c, s = math.cos(h), math.sin(h)
         self._cos, self._sin = c, s
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # v_task = v_world @ rot
+        self._rot = None if heading == 0.0 else rot
         qz = np.array([math.cos(h / 2), 0.0, 0.0, math.sin(h / 2)])
         q = self._rest_qpos.copy()
         rng = self.np_random
@@ -643,7 +655,7 @@ class TensegrityEnv(TaskEnv):
         d.qvel[:] = dv
         d.ctrl[:] = self._mid
         mujoco.mj_forward(m, d)
-        zmin = float(d.sensordata[self._pi].reshape(12, 3)[:, 2].min())
+        zmin = float(d.sensordata[self._pi[2::3]].min())
         for a in self.layout.bar_qpos:
             d.qpos[a + 2] += self._rest_zmin - zmin
         mujoco.mj_forward(m, d)  # sensors now describe the initial state
@@ -653,32 +665,29 @@ class TensegrityEnv(TaskEnv):
 
     def _observe(self) -> np.ndarray:
         """Fill the observation buffer from the sensors; return a copy."""
-        if self._sensor_views:
-            P, V, L = self._P, self._V, self._L
-        else:
+        PV, L = self._PV, self._L
+        if PV is None or L is None:
             sd = self._data.sensordata
-            P, V, L = (sd[self._pi].reshape(12, 3), sd[self._vi].reshape(12, 3), sd[self._li])
-        obs, tmp = self._obs, self._tmp
-        com = np.add.reduce(P, axis=0, out=self._com)
-        com *= 1.0 / 12.0
-        comv = np.add.reduce(V, axis=0) * (1.0 / 12.0)
-        c, s = self._cos, self._sin
-        obs[0] = com[2]
-        if s == 0.0 and c == 1.0:
-            self._x_fwd = com[0]
-            obs[1:4] = comv
-            np.subtract(P, com, out=self._obs_pos)
-            np.subtract(V, comv, out=self._obs_vel)
-        else:  # rotate world x-y into the task frame (elementwise: no BLAS on the hot path)
-            self._x_fwd = c * com[0] + s * com[1]
-            obs[1] = c * comv[0] + s * comv[1]
-            obs[2] = c * comv[1] - s * comv[0]
-            obs[3] = comv[2]
-            for src, mean, dst in ((P, com, self._obs_pos), (V, comv, self._obs_vel)):
-                np.subtract(src, mean, out=tmp)
-                dst[:, 0] = tmp[:, 0] * c + tmp[:, 1] * s
-                dst[:, 1] = tmp[:, 1] * c - tmp[:, 0] * s
-                dst[:, 2] = tmp[:, 2]
+            PV = np.concatenate([sd[self._pi], sd[self._vi]]).reshape(2, 12, 3)
+            L = sd[self._li]
+        obs, means = self._obs, self._means
+        np.add.reduce(PV, axis=1, out=means)
+        np.multiply(means, 1.0 / 12.0, out=means)
+        rot = self._rot
+        if rot is None:  # heading 0: the task frame is the world frame
+            np.subtract(PV, self._means_b, out=self._obs_pv)
+            self._x_fwd = means[0, 0]
+            obs[1:4] = means[1]
+        else:  # turn world x-y into the task frame
+            np.subtract(PV, self._means_b, out=self._tmp)
+            np.dot(self._tmp2, rot, out=self._obs_pv2)
+            c, s = self._cos, self._sin
+            vx, vy = means[1, 0], means[1, 1]
+            self._x_fwd = c * means[0, 0] + s * means[0, 1]
+            obs[1] = c * vx + s * vy
+            obs[2] = c * vy - s * vx
+            obs[3] = means[1, 2]
+        obs[0] = means[0, 2]
         obs[76:100] = L
         return obs.copy()
 
