@@ -69,3 +69,18 @@ def test_adapt_now_and_bad_arguments():
     assert ev is not None and ev.step == 1
     with pytest.raises(ValueError, match="step_size > 0"):
         OnlineAdapter(policy, step_size=-0.1)
+
+
+def test_numpy_serving_matches_the_torch_policy():
+    from aedist_ros.learn.online import NumpyGaussianMLP
+    torch.manual_seed(3)
+    for act in ("relu", "tanh"):
+        policy = GaussianMLPPolicy(5, 3, hidden=(7, 6), activation=act, init_std=0.7)
+        fast = NumpyGaussianMLP(policy)
+        obs = np.random.default_rng(0).normal(size=(4, 5))
+        with torch.no_grad():
+            mean, log_std = policy.mean_log_std(torch.as_tensor(obs, dtype=policy.dtype))
+        for i in range(4):
+            np.testing.assert_allclose(fast.mean(obs[i]), mean[i].double().numpy(), rtol=1e-5,
+                                       atol=1e-6)
+        np.testing.assert_allclose(fast.std, np.exp(log_std.detach().double().numpy()), rtol=1e-6)

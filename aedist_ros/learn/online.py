@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-import torch
 
 from aedist_ros.learn.maml import adapt
 from aedist_ros.learn.policy import GaussianMLPPolicy, detach_params
@@ -30,10 +29,35 @@ class _Episode:
     terminated: bool = False
 
 
+class NumpyGaussianMLP:
+    """The policy's mean and std as float64 numpy arrays: a per-step forward for serving one
+    observation at a time, several times cheaper than a torch call (equal to
+    :meth:`GaussianMLPPolicy.mean_log_std` up to float rounding, tested)."""
+
+    _ACT = {"relu": lambda x: np.maximum(x, 0.0, out=x), "tanh": lambda x: np.tanh(x, out=x)}
+
+    def __init__(self, policy: GaussianMLPPolicy, params: Optional[dict] = None) -> None:
+        p = {k: v.detach().double().numpy().copy()
+             for k, v in (params if params is not None else policy.params()).items()}
+        n = len(policy.hidden)
+        self.layers = [(p[f"layers.{i}.weight"], p[f"layers.{i}.bias"]) for i in range(n)]
+        self.mu = (p["mu.weight"], p["mu.bias"])
+        self.std = np.exp(p["log_std"])
+        self.act_fn = self._ACT[policy.activation]
+
+    def mean(self, obs: np.ndarray) -> np.ndarray:
+        """Mean action for one observation (obs_dim,)."""
+        x = np.asarray(obs, dtype=np.float64)
+        for w, b in self.layers:
+            x = self.act_fn(w @ x + b)
+        return self.mu[0] @ x + self.mu[1]
+
+
 @dataclass
 class _TaskState:
     rng: np.random.Generator
     params: Optional[dict] = None          # None = meta-parameters
+    fast: Optional[NumpyGaussianMLP] = None
     steps_taken: int = 0
     done_episodes: list = field(default_factory=list)
     current: dict = field(default_factory=dict)   # episode id -> _Episode
@@ -80,6 +104,7 @@ class OnlineAdapter:
         self.gamma, self.gae_lambda = gamma, gae_lambda
         self.seed, self.deterministic = seed, deterministic
         self.tasks: dict[str, _TaskState] = {}
+        self._meta_fast = NumpyGaussianMLP(policy)
 
     def _state(self, task: str) -> _TaskState:
         st = self.tasks.get(task)
@@ -93,11 +118,19 @@ class OnlineAdapter:
         return "meta" if self._state(task).params is None else "adapted"
 
     def act(self, task: str, obs: np.ndarray) -> np.ndarray:
-        """Action for one observation of ``task``."""
+        """Action for one observation of ``task``: mean + std * N(0, 1) from the task's rng."""
         st = self._state(task)
-        with torch.no_grad():
-            return self.policy.act(obs, st.params, deterministic=self.deterministic,
-                                   generator=st.rng)
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.shape != (self.policy.obs_dim,) or not np.isfinite(obs).all():
+            raise ValueError(f"obs must be {self.policy.obs_dim} finite values, got shape "
+                             f"{obs.shape}")
+        if st.fast is None:
+            st.fast = self._meta_fast if st.params is None else \
+                NumpyGaussianMLP(self.policy, st.params)
+        mean = st.fast.mean(obs)
+        if self.deterministic:
+            return mean
+        return mean + st.fast.std * st.rng.standard_normal(mean.shape)
 
     def record(self, task: str, episode: int, s, a, reward: float, s_next, done: bool,
                terminated: bool = False) -> Optional[AdaptEvent]:
@@ -154,6 +187,7 @@ class OnlineAdapter:
         base = st.params if st.params is not None else self.policy.params()
         new = adapt(self.policy, base, batch, step_size=alpha, first_order=True)
         st.params = detach_params(new)
+        st.fast = None
         st.steps_taken += 1
         before = float(np.mean([sum(e.rewards) for e in episodes]))
         return AdaptEvent(task, "adapted", st.steps_taken, len(episodes), before, alpha)
