@@ -237,6 +237,12 @@ class InProcessGraph:
         self.executor.add_node(n)
         return n
 
+    def add(self, node):
+        """Spin an already built node (made with ``context=graph.context``) in this graph."""
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
     def close(self) -> None:
         """Stop the executor thread, destroy the nodes and shut the context down."""
         import rclpy

@@ -1,0 +1,138 @@
+"""Node behaviour over real DDS, in process: free-running mode, pause/reset services,
+malformed input dropped with a counter, lockstep timeout fallback, score_bag on a damaged bag."""
+import json
+import os
+import shutil
+import time
+
+import numpy as np
+from rclpy.parameter import Parameter
+
+from graph_utils import ros_graph, run_exe, wait_for
+
+POINT = ["point_goal:goal=(0.3,-0.2)", "point_goal:goal=(-0.3,0.2)"]
+
+
+def _call(node, srv_type, name, request, timeout=10):
+    cli = node.create_client(srv_type, name)
+    assert cli.wait_for_service(timeout_sec=timeout), name
+    fut = cli.call_async(request)
+    wait_for(fut.done, timeout, what=f"{name} reply")
+    return fut.result()
+
+
+def test_free_mode_pause_and_reset_services():
+    from std_srvs.srv import SetBool, Trigger
+    from aedist_ros.nodes.sim_node import SimNode
+    from aedist_ros.ros import topics as T
+
+    with ros_graph() as g:
+        sim = g.add(SimNode(context=g.context, parameter_overrides=[
+            Parameter("task_ids", value=["a", "b"]), Parameter("task_specs", value=POINT),
+            Parameter("mode", value="free"), Parameter("real_time_factor", value=0.0),
+            Parameter("horizon", value=20)]))
+        wait_for(lambda: sim.counters["steps"] > 100, 20, what="free-running steps")
+        client = g.node("client")
+        assert _call(client, SetBool, T.SRV_SIM_PAUSE, SetBool.Request(data=True)).message \
+            == "paused"
+        n = sim.counters["steps"]
+        time.sleep(0.3)
+        assert sim.counters["steps"] == n
+        assert _call(client, Trigger, T.SRV_SIM_RESET, Trigger.Request()).success
+        assert all(s.episode == 0 for s in sim.slots)
+        _call(client, SetBool, T.SRV_SIM_PAUSE, SetBool.Request(data=False))
+        wait_for(lambda: sim.counters["steps"] > n + 50, 20, what="steps after unpause")
+        assert sim.counters["lockstep_timeouts"] == 0
+
+
+def test_lockstep_timeout_applies_the_fallback_and_counts_it():
+    from std_msgs.msg import Float64MultiArray
+    from aedist_ros.nodes.common import qos
+    from aedist_ros.nodes.sim_node import SimNode
+    from aedist_ros.ros import codec, topics as T
+
+    with ros_graph() as g:
+        sim = g.add(SimNode(context=g.context, parameter_overrides=[
+            Parameter("task_ids", value=["a"]), Parameter("task_specs", value=POINT[:1]),
+            Parameter("action_timeout_s", value=0.1), Parameter("fallback", value="zero"),
+            Parameter("min_subscribers", value=1)]))
+        got = []
+        listener = g.node("silent_policy")
+        listener.create_subscription(Float64MultiArray, T.OBSERVATION, got.append,
+                                     qos("reliable_deep"))
+        listener.create_subscription(Float64MultiArray, T.TRANSITION, lambda m: None,
+                                     qos("reliable_deep"))
+        wait_for(lambda: sim.counters["lockstep_timeouts"] >= 3, 20, what="timeouts")
+        trs = []
+        listener.create_subscription(Float64MultiArray, T.TRANSITION,
+                                     lambda m: trs.append(codec.decode_transition(m)),
+                                     qos("reliable_deep"))
+        wait_for(lambda: len(trs) >= 2, 20, what="fallback transitions")
+        assert all(t.policy == "fallback" and not t.a.any() for t in trs)
+
+
+def test_aedist_node_drops_malformed_and_mismatched_transitions_and_keeps_scoring():
+    from std_msgs.msg import Float64MultiArray
+    from aedist_ros.nodes.aedist_node import AEDistNode
+    from aedist_ros.nodes.common import qos
+    from aedist_ros.ros import codec, topics as T
+
+    with ros_graph() as g:
+        ae = g.add(AEDistNode(context=g.context, parameter_overrides=[
+            Parameter("source", value="a"), Parameter("min_source_samples", value=30),
+            Parameter("min_target_samples", value=10), Parameter("score_on_timer", value=False),
+            Parameter("metric_config", value=json.dumps({"epochs": 5}))]))
+        pub = g.node("feeder").create_publisher(Float64MultiArray, T.TRANSITION,
+                                                qos("reliable_deep"))
+        wait_for(lambda: pub.get_subscription_count() >= 1, 10, what="aedist subscription")
+        rng = np.random.default_rng(0)
+        for ep in range(4):
+            for k in range(20):
+                t = codec.Transition("a", ep, k, 0.05 * k, 0.0, k == 19, rng.normal(size=3),
+                                     rng.normal(size=2), rng.normal(size=3), "meta")
+                pub.publish(codec.to_msg(*codec.encode_transition(t)))
+        pub.publish(codec.to_msg("garbage", np.zeros(3)))                     # bad label
+        pub.publish(codec.to_msg("aedist/transition/1;task=a;s=3;a=2", np.zeros(4)))  # short
+        bad = codec.Transition("a", 9, 0, 0.0, 0.0, False, np.zeros(4), np.zeros(2),
+                               np.zeros(4))                                   # wrong dims
+        pub.publish(codec.to_msg(*codec.encode_transition(bad)))
+        wait_for(lambda: ae.received + ae.dropped >= 83, 20, what="all messages handled")
+        assert (ae.received, ae.dropped) == (80, 3)
+        table = ae.score_round()
+        assert table.status == "ok" and table.scores[0].task == "a"
+
+
+def test_score_bag_reports_what_it_read_and_skipped_on_a_truncated_bag(tmp_path):
+    from aedist_ros.bag import BagWriter
+    from aedist_ros.ros import codec, topics as T
+    from rclpy.serialization import serialize_message
+
+    bag = tmp_path / "b"
+    rng = np.random.default_rng(1)
+    with BagWriter(str(bag), chunk_size=4096) as w:
+        w.add_topic(T.TRANSITION, T.F64_ARRAY)
+        t_ns = 1
+        for task in ("a", "b"):
+            for ep in range(6):
+                for k in range(30):
+                    t = codec.Transition(task, ep, k, 0.05 * k, 0.0, k == 29,
+                                         rng.normal(size=3), rng.normal(size=2),
+                                         rng.normal(size=3), "meta")
+                    w.write(T.TRANSITION, serialize_message(codec.to_msg(
+                        *codec.encode_transition(t))), t_ns)
+                    t_ns += 1000
+    mcap = bag / "b_0.mcap"
+    damaged = tmp_path / "damaged.mcap"
+    shutil.copy(mcap, damaged)
+    size = os.path.getsize(damaged)
+    with open(damaged, "r+b") as f:
+        f.truncate(int(size * 0.6))
+    res = run_exe("score_bag", str(damaged), "--source", "a", "--out", str(tmp_path / "o"),
+                  "--metric-config", json.dumps({"epochs": 3}), "--no-matrix", timeout=120)
+    assert res.returncode == 0, res.stdout + res.stderr
+    report = json.loads((tmp_path / "o" / "scores.json").read_text())["read"]
+    assert report["truncated"] is True
+    assert 0 < report["messages_read"] < 360
+    assert "truncated: True" in res.stdout
+    res = run_exe("score_bag", str(tmp_path / "missing"), timeout=60)
+    assert res.returncode == 2 and "no bag" in res.stderr
