@@ -19,7 +19,7 @@ def parse_task_spec(spec: str) -> Task:
         raise ValueError(f"task spec {spec!r}: unknown task family {family!r}; allowed: "
                          f"{', '.join(sorted(FAMILIES))}")
     params = {}
-    for item in filter(None, (x.strip() for x in _split_top(rest))):
+    for item in filter(None, (x.strip() for x in split_top_level(rest))):
         key, sep, value = item.partition("=")
         if not sep:
             raise ValueError(f"task spec {spec!r}: {item!r} is not key=value")
@@ -35,8 +35,9 @@ def parse_task_spec(spec: str) -> Task:
     return Task.make(family, **params)
 
 
-def _split_top(text: str) -> list[str]:
-    """Split on commas outside parentheses."""
+def split_top_level(text: str) -> list[str]:
+    """Split on commas outside parentheses, dropping blank parts:
+    ``'a=1,b=(2,3)'`` -> ``['a=1', 'b=(2,3)']``."""
     out, depth, cur = [], 0, []
     for ch in text:
         if ch == "(":
@@ -49,7 +50,7 @@ def _split_top(text: str) -> list[str]:
         else:
             cur.append(ch)
     out.append("".join(cur))
-    return out
+    return [part for part in out if part.strip()]
 
 
 def format_task_spec(task: Task) -> str:

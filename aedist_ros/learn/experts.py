@@ -75,6 +75,7 @@ import numpy as np
 import torch
 import yaml
 
+from aedist_ros.graph_tasks import split_top_level
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from aedist_ros.learn.config import ConfigError, parse_overrides
 from aedist_ros.learn.maml import MAMLTRPO
@@ -520,30 +521,13 @@ def task_slug(task: Task) -> str:
 _NAME_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\[(.*)\]\s*$")
 
 
-def _split_top(s: str) -> list[str]:
-    parts, depth, cur = [], 0, ""
-    for ch in s:
-        if ch == "(":
-            depth += 1
-        elif ch == ")":
-            depth -= 1
-        if ch == "," and depth == 0:
-            parts.append(cur)
-            cur = ""
-        else:
-            cur += ch
-    if cur.strip():
-        parts.append(cur)
-    return parts
-
-
 def parse_task_name(name: str) -> Task:
     """Inverse of ``Task.name``: ``'point_goal[goal=(0.1,-0.2)]'`` -> Task."""
     m = _NAME_RE.match(name)
     if not m:
         raise ValueError(f"{name!r} is not a task name like 'ant_velocity[velocity=1.5]'")
     params: dict[str, Any] = {}
-    for item in _split_top(m.group(2)):
+    for item in split_top_level(m.group(2)):
         key, sep, raw = item.partition("=")
         if not sep:
             raise ValueError(f"task name {name!r}: parameter {item!r} must look like key=value")

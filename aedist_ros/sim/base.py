@@ -171,6 +171,33 @@ class TaskEnv(gym.Env):
         raise NotImplementedError
 
 
+def load_family_yaml(path, default_path, default_config: Mapping[str, Any],
+                     validate: Callable[[Any], dict], what: str) -> dict:
+    """Read a task-family YAML (``yaml.safe_load``) and validate it.
+
+    ``path=None`` reads ``default_path`` (or validates ``default_config`` when that file is not
+    installed). A missing explicit path raises FileNotFoundError; bad YAML raises ValueError;
+    ``validate`` raises ValueError for unknown keys or out-of-range values.
+    """
+    import os
+    from pathlib import Path
+
+    import yaml
+
+    if path is None:
+        if not os.path.isfile(default_path):
+            return validate(default_config)
+        path = default_path
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} not found: {path}")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"malformed YAML in {what} {path}: {exc}") from None
+    return validate(raw)
+
+
 def reward_info(terms: Mapping[str, float]) -> tuple[float, dict[str, Any]]:
     """Sum named reward terms; return ``(reward, info)`` with every term in ``info``."""
     terms = {k: float(v) for k, v in terms.items()}

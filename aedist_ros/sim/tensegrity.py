@@ -81,11 +81,10 @@ from typing import Any, Mapping, Optional
 
 import mujoco
 import numpy as np
-import yaml
 from gymnasium import spaces
 
 from aedist_ros.seeding import make_rng, spawn_seeds
-from aedist_ros.sim.base import Task, TaskEnv, check_range, reward_info
+from aedist_ros.sim.base import load_family_yaml, Task, TaskEnv, check_range, reward_info
 from aedist_ros.sim.physics import MJCFError, Physics
 
 # -- constants --------------------------------------------------------------------------------
@@ -272,18 +271,8 @@ def load_family_config(path: Optional[str | os.PathLike] = None) -> dict[str, An
     :data:`DEFAULT_FAMILY_CONFIG` when the file is not installed). A missing explicit path raises
     FileNotFoundError; bad YAML, unknown keys or out-of-range values raise ValueError.
     """
-    if path is None:
-        if not DEFAULT_CONFIG_PATH.is_file():
-            return validate_family_config(DEFAULT_FAMILY_CONFIG)
-        path = DEFAULT_CONFIG_PATH
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"tensegrity task config not found: {path}")
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"malformed YAML in tensegrity task config {path}: {exc}") from None
-    return validate_family_config(raw)
+    return load_family_yaml(path, DEFAULT_CONFIG_PATH, DEFAULT_FAMILY_CONFIG,
+                            validate_family_config, "tensegrity task config")
 
 
 def _draw(spec: Mapping[str, Any], rng: np.random.Generator) -> float:
