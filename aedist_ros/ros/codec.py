@@ -34,7 +34,7 @@ HEADERS = {
     "reward": ("episode", "step", "total"),
     "episode_return": ("episode", "return", "length"),
 }
-POLICY_TAGS = ("meta", "adapted", "scripted", "random", "fallback", "unknown")
+POLICY_TAGS = ("meta", "adapted", "expert", "scripted", "random", "fallback", "free", "unknown")
 
 
 class CodecError(ValueError):

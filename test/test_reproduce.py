@@ -1,0 +1,230 @@
+"""Tests of the ``reproduce`` pipeline (aedist_ros/experiments/reproduce.py).
+
+One module-scoped fixture runs the whole smoke preset end to end in a subprocess (about 40 s
+on the loaded 2-core dev machine); the other tests read its outputs or check the preset
+validation in-process (no training).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from aedist_ros.experiments.reproduce import (PARTS, ReproduceConfigError, load_reproduce_config,
+                                              main, spearman_bootstrap, task_id)
+
+REPO = Path(__file__).resolve().parents[1]
+SECTIONS = PARTS + ("budget", "bags", "machine", "config", "experts")
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    env.setdefault("OMP_NUM_THREADS", "1")
+    return env
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce") / "smoke"
+    proc = subprocess.run([sys.executable, "-m", "aedist_ros.experiments.reproduce",
+                           "--preset", "smoke", "--out", str(out), "--quiet"],
+                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=170)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    report = json.loads((out / "report.json").read_text())
+    return out, report, summary
+
+
+def _numbers(x, path=""):
+    """Every number in a JSON tree as (path, value)."""
+    if isinstance(x, dict):
+        for k, v in x.items():
+            yield from _numbers(v, f"{path}.{k}")
+    elif isinstance(x, list):
+        for i, v in enumerate(x):
+            yield from _numbers(v, f"{path}[{i}]")
+    elif isinstance(x, (int, float)) and not isinstance(x, bool):
+        yield path, x
+
+
+def test_smoke_writes_every_section(smoke):
+    out, rep, summary = smoke
+    assert rep["format"] == "aedist_ros.reproduce/1" and rep["smoke"] is True
+    assert rep["complete"] is True and summary["failed_parts"] == []
+    for sec in SECTIONS:
+        assert sec in rep, sec
+    for part in PARTS:
+        assert not rep[part].get("skipped"), (part, rep[part].get("reason"))
+    assert all(math.isfinite(v) for _, v in _numbers(rep))
+    md = (out / "REPORT.md").read_text()
+    assert "NOT evidence" in md and "reproduce --preset smoke" in md
+    for name in ("fig2_vanilla_transfer.png", "fig3_guided_ae_transfer.png",
+                 "fig4_aedist_guided_maml.png", "fig5_mutual.png", "incline_dendrogram.png",
+                 "incline_aedist_matrix.png", "incline_transfer_matrix.png",
+                 "many_tasks_scatter.png"):
+        assert (out / name).stat().st_size > 1000, name
+        assert name in md, name
+
+
+def test_smoke_tables_and_curves_are_filled(smoke):
+    _, rep, _ = smoke
+    for part in ("vanilla", "guided_ae"):
+        tab = rep[part]
+        assert [r["task"] for r in tab["rows"]] and len(tab["rows"]) == 2
+        ae = [r["aedist"] for r in tab["rows"]]
+        assert all(v is not None and v > 0 for v in ae) and ae[0] <= ae[1]   # lower first
+        for r in tab["rows"]:
+            m = r["metrics"]
+            for key in ("jumpstart", "asymptotic_performance", "total_reward_with",
+                        "total_reward_difference"):
+                assert isinstance(m[key], float), (part, key)
+            assert len(r["curve_with"]["y"]) == tab["steps"] + 1
+            assert r["expert_return"] is not None
+        pair = tab["pair"]["shift"]
+        assert pair["jumpstart_delta"] == pytest.approx(
+            tab["rows"][0]["metrics"]["initial_with"] - tab["rows"][1]["metrics"]["initial_with"])
+        sc = tab["seed_comparison"]
+        assert len(sc["seed_rows"]) == 2 and sc["checks"]
+    assert rep["vanilla"]["seed_comparison"]["seed_pair"]["transfer_ratio"] == 5.03
+    assert rep["guided_ae"]["seed_comparison"]["seed_pair"]["transfer_ratio"] == 1.04
+    g = rep["guided_maml"]
+    for mode in ("vanilla", "aedist_guided_maml", "mutual"):
+        rows = g["curves"][mode]
+        assert len(rows) == g["iterations"]
+        assert all(isinstance(r["post_return"], float) for r in rows)
+    # the guided AE weights the meta-loss: its rows carry the hook's AEDist
+    assert any(r["a1_aedist_mean"] is not None for r in g["curves"]["aedist_guided_maml"])
+
+
+def test_smoke_beyond_the_paper(smoke):
+    _, rep, _ = smoke
+    mt = rep["many_tasks"]
+    assert set(mt["groups"]) == {"ant", "tensegrity"}
+    for gname, gr in mt["groups"].items():
+        assert len(gr["per_seed"]) == len(rep["seeds"]) == 2
+        n = len(gr["tasks"])
+        for s in gr["per_seed"]:
+            for kind in ("ae", "vae", "recurrent", "rbm"):
+                assert len(s["distance"][kind]) == n
+                assert all(v is not None and v > 0 for v in s["distance"][kind]), (gname, kind)
+            c = s["correlations"]["ae"]["jumpstart"]
+            assert c["n"] == n and -1 <= c["rho"] <= 1
+    assert "correlations" in mt["pooled"] and mt["pooled"]["n_tasks"] == 7
+    ic = rep["incline_study"]
+    n = len(ic["inclines"])
+    rel = ic["mean_relative_k"]
+    assert len(rel) == n and all(abs(rel[i][i]) < 1e-9 for i in range(n))
+    assert all(v is not None for row in ic["mean_aedist"] for v in row)
+    assert set(ic["clusters"]["aedist"]) == {f"{v:g}" for v in ic["inclines"]}
+    b = rep["budget"]
+    assert b["env_steps_total"] == sum(b["env_steps"].values()) > 0
+    assert set(b["wall_s"]) == set(PARTS)
+
+
+def test_smoke_bag_is_rescored_by_score_bag(smoke, tmp_path):
+    out, rep, _ = smoke
+    bags = {b["section"]: b for b in rep["bags"]}
+    assert {"vanilla", "guided_ae", "guided_maml", "incline_study"} <= set(bags)
+    bag = bags["vanilla"]
+    assert bag["messages"] > 500 and any(t.startswith("meta_") for t in bag["task_ids"])
+    path = out / bag["path"]
+    assert (path / "metadata.yaml").is_file()
+    proc = subprocess.run([sys.executable, "-m", "aedist_ros.tools.score_bag", str(path),
+                           "--no-matrix", "--out", str(tmp_path / "scores")],
+                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    scores = json.loads((tmp_path / "scores" / "scores.json").read_text())
+    assert scores["read"]["messages_read"] == bag["messages"]
+    assert scores["read"]["malformed_transitions"] == 0
+    ok = [r for r in scores["table"]["scores"] if r["status"] == "ok"]
+    assert ok and all(r["distance"] > 0 for r in ok)
+
+
+# ------------------------------------------------------------------------ preset validation
+def _yaml(tmp_path, text: str) -> str:
+    p = tmp_path / "p.yaml"
+    p.write_text(text)
+    return str(p)
+
+
+def test_presets_load():
+    s = load_reproduce_config("smoke")
+    f = load_reproduce_config("full")
+    assert s.smoke and not f.smoke and len(f.seeds) >= 3
+    n_full = (len(f.many_tasks.ant_directions) + len(f.many_tasks.ant_velocities)
+              + len(f.many_tasks.tensegrity_inclines))
+    assert n_full >= 16
+    assert load_reproduce_config("smoke", {"transfer.steps": 2}).transfer.steps == 2
+
+
+@pytest.mark.parametrize("text, words", [
+    ("bogus: 1\n", ["bogus", "allowed", "seeds"]),
+    ("transfer: {stepz: 3}\n", ["stepz", "transfer", "allowed", "steps"]),
+    ("transfer: {steps: 0}\n", ["transfer.steps", ">= 1"]),
+    ("seeds: nope\n", ["seeds", "list"]),
+    ("aedist: {score_on: nowhere}\n", ["score_on", "expert", "adapted"]),
+    ("ant: {overrides: {seed: 3}}\n", ["seed", "seeds"]),
+    ("ant: {overrides: {not_a_maml_key: 3}}\n", ["not_a_maml_key", "allowed"]),
+    ("ant: {preset: tensegrity_incline}\n", ["ant_direction"]),
+    ("many_tasks: {metrics: [ae, lstm]}\n", ["lstm", "rbm"]),
+    ("experts: {families: {ant_direction: {iterationz: 2}}}\n", ["iterationz"]),
+    ("- a\n- b\n", ["mapping"]),
+    ("transfer: [1\n", ["not valid YAML"]),
+])
+def test_bad_preset_content(tmp_path, text, words):
+    with pytest.raises(ReproduceConfigError) as exc:
+        load_reproduce_config(_yaml(tmp_path, text))
+    for w in words:
+        assert w in str(exc.value), (w, str(exc.value))
+
+
+def test_bad_preset_names_and_cli(tmp_path, capsys):
+    with pytest.raises(ReproduceConfigError, match="available: .*smoke"):
+        load_reproduce_config("no_such_preset")
+    with pytest.raises(FileNotFoundError):
+        load_reproduce_config(str(tmp_path / "missing.yaml"))
+    out = str(tmp_path / "o")
+    assert main(["--preset", "no_such_preset", "--out", out, "--quiet"]) == 2
+    assert "unknown reproduce preset" in capsys.readouterr().err
+    assert main(["--preset", "smoke", "--out", out, "--set", "transfer.bogus=1"]) == 2
+    assert "bogus" in capsys.readouterr().err
+    assert main(["--preset", "smoke", "--out", out, "--set", "novalue"]) == 2
+    assert "key=value" in capsys.readouterr().err
+    assert main(["--preset", "smoke", "--out", out,
+                 "--checkpoint", str(tmp_path / "none.safetensors")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "report.json").exists()
+
+
+# ------------------------------------------------------------------------ helpers
+def test_spearman_bootstrap():
+    x = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    up = spearman_bootstrap(x, [10, 20, 30, 40, 50, 60], 200, seed=0)
+    assert up["rho"] == pytest.approx(1.0) and up["low"] == pytest.approx(1.0)
+    down = spearman_bootstrap(x, [6, 5, 4, 3, 2, 1], 200, seed=0)
+    assert down["rho"] == pytest.approx(-1.0) and down["high"] == pytest.approx(-1.0)
+    noisy = spearman_bootstrap(x, [2, 1, 4, 3, 6, 5], 500, seed=1)
+    assert noisy["low"] < noisy["rho"] < noisy["high"] and noisy["n_boot_valid"] > 400
+    assert noisy == spearman_bootstrap(x, [2, 1, 4, 3, 6, 5], 500, seed=1)   # seeded
+    few = spearman_bootstrap([1, 2, None], [1, 2, 3], 100, seed=0)
+    assert few["rho"] is None and few["n"] == 2
+    flat = spearman_bootstrap([1, 1, 1, 1], [1, 2, 3, 4], 100, seed=0)
+    assert flat["rho"] is None
+
+
+def test_task_ids_are_codec_ids():
+    from aedist_ros.ros.topics import check_task_id
+    from aedist_ros.sim import Task
+    tasks = [Task.make("ant_direction", direction=-1.0), Task.make("ant_velocity", velocity=2.5),
+             Task.make("tensegrity_incline", incline=-15.0, heading=0.0),
+             Task.make("ant_goal", goal=(1.5, -2.0))]
+    ids = [task_id(t) for t in tasks]
+    assert ids == ["dir_m1", "vel_2p5", "incline_m15", "goal_1p5_m2"]
+    for i in ids:
+        check_task_id(f"maml_k20_{i}")
