@@ -32,7 +32,7 @@ def _params(path, **aedist):
         "sim_node": {"ros__parameters": {
             "task_ids": list(POINT_TASKS), "task_specs": list(POINT_TASKS.values()),
             "mode": "lockstep", "horizon": 40, "max_episodes": 6, "seed": 3,
-            "env_kwargs": json.dumps({"goal_tolerance": 0.0}), "min_subscribers": 3,
+            "env_kwargs": json.dumps({"goal_tolerance": 0.0}), "min_subscribers": 2,
             "start_delay_s": 1.5}},
         "policy_node": {"ros__parameters": {"adapt_after_episodes": 3, "seed": 1}},
         "aedist_node": {"ros__parameters": dict({
@@ -139,7 +139,8 @@ def test_bag_holds_every_message_readable_by_independent_readers(recorded):
             assert msg.layout.dim[0].label.startswith("aedist/transition/1;")
             n_tr += 1
     assert counts[T.TRANSITION] == steps == n_tr
-    assert counts[T.OBSERVATION] == steps
+    # one observation per step plus every episode's final state
+    assert counts[T.OBSERVATION] == steps + len(POINT_TASKS) * 6
     assert counts[T.ACTION] == steps
     assert counts[T.REWARD] == steps
     assert counts[T.EPISODE_RETURN] == len(POINT_TASKS) * 6

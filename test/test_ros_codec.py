@@ -33,9 +33,13 @@ def test_transition_round_trip_through_rclpy_message_and_cdr():
 
 
 def test_every_kind_round_trips():
-    o = codec.Observation("a1", 1, 2, 0.1, np.arange(5.0))
-    assert codec.decode_observation(codec.to_msg(*codec.encode_observation(o))).obs.tolist() \
-        == list(range(5))
+    o = codec.Observation("a1", 1, 2, 0.1, np.arange(5.0), -0.5, codec.TRUNCATED)
+    back = codec.decode_observation(codec.to_msg(*codec.encode_observation(o)))
+    assert back.obs.tolist() == list(range(5))
+    assert (back.reward, back.done) == (-0.5, codec.TRUNCATED)
+    bad = codec.to_msg("aedist/observation/1;task=a1;s=1", np.array([0, 0, 0, 0, 7, 1.0]))
+    with pytest.raises(codec.CodecError, match="done flag must be 0, 1 or 2"):
+        codec.decode_observation(bad)
     a = codec.Action("a1", 1, 2, np.array([0.5, -0.5]), "adapted")
     back = codec.decode_action(codec.to_msg(*codec.encode_action(a)))
     assert back.policy == "adapted" and back.action.tolist() == [0.5, -0.5]

@@ -56,7 +56,7 @@ def run(argv=None) -> int:
     rclpy.init(args=["bringup", "--ros-args", "--params-file", params_file, *ros_args[1:]])
     nodes = []
     try:
-        subs = 3 if args.bag else 2
+        subs = 2 if args.bag else 1   # aedist_node (+ recorder) on /aedist/transition
         nodes.append(PolicyNode(parameter_overrides=[
             Parameter("checkpoint", value=os.path.abspath(args.checkpoint))]))
         ae = AEDistNode()

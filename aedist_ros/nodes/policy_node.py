@@ -1,10 +1,11 @@
 """policy_node: serves the meta-policy's actions per task and adapts online (few-shot).
 
-Observations in, actions out (tagged ``meta`` or ``adapted``); transitions feed
-:class:`aedist_ros.learn.online.OnlineAdapter`, which takes the inner-loop step for a task
-after ``adapt_after_episodes`` of its episodes. The first observation of an episode is held
-until the previous episode's final transition has been recorded, so whether an episode runs on
-the meta or the adapted parameters does not depend on message timing (lockstep determinism).
+Observations in, actions out (tagged ``meta`` or ``adapted``). Each observation carries the
+reward of the step that led to it and a done flag, so the policy's own (obs, action) pairs
+plus the next observation feed :class:`aedist_ros.learn.online.OnlineAdapter`, which takes
+the inner-loop step for a task after ``adapt_after_episodes`` of its episodes. Everything
+arrives on one topic in order, so whether an episode runs on the meta or the adapted
+parameters does not depend on message timing (lockstep determinism).
 """
 from __future__ import annotations
 
@@ -42,13 +43,11 @@ class PolicyNode(Node):
             seed=int(cfg["seed"]), deterministic=bool(cfg["deterministic"]))
         self.family = mconf.get("family", "")
         self.dropped = 0
-        self.episodes_done: dict[str, int] = {}
-        self.held: dict[str, codec.Observation] = {}
+        self.pending: dict[str, tuple] = {}   # task -> (episode, step, obs, action) served
         deep = qos("reliable_deep")
         self.pub_act = self.create_publisher(Float64MultiArray, T.ACTION, deep)
         self.pub_events = self.create_publisher(String, T.POLICY_EVENTS, qos("reliable_latched"))
         self.create_subscription(Float64MultiArray, T.OBSERVATION, self._on_obs, deep)
-        self.create_subscription(Float64MultiArray, T.TRANSITION, self._on_transition, deep)
         self.create_service(Trigger, T.SRV_POLICY_ADAPT, self._on_adapt)
         self.create_service(Trigger, T.SRV_POLICY_RESET, self._on_reset)
         self.get_logger().info(f"serving {cfg['checkpoint']} (obs {self.obs_dim}, act "
@@ -67,33 +66,19 @@ class PolicyNode(Node):
         if o.obs.size != self.obs_dim:
             return self._drop(f"task {o.task!r}: observation has {o.obs.size} dims, the "
                               f"policy expects {self.obs_dim}")
-        if o.step == 0 and o.episode > self.episodes_done.get(o.task, 0):
-            self.held[o.task] = o      # wait for the previous episode's last transition
+        prev = self.pending.pop(o.task, None)
+        if prev is not None and (prev[0], prev[1] + 1) == (o.episode, o.step):
+            # the step (s, a) we served ended in this state with this reward
+            event = self.adapter.record(o.task, o.episode, prev[2], prev[3], o.reward, o.obs,
+                                        o.done != codec.RUNNING, o.done == codec.TERMINATED)
+            if event is not None:
+                self._publish_event(event.to_dict())
+        if o.done != codec.RUNNING:
             return
-        self._serve(o)
-
-    def _serve(self, o: codec.Observation) -> None:
         a = self.adapter.act(o.task, o.obs)
+        self.pending[o.task] = (o.episode, o.step, o.obs, a)
         act = codec.Action(o.task, o.episode, o.step, a, self.adapter.tag(o.task))
         self.pub_act.publish(codec.to_msg(*codec.encode_action(act)))
-
-    def _on_transition(self, msg) -> None:
-        try:
-            t = codec.decode_transition(msg)
-        except codec.CodecError as exc:
-            return self._drop(str(exc))
-        if t.s.size != self.obs_dim or t.a.size != self.act_dim:
-            return self._drop(f"task {t.task!r}: transition dims s={t.s.size}, a={t.a.size}; "
-                              f"policy has obs {self.obs_dim}, act {self.act_dim}")
-        event = self.adapter.record(t.task, t.episode, t.s, t.a, t.reward, t.s_next, t.done)
-        if event is not None:
-            self._publish_event(event.to_dict())
-        if t.done:
-            self.episodes_done[t.task] = t.episode + 1
-            held = self.held.get(t.task)
-            if held is not None and held.episode <= t.episode + 1:
-                del self.held[t.task]
-                self._serve(held)
 
     def _publish_event(self, event: dict) -> None:
         self.pub_events.publish(String(data=json.dumps(event)))

@@ -1,5 +1,9 @@
 """sim_node: hosts MuJoCo tasks and publishes observations, transitions, rewards and /clock.
 
+Each observation carries the reward of the step that led to it and a done flag; the final
+state of every episode is published too (done = terminated or truncated, no action expected),
+so a policy learns from the observation stream alone.
+
 Lockstep mode: task k is stepped exactly when the action for its pending (episode, step)
 arrives, so a run is deterministic; after ``action_timeout_s`` without it the fallback action
 (zero or hold) is applied and ``lockstep_timeouts`` is incremented. Free mode: a timer steps
@@ -35,6 +39,7 @@ class _TaskSlot:
         self.waiting_since = None
         self.finished = False
         self.episode_return = 0.0
+        self.reward_in = 0.0      # reward of the step that led to ``obs`` (0 after a reset)
 
 
 class SimNode(Node):
@@ -86,10 +91,12 @@ class SimNode(Node):
     def _reset_slot(self, s: _TaskSlot) -> None:
         obs, _ = s.env.reset(seed=s.seed + s.episode)
         s.obs, s.step, s.episode_return = np.asarray(obs, float), 0, 0.0
+        s.reward_in = 0.0
         s.waiting_since = None
 
     def _publish_obs(self, s: _TaskSlot) -> None:
-        o = codec.Observation(s.id, s.episode, s.step, s.sim_time, s.obs)
+        """Publish the state awaiting an action (lockstep: start the timeout clock)."""
+        o = codec.Observation(s.id, s.episode, s.step, s.sim_time, s.obs, s.reward_in)
         self.pub_obs.publish(codec.to_msg(*codec.encode_observation(o)))
         s.waiting_since = time.monotonic()
 
@@ -112,6 +119,11 @@ class SimNode(Node):
         self.counters["steps"] += 1
         self.pub_clock.publish(Clock(clock=self._stamp(min(x.sim_time for x in self.slots))))
         if done:
+            # the episode's final state, for policies that learn from observations alone
+            final = codec.Observation(s.id, s.episode, s.step + 1, s.sim_time,
+                                      np.asarray(obs, float), float(reward),
+                                      codec.TERMINATED if term else codec.TRUNCATED)
+            self.pub_obs.publish(codec.to_msg(*codec.encode_observation(final)))
             er = codec.EpisodeReturn(s.id, s.episode, s.episode_return, s.step + 1, policy)
             self.pub_ret.publish(codec.to_msg(*codec.encode_episode_return(er)))
             self.counters["episodes"] += 1
@@ -121,7 +133,7 @@ class SimNode(Node):
                 return
             self._reset_slot(s)
         else:
-            s.obs, s.step = np.asarray(obs, float), s.step + 1
+            s.obs, s.step, s.reward_in = np.asarray(obs, float), s.step + 1, float(reward)
 
     @staticmethod
     def _stamp(t: float):

@@ -9,8 +9,8 @@ whose ``label`` is a self-describing header::
 and ``data`` starts with a fixed numeric header per kind (see :data:`HEADERS`) followed by the
 vectors. Example, a tensegrity transition::
 
-    label = "aedist/transition/1;task=incline_10;policy=meta;s=96;a=24"
-    data  = [episode, step, sim_time, reward, done, s(96), a(24), s_next(96)]
+    label = "aedist/transition/1;task=incline_10;policy=meta;s=100;a=24"
+    data  = [episode, step, sim_time, reward, done, s(100), a(24), s_next(100)]
 
 The functions here work on rclpy messages and on any object with the same attributes
 (``mcap_ros2`` decoded messages, rosbags messages), so the offline tools stay ROS-free: only
@@ -28,7 +28,7 @@ from aedist_ros.ros.topics import check_task_id
 VERSION = 1
 #: numeric header fields at the start of ``data``, per kind
 HEADERS = {
-    "observation": ("episode", "step", "sim_time"),
+    "observation": ("episode", "step", "sim_time", "reward", "done"),
     "action": ("episode", "step"),
     "transition": ("episode", "step", "sim_time", "reward", "done"),
     "reward": ("episode", "step", "total"),
@@ -41,13 +41,24 @@ class CodecError(ValueError):
     """A message that does not follow the layout above (what was wrong is in the text)."""
 
 
+#: ``Observation.done`` values: the episode goes on (an action is expected), or it ended here
+RUNNING, TERMINATED, TRUNCATED = 0, 1, 2
+
+
 @dataclass
 class Observation:
+    """The state of ``task`` at ``step`` of ``episode`` with the reward of the step that led
+    here (0 at a reset) and ``done``: RUNNING (an action is expected), TERMINATED or
+    TRUNCATED (the episode's final state; no action is expected). A policy can learn from the
+    observation stream alone: (obs_k, its action a_k, reward and state of observation k+1)."""
+
     task: str
     episode: int
     step: int
     sim_time: float
     obs: np.ndarray
+    reward: float = 0.0
+    done: int = RUNNING
 
 
 @dataclass
@@ -185,7 +196,7 @@ def _task(fields: dict) -> str:
 def encode_observation(o: Observation) -> tuple[str, np.ndarray]:
     obs = np.asarray(o.obs, dtype=np.float64).ravel()
     return (make_label("observation", task=check_task_id(o.task), s=obs.size),
-            np.concatenate(([o.episode, o.step, o.sim_time], obs)))
+            np.concatenate(([o.episode, o.step, o.sim_time, o.reward, o.done], obs)))
 
 
 def encode_action(a: Action) -> tuple[str, np.ndarray]:
@@ -222,7 +233,11 @@ def decode_observation(msg: Any) -> Observation:
     kind, f, data = _payload(msg)
     _expect("observation", kind)
     head, obs = _split(data, kind, [_int_field(f, "s")])
-    return Observation(_task(f), int(head[0]), int(head[1]), float(head[2]), obs.copy())
+    done = int(head[4])
+    if done not in (RUNNING, TERMINATED, TRUNCATED):
+        raise CodecError(f"observation done flag must be 0, 1 or 2, got {head[4]!r}")
+    return Observation(_task(f), int(head[0]), int(head[1]), float(head[2]), obs.copy(),
+                       float(head[3]), done)
 
 
 def decode_action(msg: Any) -> Action:

@@ -99,9 +99,9 @@ SIM = (
     ParamSpec("env_kwargs", "{}", "JSON object of extra environment constructor arguments",
               _json_object),
     ParamSpec("start_paused", False, "start paused (unpause with the pause service)"),
-    ParamSpec("min_subscribers", 1, "lockstep: start once /aedist/transition has this many "
-              "subscribers (policy, aedist, recorder) and /aedist/observation has one",
-              _positive),
+    ParamSpec("min_subscribers", 0, "lockstep: start once /aedist/observation has a subscriber "
+              "(the policy) and /aedist/transition has this many (aedist_node, recorder)",
+              _non_negative),
     ParamSpec("start_delay_s", 0.0, "lockstep: extra seconds to wait once subscribers are "
               "there (lets a recorder finish subscribing to every topic)", _non_negative),
 )

@@ -58,7 +58,8 @@ CLOCK_T = "rosgraph_msgs/msg/Clock"
 
 TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec(OBSERVATION, F64_ARRAY, "reliable_deep", "per task per control step",
-              "observation of one task at one step (label: task, step, episode)"),
+              "state of one task at one step, the reward that led there and a done flag "
+              "(every episode's final state too)"),
     TopicSpec(ACTION, F64_ARRAY, "reliable_deep", "per task per control step",
               "action for (task, step); the label carries the policy tag, meta or adapted"),
     TopicSpec(TRANSITION, F64_ARRAY, "reliable_deep", "per task per control step",

@@ -259,6 +259,12 @@ _mju_dot, _mju_copy = mujoco.mju_dot, mujoco.mju_copy
 _mj_step, _mj_rnePostConstraint = mujoco.mj_step, mujoco.mj_rnePostConstraint
 _F64 = np.dtype(np.float64)
 _clip = getattr(getattr(getattr(np, "_core", None), "umath", None), "clip", None) or np.clip
+# the contact clip bounds as 0-d float64 arrays: the clip ufunc then skips converting two
+# Python floats every call (about 0.5 us); the result is the same float64 clip
+_CLIP_LO = np.array(-CONTACT_CLIP, dtype=np.float64)
+_CLIP_HI = np.array(CONTACT_CLIP, dtype=np.float64)
+#: ``ACTION_SCALE ** 2``, the control cost's divisor (precomputed for the step path).
+_ACTION_SCALE2 = ACTION_SCALE * ACTION_SCALE
 
 
 def ctrl_cost(action: np.ndarray, weight: float, scale: float = ACTION_SCALE) -> float:
@@ -412,6 +418,8 @@ class AntEnv(TaskEnv):
         self._torso_id = torso
         self._zlo, self._zhi = HEALTHY_Z_RANGE
         self._need_cfrc = self.contact_forces_in_obs or self.contact_cost_weight > 0
+        # what the step path reads, bound in one tuple (one attribute lookup per step)
+        self._hot = (self._qpos, self._ctrl, m, d, qa, qa + 2)
         # the arrays whose concatenation is the observation (fast path), else None
         self._obs_parts = None
         if self._obs_identity:
@@ -508,39 +516,57 @@ class AntEnv(TaskEnv):
             a = np.asarray(a, dtype=np.float64)
         if a.shape != self._act_shape:
             raise ValueError(f"action must have shape {self._act_shape}, got {a.shape}")
-        c_ctrl = ctrl_cost(a, self.ctrl_cost_weight)
+        # the reward terms below are inlined copies of ctrl_cost, contact_cost, survive_reward
+        # and the family terms (a Python call each costs more than the term); test_ant_env
+        # checks them against those functions
+        c_ctrl = self.ctrl_cost_weight * _mju_dot(a, a) / _ACTION_SCALE2
         if not math.isfinite(c_ctrl):  # NaN/inf entries (checked elementwise only then)
             self._reject_action(a)
-        qpos = self._qpos
-        ix = self._ix
+        qpos, ctrl, m, d, ix, iz = self._hot
         x0 = qpos.item(ix)
-        m, d = self._model, self._data
-        _mju_copy(self._ctrl, a)
+        ctrl[:] = a
         _mj_step(m, d, self.frame_skip)
         if self._need_cfrc:
             _mj_rnePostConstraint(m, d)  # fills cfrc_ext (mj_step leaves it empty)
-            c_contact = contact_cost(self._cfrc, self.contact_cost_weight, self._cbuf)
+            cbuf = self._cbuf
+            _clip(self._cfrc, _CLIP_LO, _CLIP_HI, out=cbuf)
+            c_contact = self.contact_cost_weight * _mju_dot(cbuf, cbuf)
         else:  # contact cost off and no contact forces observed: skip the extra pass
             c_contact = 0.0
         x = qpos.item(ix)
-        z = qpos.item(self._iz)
+        z = qpos.item(iz)
         v_x = (x - x0) / self.dt
+        ctrl_term = -c_ctrl
+        contact_term = -c_contact
+        # the info dict of base.reward_info, built directly (every value is a float already;
+        # its keys are constants): info["reward_terms"] and info["reward_<term>"]
         code = self._code
         if code == _DIRECTION:
-            terms = {"forward": forward_reward(self._p0, v_x),
-                     "ctrl_cost": -c_ctrl, "contact_cost": -c_contact,
-                     "survive": survive_reward()}
+            main = self._p0 * v_x  # forward_reward
+            terms = {"forward": main, "ctrl_cost": ctrl_term, "contact_cost": contact_term,
+                     "survive": SURVIVE_REWARD}
+            info = {"reward_terms": terms, "reward_forward": main,
+                    "reward_ctrl_cost": ctrl_term, "reward_contact_cost": contact_term,
+                    "reward_survive": SURVIVE_REWARD}
         elif code == _VELOCITY:
-            terms = {"velocity_error": velocity_error(v_x, self._p0),
-                     "velocity_bonus": VELOCITY_BONUS,
-                     "ctrl_cost": -c_ctrl, "contact_cost": -c_contact,
-                     "survive": survive_reward()}
+            main = -abs(v_x - self._p0)  # velocity_error
+            terms = {"velocity_error": main, "velocity_bonus": VELOCITY_BONUS,
+                     "ctrl_cost": ctrl_term, "contact_cost": contact_term,
+                     "survive": SURVIVE_REWARD}
+            info = {"reward_terms": terms, "reward_velocity_error": main,
+                    "reward_velocity_bonus": VELOCITY_BONUS,
+                    "reward_ctrl_cost": ctrl_term, "reward_contact_cost": contact_term,
+                    "reward_survive": SURVIVE_REWARD}
         else:
-            terms = {"goal_distance": goal_distance(x, qpos.item(self._iy), self._p0, self._p1),
-                     "goal_bonus": GOAL_BONUS,
-                     "ctrl_cost": -c_ctrl, "contact_cost": -c_contact,
-                     "survive": survive_reward()}
-        reward, info = reward_info(terms)
+            main = -(abs(x - self._p0) + abs(qpos.item(self._iy) - self._p1))  # goal_distance
+            terms = {"goal_distance": main, "goal_bonus": GOAL_BONUS,
+                     "ctrl_cost": ctrl_term, "contact_cost": contact_term,
+                     "survive": SURVIVE_REWARD}
+            info = {"reward_terms": terms, "reward_goal_distance": main,
+                    "reward_goal_bonus": GOAL_BONUS,
+                    "reward_ctrl_cost": ctrl_term, "reward_contact_cost": contact_term,
+                    "reward_survive": SURVIVE_REWARD}
+        reward = sum(terms.values())  # as reward_info sums them (same order)
         t = self._t = self._t + 1
         obs = np.concatenate(self._obs_parts) if self._obs_parts else self._observation()
         return obs, reward, not (self._zlo <= z <= self._zhi), t >= self.horizon, info
