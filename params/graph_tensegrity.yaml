@@ -5,7 +5,7 @@ sim_node:
     task_specs: ["tensegrity_incline:incline=0", "tensegrity_incline:incline=10",
                  "tensegrity_incline:incline=20", "tensegrity_incline:incline=30"]
     mode: lockstep
-    action_timeout_s: 2.0
+    action_timeout_s: 10.0
     fallback: zero
     horizon: 100
     max_episodes: 4

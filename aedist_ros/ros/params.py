@@ -85,7 +85,7 @@ SIM = (
     ParamSpec("mode", "lockstep", "lockstep: step k+1 only once the action for step k arrived "
               "(deterministic); free: run at real_time_factor with the latest action",
               _one_of("lockstep", "free")),
-    ParamSpec("action_timeout_s", 2.0, "lockstep: seconds to wait for an action before the "
+    ParamSpec("action_timeout_s", 10.0, "lockstep: seconds to wait for an action before the "
               "fallback action is used (and the timeout counter incremented)", _positive),
     ParamSpec("fallback", "zero", "action used on timeout: zero or hold (the last action)",
               _one_of("zero", "hold")),
