@@ -40,8 +40,9 @@ def bench_single(total_steps: int, seed: int = 0, integrator: str | None = None)
     """Env step vs raw mj_step x frame_skip on the same model and trajectories.
 
     The env (its own MjData) and the raw loop (a second MjData of the same MjModel, started
-    from the env's reset state) advance in lockstep with the same actions: every step is timed
-    env-then-raw, so both see the same machine load, and the medians of the per-step times give
+    from the env's reset state) advance in lockstep with the same actions: every step times
+    both, env first on even steps and raw first on odd ones, so both see the same machine load
+    and neither gains from going second, and the medians of the per-step times give
     the ratio (robust to preemption on a shared machine). Both trajectories must stay bitwise
     identical, which shows the two do the same physics. ``integrator`` (e.g. "RK4") overrides
     the model's integrator for both, for context.
@@ -67,15 +68,27 @@ def bench_single(total_steps: int, seed: int = 0, integrator: str | None = None)
         mujoco.mj_resetData(model, raw)  # like env.reset: clears the solver warm start too
         mujoco.mj_setState(model, raw, env.physics.get_state(), spec)
         mujoco.mj_forward(model, raw)
-        for a in actions:
-            t0 = clock()
-            _, _, term, trunc, _ = step(a)
-            t1 = clock()
-            ctrl[:] = a
-            mujoco.mj_step(model, raw, fs)
-            t2 = clock()
-            env_ns.append(t1 - t0)
-            raw_ns.append(t2 - t1)
+        for k, a in enumerate(actions):
+            # alternate which side goes first: the first of two back-to-back timings runs
+            # colder (caches, branch predictors), which would bias a fixed order
+            if k % 2 == 0:
+                t0 = clock()
+                _, _, term, trunc, _ = step(a)
+                t1 = clock()
+                ctrl[:] = a
+                mujoco.mj_step(model, raw, fs)
+                t2 = clock()
+                env_ns.append(t1 - t0)
+                raw_ns.append(t2 - t1)
+            else:
+                t0 = clock()
+                ctrl[:] = a
+                mujoco.mj_step(model, raw, fs)
+                t1 = clock()
+                _, _, term, trunc, _ = step(a)
+                t2 = clock()
+                raw_ns.append(t1 - t0)
+                env_ns.append(t2 - t1)
             if term or trunc:
                 break
         raw_state = np.empty(mujoco.mj_stateSize(model, spec))

@@ -27,9 +27,10 @@ Shared terms (as in cbfinn/maml_rl; the reference notes' ``maml-rl.md``):
   substep, as Gymnasium's MuJoCo envs do).
 * ``survive = 0.05`` each step.
 
-Every term is returned in ``info`` via :func:`aedist_ros.sim.base.reward_info`
-(``info["reward_terms"]`` and ``info["reward_<term>"]``); costs are stored as their (negative)
-contribution, so the terms sum to the reward exactly.
+Every term is returned in ``info`` as :func:`aedist_ros.sim.base.reward_info` lays it out
+(``info["reward_terms"]`` and ``info["reward_<term>"]``; the step path builds that dict directly,
+with the same keys, order and float values); costs are stored as their (negative) contribution,
+so the terms sum to the reward exactly.
 
 Episodes terminate when the torso height leaves ``HEALTHY_Z_RANGE = [0.2, 1.0]`` m (the classic
 Ant bound: above 1.0 m the ant has jumped off the ground; below 0.2 m the 0.25 m torso sphere
@@ -71,7 +72,7 @@ import numpy as np
 from gymnasium import spaces
 
 from aedist_ros.seeding import make_rng, spawn_seeds
-from aedist_ros.sim.base import load_family_yaml, Task, TaskEnv, check_range, reward_info
+from aedist_ros.sim.base import load_family_yaml, Task, TaskEnv, check_range
 from aedist_ros.sim.physics import MJCFError, Physics
 
 # -- constants (hyperparameters of the task families) ----------------------------------------
@@ -257,6 +258,7 @@ def goal_distance(x: float, y: float, goal_x: float, goal_y: float) -> float:
 # wrapper adds about 2 us), with a public fallback.
 _mju_dot, _mju_copy = mujoco.mju_dot, mujoco.mju_copy
 _mj_step, _mj_rnePostConstraint = mujoco.mj_step, mujoco.mj_rnePostConstraint
+_mj_getState = mujoco.mj_getState
 _F64 = np.dtype(np.float64)
 _clip = getattr(getattr(getattr(np, "_core", None), "umath", None), "clip", None) or np.clip
 # the contact clip bounds as 0-d float64 arrays: the clip ufunc then skips converting two
@@ -414,12 +416,23 @@ class AntEnv(TaskEnv):
         self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl  # views, valid for d's life
         # contact wrenches of every body but the world, flat (cfrc_ext rows are contiguous)
         self._cfrc = d.cfrc_ext[1:].reshape(-1)
-        self._cbuf = np.empty_like(self._cfrc)  # clipped wrenches (contact cost, observation)
+        n_state = m.nq + m.nv
+        # the observation is built in this buffer and copied once per step: on the fast path
+        # (model laid out like ours) its head [qpos, qvel] comes from one mj_getState call and
+        # its tail is the clipped-wrench buffer itself (a view) when contact forces are observed
+        self._obs_buf = np.empty(n_state + (self._cfrc.size if self.contact_forces_in_obs else 0))
+        self._obs_head = self._obs_buf[:n_state]
+        self._obs_sig = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL)
+        if self.contact_forces_in_obs:
+            self._cbuf = self._obs_buf[n_state:]  # clipped wrenches (contact cost, observation)
+        else:
+            self._cbuf = np.empty_like(self._cfrc)  # clipped wrenches (contact cost)
         self._torso_id = torso
         self._zlo, self._zhi = HEALTHY_Z_RANGE
         self._need_cfrc = self.contact_forces_in_obs or self.contact_cost_weight > 0
-        # what the step path reads, bound in one tuple (one attribute lookup per step)
-        self._hot = (self._qpos, self._ctrl, m, d, qa, qa + 2)
+        # what the step path reads, bound in one tuple (one attribute lookup per step); qpos
+        # is read through a memoryview, whose indexing gives a float 4 times faster than .item
+        self._hot = (memoryview(self._qpos), self._ctrl, m, d, qa, qa + 2)
         # the arrays whose concatenation is the observation (fast path), else None
         self._obs_parts = None
         if self._obs_identity:
@@ -517,24 +530,24 @@ class AntEnv(TaskEnv):
         if a.shape != self._act_shape:
             raise ValueError(f"action must have shape {self._act_shape}, got {a.shape}")
         # the reward terms below are inlined copies of ctrl_cost, contact_cost, survive_reward
-        # and the family terms (a Python call each costs more than the term); test_ant_env
-        # checks them against those functions
+        # and the family terms (a Python call each costs about as much as the term); keep
+        # them in step with those functions (test_ant_env checks the terms' formulas)
         c_ctrl = self.ctrl_cost_weight * _mju_dot(a, a) / _ACTION_SCALE2
         if not math.isfinite(c_ctrl):  # NaN/inf entries (checked elementwise only then)
             self._reject_action(a)
         qpos, ctrl, m, d, ix, iz = self._hot
-        x0 = qpos.item(ix)
+        x0 = qpos[ix]
         ctrl[:] = a
         _mj_step(m, d, self.frame_skip)
         if self._need_cfrc:
             _mj_rnePostConstraint(m, d)  # fills cfrc_ext (mj_step leaves it empty)
             cbuf = self._cbuf
-            _clip(self._cfrc, _CLIP_LO, _CLIP_HI, out=cbuf)
+            _clip(self._cfrc, _CLIP_LO, _CLIP_HI, cbuf)  # out= given by position (faster)
             c_contact = self.contact_cost_weight * _mju_dot(cbuf, cbuf)
         else:  # contact cost off and no contact forces observed: skip the extra pass
             c_contact = 0.0
-        x = qpos.item(ix)
-        z = qpos.item(iz)
+        x = qpos[ix]
+        z = qpos[iz]
         v_x = (x - x0) / self.dt
         ctrl_term = -c_ctrl
         contact_term = -c_contact
@@ -558,7 +571,7 @@ class AntEnv(TaskEnv):
                     "reward_ctrl_cost": ctrl_term, "reward_contact_cost": contact_term,
                     "reward_survive": SURVIVE_REWARD}
         else:
-            main = -(abs(x - self._p0) + abs(qpos.item(self._iy) - self._p1))  # goal_distance
+            main = -(abs(x - self._p0) + abs(qpos[self._iy] - self._p1))  # goal_distance
             terms = {"goal_distance": main, "goal_bonus": GOAL_BONUS,
                      "ctrl_cost": ctrl_term, "contact_cost": contact_term,
                      "survive": SURVIVE_REWARD}
@@ -568,7 +581,11 @@ class AntEnv(TaskEnv):
                     "reward_survive": SURVIVE_REWARD}
         reward = sum(terms.values())  # as reward_info sums them (same order)
         t = self._t = self._t + 1
-        obs = np.concatenate(self._obs_parts) if self._obs_parts else self._observation()
+        if self._obs_parts:
+            _mj_getState(m, d, self._obs_head, self._obs_sig)  # [qpos, qvel]
+            obs = self._obs_buf.copy()
+        else:
+            obs = self._observation()
         return obs, reward, not (self._zlo <= z <= self._zhi), t >= self.horizon, info
 
     def _reject_action(self, a: np.ndarray) -> None:
