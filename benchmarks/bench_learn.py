@@ -21,6 +21,7 @@ import argparse
 import copy
 import importlib.util
 import json
+import os
 import platform
 import statistics
 import time
@@ -146,8 +147,9 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(1)
     have_ant = importlib.util.find_spec("aedist_ros.sim.ant") is not None
-    out: dict = {"machine": f"{platform.machine()} {torch.get_num_threads()} torch thread(s), "
-                            "2-core CPU shared with other contributors, no GPU",
+    out: dict = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs, "
+                            f"{torch.get_num_threads()} torch thread(s), load average "
+                            f"{os.getloadavg()[0]:.1f}",
                  "goal_ratio": 0.7, "sampler": [], "meta_iteration": []}
     out["sampler"].append(bench_sampler("point_goal", 20, 20, 100, args.rounds))
     if have_ant:
