@@ -17,7 +17,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from aedist_ros.nodes.common import declare_and_read, qos, run_nodes
+from aedist_ros.nodes.common import declare_and_read, hot_subscription, qos, run_nodes
 from aedist_ros.ros import codec, params as P, topics as T
 from aedist_ros.scoring import DimensionMismatch, TaskBuffers, score_tasks
 
@@ -37,8 +37,8 @@ class AEDistNode(Node):
         self.received = 0
         self.last_table = None
         rx, work = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()
-        self.create_subscription(Float64MultiArray, T.TRANSITION, self._on_transition,
-                                 qos("reliable_deep"), callback_group=rx)
+        hot_subscription(self, Float64MultiArray, T.TRANSITION, self._on_transition,
+                         "reliable_deep", callback_group=rx)
         self.pub_scores = self.create_publisher(DiagnosticArray, T.SCORES,
                                                 qos("reliable_latched"))
         self.pub_task = {}

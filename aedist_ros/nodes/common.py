@@ -73,3 +73,27 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Optional[list] = 
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+def quiet_events():
+    """Event callbacks for per-control-step publishers and subscriptions: no QoS event
+    handlers. rclpy adds each handler (incompatible QoS, incompatible type) to the wait set
+    that every spin rebuilds; on the lockstep loop they cost about a third of the time
+    (measured with ``benchmarks/bench_graph_lockstep.py``). The price: no incompatible-QoS
+    warning on these topics (their QoS is in the README's interface table)."""
+    from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+
+    return (PublisherEventCallbacks(use_default_callbacks=False),
+            SubscriptionEventCallbacks(use_default_callbacks=False))
+
+
+def hot_publisher(node, msg_type, topic: str, qos_name: str):
+    """A publisher for a per-step topic (see :func:`quiet_events`)."""
+    return node.create_publisher(msg_type, topic, qos(qos_name),
+                                 event_callbacks=quiet_events()[0])
+
+
+def hot_subscription(node, msg_type, topic: str, callback, qos_name: str, **kwargs):
+    """A subscription to a per-step topic (see :func:`quiet_events`)."""
+    return node.create_subscription(msg_type, topic, callback, qos(qos_name),
+                                    event_callbacks=quiet_events()[1], **kwargs)

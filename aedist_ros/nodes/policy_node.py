@@ -18,7 +18,8 @@ from std_srvs.srv import Trigger
 
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
 from aedist_ros.learn.online import OnlineAdapter
-from aedist_ros.nodes.common import StartupError, declare_and_read, qos, run_nodes
+from aedist_ros.nodes.common import (StartupError, declare_and_read, hot_publisher,
+                                     hot_subscription, qos, run_nodes)
 from aedist_ros.ros import codec, params as P, topics as T
 
 
@@ -44,10 +45,9 @@ class PolicyNode(Node):
         self.family = mconf.get("family", "")
         self.dropped = 0
         self.pending: dict[str, tuple] = {}   # task -> (episode, step, obs, action) served
-        deep = qos("reliable_deep")
-        self.pub_act = self.create_publisher(Float64MultiArray, T.ACTION, deep)
+        self.pub_act = hot_publisher(self, Float64MultiArray, T.ACTION, "reliable_deep")
         self.pub_events = self.create_publisher(String, T.POLICY_EVENTS, qos("reliable_latched"))
-        self.create_subscription(Float64MultiArray, T.OBSERVATION, self._on_obs, deep)
+        hot_subscription(self, Float64MultiArray, T.OBSERVATION, self._on_obs, "reliable_deep")
         self.create_service(Trigger, T.SRV_POLICY_ADAPT, self._on_adapt)
         self.create_service(Trigger, T.SRV_POLICY_RESET, self._on_reset)
         self.get_logger().info(f"serving {cfg['checkpoint']} (obs {self.obs_dim}, act "

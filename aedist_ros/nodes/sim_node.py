@@ -23,7 +23,8 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from aedist_ros.graph_tasks import parse_task_spec
-from aedist_ros.nodes.common import StartupError, declare_and_read, qos, run_nodes
+from aedist_ros.nodes.common import (StartupError, declare_and_read, hot_publisher,
+                                     hot_subscription, qos, run_nodes)
 from aedist_ros.ros import codec, params as P, topics as T
 from aedist_ros.sim import make_env
 
@@ -65,15 +66,15 @@ class SimNode(Node):
         self.paused = bool(cfg["start_paused"])
         self.counters = {"steps": 0, "episodes": 0, "lockstep_timeouts": 0,
                          "dropped_actions": 0, "stale_actions": 0}
-        deep = qos("reliable_deep")
-        self.pub_obs = self.create_publisher(Float64MultiArray, T.OBSERVATION, deep)
-        self.pub_tr = self.create_publisher(Float64MultiArray, T.TRANSITION, deep)
-        self.pub_rew = self.create_publisher(Float64MultiArray, T.REWARD, deep)
-        self.pub_ret = self.create_publisher(Float64MultiArray, T.EPISODE_RETURN, deep)
-        self.pub_clock = self.create_publisher(Clock, T.CLOCK, qos("clock"))
+        arr = Float64MultiArray
+        self.pub_obs = hot_publisher(self, arr, T.OBSERVATION, "reliable_deep")
+        self.pub_tr = hot_publisher(self, arr, T.TRANSITION, "reliable_deep")
+        self.pub_rew = hot_publisher(self, arr, T.REWARD, "reliable_deep")
+        self.pub_ret = hot_publisher(self, arr, T.EPISODE_RETURN, "reliable_deep")
+        self.pub_clock = hot_publisher(self, Clock, T.CLOCK, "clock")
         self.pub_status = self.create_publisher(DiagnosticArray, T.SIM_STATUS,
                                                 qos("reliable_latched"))
-        self.create_subscription(Float64MultiArray, T.ACTION, self._on_action, deep)
+        hot_subscription(self, arr, T.ACTION, self._on_action, "reliable_deep")
         self.create_service(Trigger, T.SRV_SIM_RESET, self._on_reset)
         self.create_service(SetBool, T.SRV_SIM_PAUSE, self._on_pause)
         self.started = False
