@@ -58,3 +58,15 @@ def params_path(name: str, subdir: str = "") -> str:
         raise FileNotFoundError(f"params file {name!r} not found (looked for {path}); "
                                 f"available: {', '.join(have) or 'none'}")
     return path
+
+
+def find_data_file(*parts: str) -> str:
+    """A shipped data file: the source tree first, then ``<prefix>/share/aedist_ros`` of every
+    ament prefix and of ``sys.prefix``. Never raises: when the file exists nowhere, the
+    source-tree path is returned, so opening it gives a clear FileNotFoundError later."""
+    source = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), *parts)
+    prefixes = os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [sys.prefix]
+    for cand in [source] + [os.path.join(p, "share", PACKAGE, *parts) for p in prefixes if p]:
+        if os.path.isfile(cand):
+            return cand
+    return source

@@ -75,7 +75,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
@@ -84,6 +83,7 @@ import numpy as np
 from gymnasium import spaces
 
 from aedist_ros.seeding import make_rng, spawn_seeds
+from aedist_ros.resources import find_data_file
 from aedist_ros.sim.base import load_family_yaml, Task, TaskEnv, check_range, reward_info
 from aedist_ros.sim.physics import MJCFError, Physics
 
@@ -127,14 +127,8 @@ DEFAULT_FAMILY_CONFIG: dict[str, Any] = {
 
 # -- data files ------------------------------------------------------------------------------
 def _data_file(*parts: str) -> Path:
-    """Locate a shipped data file: the source tree first, then installed ``share/aedist_ros``."""
-    candidates = [Path(__file__).resolve().parents[2].joinpath(*parts)]
-    prefixes = [sys.prefix] + os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
-    candidates += [Path(p, "share", "aedist_ros", *parts) for p in prefixes if p]
-    for c in candidates:
-        if c.is_file():
-            return c
-    return candidates[0]
+    """Locate a shipped data file (see :func:`aedist_ros.resources.find_data_file`)."""
+    return Path(find_data_file(*parts))
 
 
 #: Default MJCF model of the robot.
