@@ -49,8 +49,37 @@ def main() -> int:
     with open(os.path.join(OUT, "summary.json"), "w") as f:
         json.dump({"machine": f"{platform.machine()}, {os.cpu_count()} cores, no GPU",
                    "runs": rows}, f, indent=1, default=str)
+    _write_readme(rows)
     print(json.dumps([{k: r[k] for k in ("seed", "iterations", "env_steps")} for r in rows]))
     return 0
+
+
+def _write_readme(rows) -> None:
+    lines = ["# MAML-TRPO on Ant forward/backward (issue evidence)", "",
+             "Commands: `bash scripts/ant_direction_evidence.sh [ITERATIONS]` trains or resumes "
+             "both seeds (preset `ant_direction`: meta-batch 40, 40 trajectories per task, "
+             "horizon 200, second order), then `scripts/ant_direction_report.py` runs the "
+             "adaptation protocol on each seed's best checkpoint: 20 held-out test tasks "
+             "(10 forward, 10 backward), 20 trajectories per task and step, 0 and 1 VPG steps "
+             "(alpha 0.1), plus a random-initialisation row.", "",
+             f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, no GPU (both seeds "
+             "trained at the same time, one torch thread each).", "",
+             "| seed | meta-iterations | env steps | train wall s | MAML 0 steps | MAML 1 step "
+             "| random init 0 | random init 1 |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        m = r["adapt"]["methods"]
+        cell = [f"{a:.2f} +- {b:.2f}" for a, b in zip(m["maml"]["mean"], m["maml"]["std"])]
+        rnd = [f"{a:.2f} +- {b:.2f}" for a, b in zip(m["random"]["mean"], m["random"]["std"])]
+        lines.append(f"| {r['seed']} | {r['iterations']} | {r['env_steps']} | "
+                     f"{float(r['train_wall_s']):.0f} | {cell[0]} | {cell[1]} | {rnd[0]} | "
+                     f"{rnd[1]} |")
+    lines += ["", "Cells: mean return over the 20 test tasks +- std over tasks. Reference "
+              "(cbfinn/maml_rl, 40 test tasks, horizon 200): MAML 8.7 before and 499.2 after "
+              "one step, oracle 524.8, after up to 500-800 meta-iterations.", "",
+              "Per-seed details: `seed*/adapt/adapt.md`, learning curves `seed*/curve.csv` "
+              "and `seed*/curve.png`."]
+    with open(os.path.join(OUT, "README.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
