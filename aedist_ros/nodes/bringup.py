@@ -87,7 +87,8 @@ def run(argv=None) -> int:
                 print(f"bringup: timeout after {args.timeout:g} s", file=sys.stderr)
                 code = 1 if args.until_finished else 0
                 break
-            if args.until_finished and sim.finished and ae.received >= sim.counters["steps"]:
+            if args.until_finished and sim.finished and sim.delivered \
+                    and ae.received >= sim.counters["steps"]:
                 break
         table = ae.score_round()
         steps, wall = sim.counters["steps"], time.monotonic() - t0

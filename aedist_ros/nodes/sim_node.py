@@ -79,6 +79,7 @@ class SimNode(Node):
         self.create_service(SetBool, T.SRV_SIM_PAUSE, self._on_pause)
         self.started = False
         self.ready_since = None
+        self.delivered = False
         for s in self.slots:
             self._reset_slot(s)
         if cfg["mode"] == "lockstep":
@@ -215,6 +216,7 @@ class SimNode(Node):
 
     def _on_reset(self, request, response):
         with self.lock:
+            self.delivered = False
             for s in self.slots:
                 s.episode, s.sim_time, s.finished = 0, 0.0, False
                 self._reset_slot(s)
@@ -240,6 +242,17 @@ class SimNode(Node):
         st.level = DiagnosticStatus.OK if self.counters["lockstep_timeouts"] == 0 \
             else DiagnosticStatus.WARN
         finished = all(s.finished for s in self.slots)
+        if finished and not self.delivered:
+            # 'finished' promises that every reliable subscriber (recorder, aedist_node) has
+            # received every message: wait for their acknowledgements first
+            from rclpy.duration import Duration
+            self.delivered = all(
+                p.wait_for_all_acked(Duration(seconds=10.0))
+                for p in (self.pub_obs, self.pub_tr, self.pub_rew, self.pub_ret))
+            if not self.delivered:
+                self.get_logger().warning("not every subscriber acknowledged the last "
+                                          "messages within 10 s")
+                self.delivered = True
         st.message = "finished" if finished else ("paused" if self.paused else "running")
         st.values = [KeyValue(key=k, value=str(v)) for k, v in self.counters.items()]
         st.values += [KeyValue(key=f"episode/{s.id}", value=str(s.episode)) for s in self.slots]
