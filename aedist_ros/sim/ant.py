@@ -481,12 +481,7 @@ class AntEnv(TaskEnv):
               options: Optional[dict[str, Any]] = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode of the current task (``options={"task": task}`` switches first)."""
         super().reset(seed=seed)
-        if options:
-            unknown = sorted(set(options) - {"task"})
-            if unknown:
-                raise ValueError(f"unknown reset options {unknown}; allowed: ['task']")
-            if options.get("task") is not None:
-                self.set_task(options["task"])
+        self.apply_reset_options(options)
         self._code, self._p0, self._p1 = self._pending
         m, d = self._model, self._data
         mujoco.mj_resetData(m, d)

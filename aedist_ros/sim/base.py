@@ -150,6 +150,17 @@ class TaskEnv(gym.Env):
         self._task = task
         self.family = task.family
 
+    def apply_reset_options(self, options: Optional[Mapping[str, Any]]) -> None:
+        """Handle ``reset(options=...)``: ``{"task": task}`` switches task first; any other
+        key is a ValueError naming the allowed ones."""
+        if not options:
+            return
+        unknown = sorted(set(options) - {"task"})
+        if unknown:
+            raise ValueError(f"unknown reset options {unknown}; allowed: ['task']")
+        if options.get("task") is not None:
+            self.set_task(options["task"])
+
     # -- actions -----------------------------------------------------------------------------
     def check_action(self, action: Any) -> np.ndarray:
         """Validate an action: right shape, finite. Returns it as a float64 array."""
