@@ -1,9 +1,11 @@
 """Adaptation protocol on the ant_direction runs and a summary in results/maml_ant_direction/.
 
 Run after (or while) scripts/ant_direction_evidence.sh trains: it evaluates each seed's best
-checkpoint so far (0 and 1 VPG steps on 20 held-out tasks, 20 trajectories each, plus a
-random-init row), copies the learning curves and writes README.md with the budgets.
+checkpoint so far (0 and 1 VPG steps on 20 held-out tasks, 40 trajectories each as in training,
+plus a random-init row), copies the learning curves and writes README.md with the budgets.
+Usage: scripts/ant_direction_report.py [--preset ant_direction_mb10]
 """
+import argparse
 import json
 import os
 import platform
@@ -18,10 +20,15 @@ BIN = os.path.dirname(sys.executable)
 
 
 def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--preset", default="ant_direction_mb10",
+                    help="MAML preset the runs were trained with (runs/<preset>_s<seed>)")
+    ap.add_argument("--trajs", type=int, default=40, help="trajectories per task and step")
+    args = ap.parse_args()
     os.makedirs(OUT, exist_ok=True)
     rows = []
     for seed in (0, 1):
-        run = os.path.join(ROOT, "runs", f"ant_direction_s{seed}")
+        run = os.path.join(ROOT, "runs", f"{args.preset}_s{seed}")
         ckpt = os.path.join(run, "checkpoints", "best.safetensors")
         if not os.path.exists(ckpt):
             print(f"no checkpoint yet for seed {seed}: {ckpt}", file=sys.stderr)
@@ -33,7 +40,7 @@ def main() -> int:
                 shutil.copy(os.path.join(run, name), dest)
         t0 = time.time()
         cmd = [os.path.join(BIN, "adapt_maml"), "--checkpoint", ckpt, "--random", "--tasks",
-               "20", "--steps", "1", "--trajs", "20", "--seed", "0", "--out",
+               "20", "--steps", "1", "--trajs", str(args.trajs), "--seed", "0", "--out",
                os.path.join(dest, "adapt"), "--quiet"]
         subprocess.run(cmd, check=True)
         with open(os.path.join(dest, "adapt", "adapt.json")) as f:
@@ -41,7 +48,12 @@ def main() -> int:
         with open(os.path.join(run, "curve.json")) as f:
             curve = json.load(f)
         last = curve[-1]
-        rows.append({"seed": seed, "iterations": last["iteration"] + 1,
+        best = max(curve, key=lambda r: r["post_return"])
+        rows.append({"seed": seed, "preset": args.preset, "trajs": args.trajs,
+                     "train_first": [curve[0]["pre_return"], curve[0]["post_return"]],
+                     "train_last": [last["pre_return"], last["post_return"]],
+                     "train_best": [best["iteration"], best["pre_return"], best["post_return"]],
+                     "iterations": last["iteration"] + 1,
                      "env_steps": last["env_steps"], "train_wall_s": last["wall_time"],
                      "adapt_wall_s": time.time() - t0, "adapt": adapt,
                      "command": " ".join(os.path.relpath(c, ROOT) if c.startswith(ROOT) else c
@@ -55,13 +67,18 @@ def main() -> int:
 
 
 def _write_readme(rows) -> None:
+    preset = rows[0]["preset"] if rows else "ant_direction_mb10"
+    trajs = rows[0]["trajs"] if rows else 40
     lines = ["# MAML-TRPO on Ant forward/backward (issue evidence)", "",
-             "Commands: `bash scripts/ant_direction_evidence.sh [ITERATIONS]` trains or resumes "
-             "both seeds (preset `ant_direction`: meta-batch 40, 40 trajectories per task, "
-             "horizon 200, second order), then `scripts/ant_direction_report.py` runs the "
-             "adaptation protocol on each seed's best checkpoint: 20 held-out test tasks "
-             "(10 forward, 10 backward), 20 trajectories per task and step, 0 and 1 VPG steps "
-             "(alpha 0.1), plus a random-initialisation row.", "",
+             "Commands: `bash scripts/ant_direction_evidence.sh [ITERATIONS] [PRESET]` trains "
+             f"or resumes both seeds (preset `{preset}`: the reference settings of "
+             "cbfinn/maml_rl -- 40 trajectories per task, horizon 200, alpha 0.1, second-order "
+             "MAML-TRPO, max KL 0.01, actions as torques in N m (`action_scale` 150) and a "
+             "0.02 s control step -- with a 10-task meta-batch), then "
+             f"`scripts/ant_direction_report.py --preset {preset}` runs the adaptation "
+             "protocol on each seed's best checkpoint: 20 held-out test tasks (10 forward, 10 "
+             f"backward), {trajs} trajectories per task and step, 0 and 1 VPG steps (alpha "
+             "0.1), plus a random-initialisation row.", "",
              f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, no GPU (both seeds "
              "trained at the same time, one torch thread each).", "",
              "| seed | meta-iterations | env steps | train wall s | MAML 0 steps | MAML 1 step "
@@ -73,11 +90,31 @@ def _write_readme(rows) -> None:
         lines.append(f"| {r['seed']} | {r['iterations']} | {r['env_steps']} | "
                      f"{float(r['train_wall_s']):.0f} | {cell[0]} | {cell[1]} | {rnd[0]} | "
                      f"{rnd[1]} |")
+    lines += ["", "Training curve (`curve.csv`, returns of the sampled meta-batch, before / "
+              "after the inner step):", "",
+              "| seed | iteration 0 | last iteration | best post-adaptation (iteration) |",
+              "|---|---|---|---|"]
+    for r in rows:
+        f0, fl, b = r["train_first"], r["train_last"], r["train_best"]
+        lines.append(f"| {r['seed']} | {f0[0]:.1f} / {f0[1]:.1f} | {fl[0]:.1f} / {fl[1]:.1f} "
+                     f"| {b[1]:.1f} / {b[2]:.1f} ({b[0]}) |")
     lines += ["", "Cells: mean return over the 20 test tasks +- std over tasks. Reference "
               "(cbfinn/maml_rl, 40 test tasks, horizon 200): MAML 8.7 before and 499.2 after "
               "one step, oracle 524.8, after up to 500-800 meta-iterations.", "",
               "Per-seed details: `seed*/adapt/adapt.md`, learning curves `seed*/curve.csv` "
-              "and `seed*/curve.png`."]
+              "and `seed*/curve.png`.", "",
+              "History: the first runs (session 1; `ant_direction` preset with meta-batch 40) "
+              "used normalised actions (`action_scale` 1, the Gymnasium convention) and a "
+              "0.05 s control step. With the policy's initial std of 1.0 that explores with "
+              "+-150 N m torques, random-action episodes ended after ~30-55 steps (the ant "
+              "jumps over the 1.0 m healthy limit), and after 101 / 179 meta-iterations "
+              "(16.9 M / 19.4 M env steps) neither seed showed any gain from adaptation "
+              "(-1.47 -> -0.57 and 0.25 -> -0.83 on 20 held-out tasks; single-task TRPO made "
+              "no progress either in 150 iterations). The reference's actions are torques in "
+              "N m (rllab's ant.xml: gear 1, ctrlrange +-150), so its std of 1.0 means +-1 N m; "
+              "with that convention random episodes last the full 200 steps with return ~8.8 "
+              "(the reference's 8.7 pre-update) and single-task TRPO learns (11.3 -> 24.3 in 60 "
+              "iterations of 4 000 steps)."]
     with open(os.path.join(OUT, "README.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
 

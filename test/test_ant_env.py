@@ -328,3 +328,41 @@ def test_cost_weights_configurable():
         assert idd["reward_contact_cost"] == pytest.approx(2 * ib["reward_contact_cost"])
         if tb:
             break
+
+
+def test_action_scale_is_a_change_of_units():
+    """action_scale=150 (torques in N m, the reference's convention) drives the same physics as
+    the normalised action scaled down, with the same control cost per unit of torque."""
+    norm = AntEnv(task=TASKS["ant_direction"], seed=0)
+    ref = AntEnv(task=TASKS["ant_direction"], seed=0, action_scale=A.REFERENCE_ACTION_SCALE)
+    assert ref.action_space.high[0] == 150.0 and ref.action_space.low[0] == -150.0
+    assert norm.action_space.high[0] == 1.0
+    rng = np.random.default_rng(3)
+    actions = rng.uniform(-1, 1, size=(40, 8))
+    o1, r1 = _rollout(norm, actions, seed=4)
+    o2, r2 = _rollout(ref, actions * 150.0, seed=4)
+    np.testing.assert_allclose(o2, o1, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(r2, r1, rtol=1e-9, atol=1e-12)
+    ref.reset(seed=0)
+    a = np.full(8, 75.0)
+    _, _, _, _, info = ref.step(a)
+    assert info["reward_ctrl_cost"] == pytest.approx(-0.5e-2 * 8 * 0.25)
+    np.testing.assert_allclose(ref.physics.data.ctrl, 0.5)
+
+
+def test_reference_action_scale_random_policy_survives():
+    """With actions in N m a unit-std Gaussian policy barely moves the ant: the episode runs
+    the full horizon (in normalised units the same noise makes the ant jump and terminate)."""
+    env = AntEnv(task=TASKS["ant_direction"], seed=0, action_scale=A.REFERENCE_ACTION_SCALE,
+                 frame_skip=2)
+    rng = np.random.default_rng(0)
+    lengths = []
+    for ep in range(3):
+        env.reset(seed=ep)
+        for t in range(200):
+            _, _, term, trunc, _ = env.step(rng.normal(size=8))
+            if term or trunc:
+                break
+        lengths.append(t + 1)
+        assert trunc and not term
+    assert lengths == [200, 200, 200]

@@ -31,6 +31,18 @@ def test_reference_settings():
     assert set(PRESETS) <= set(available_presets())
 
 
+def test_ant_presets_use_the_reference_action_convention():
+    """Every Ant preset acts in N m (action_scale 150) at a 0.02 s step, as cbfinn/maml_rl."""
+    from aedist_ros.sim.ant import REFERENCE_ACTION_SCALE
+    for name in ("ant_direction", "ant_direction_mb10", "ant_velocity", "ant_goal"):
+        cfg = load_preset(name)
+        assert cfg.env_kwargs == {"action_scale": REFERENCE_ACTION_SCALE, "frame_skip": 2}
+    small, ref = load_preset("ant_direction_mb10"), load_preset("ant_direction")
+    assert small.meta_batch_size == 10
+    diff = {k for k, v in small.to_dict().items() if ref.to_dict()[k] != v}
+    assert diff <= {"meta_batch_size", "eval_num_tasks", "preset", "description"}
+
+
 def test_defaults_and_every_field_documented():
     cfg = MAMLConfig()
     assert cfg.fast_lr == 0.1 and cfg.gamma == 0.99 and cfg.gae_lambda == 1.0

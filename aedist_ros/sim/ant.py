@@ -16,11 +16,18 @@ Shared terms (as in cbfinn/maml_rl; the reference notes' ``maml-rl.md``):
 
 * ``v_x`` is the torso's mean forward velocity over the environment step,
   ``(x_after - x_before) / dt`` with ``dt = frame_skip * timestep`` (0.05 s by default).
-* ``ctrl_cost = -ctrl_cost_weight * sum((a / ACTION_SCALE)^2)`` with weight 0.5e-2. The reference
-  divides the action by 150 because its actions are torques in N m with range +-150; here the
-  action is the normalised motor control in [-1, 1] (torque = 150 N m * a, the motor gear), so
-  ``ACTION_SCALE = 1`` gives the same cost per unit of torque. The cost is taken on the action as
-  given (like the reference); MuJoCo clamps the applied control to [-1, 1].
+* ``ctrl_cost = -ctrl_cost_weight * sum((a / action_scale)^2)`` with weight 0.5e-2. The
+  motor receives ``a / action_scale`` (MuJoCo clamps it to [-1, 1]; torque = 150 N m times
+  that, the motor gear), so the action space is ``[-action_scale, action_scale]``. With the
+  default ``action_scale = 1`` the action is the normalised control (Gymnasium's convention).
+  ``action_scale = 150`` (:data:`REFERENCE_ACTION_SCALE`) makes the action a torque in N m,
+  range +-150, as in cbfinn/maml_rl (rllab's ant.xml: gear 1, ctrlrange +-150). The cost per
+  unit of torque is the same either way, but the *exploration* is not: a Gaussian policy with
+  initial std 1.0 explores with +-1 N m torques in the reference convention and +-150 N m in the
+  normalised one, where random-action episodes end after ~50 steps because the light ant jumps
+  above the 1.0 m healthy limit. The MAML and expert Ant presets therefore use 150 (and
+  ``frame_skip = 2``, the reference's 0.02 s control step). The cost is taken on the action as
+  given (like the reference).
 * ``contact_cost = -contact_cost_weight * sum(clip(cfrc_ext, -1, 1)^2)`` with weight 0.5e-3, over
   the external (contact) wrenches of every body but the world. ``mj_step`` leaves ``cfrc_ext``
   empty, so the env runs ``mj_rnePostConstraint`` once per environment step (after the last
@@ -76,9 +83,10 @@ from aedist_ros.sim.base import load_family_yaml, Task, TaskEnv, check_range
 from aedist_ros.sim.physics import MJCFError, Physics
 
 # -- constants (hyperparameters of the task families) ----------------------------------------
-#: Divisor of the action in the control cost. The reference uses 150 (torques in N m, range
-#: +-150); our actions are already normalised torques (torque = 150 N m * action), so 1.
+#: Default ``action_scale``: the action is the normalised motor control (torque = 150 N m * a).
 ACTION_SCALE = 1.0
+#: ``action_scale`` of cbfinn/maml_rl's Ant: actions are torques in N m, range +-150.
+REFERENCE_ACTION_SCALE = 150.0
 #: Default control-cost weight (cbfinn/maml_rl: 0.5e-2).
 CTRL_COST_WEIGHT = 0.5e-2
 #: Default contact-cost weight (cbfinn/maml_rl: 0.5e-3).
@@ -259,8 +267,6 @@ _clip = getattr(getattr(getattr(np, "_core", None), "umath", None), "clip", None
 # Python floats every call (about 0.5 us); the result is the same float64 clip
 _CLIP_LO = np.array(-CONTACT_CLIP, dtype=np.float64)
 _CLIP_HI = np.array(CONTACT_CLIP, dtype=np.float64)
-#: ``ACTION_SCALE ** 2``, the control cost's divisor (precomputed for the step path).
-_ACTION_SCALE2 = ACTION_SCALE * ACTION_SCALE
 
 
 def ctrl_cost(action: np.ndarray, weight: float, scale: float = ACTION_SCALE) -> float:
@@ -326,6 +332,11 @@ class AntEnv(TaskEnv):
     task_config:
         Task distributions: a mapping like :func:`load_family_config`'s result or a YAML path;
         None uses the module's :data:`family_config`.
+    action_scale:
+        Units of the action: the motors receive ``action / action_scale`` (clamped to [-1, 1])
+        and the action space is ``[-action_scale, action_scale]`` (1.0: normalised control;
+        150.0 = :data:`REFERENCE_ACTION_SCALE`: torques in N m as in cbfinn/maml_rl, whose
+        exploration noise is then 150 times smaller in torque; see the module docstring).
     """
 
     families = FAMILIES
@@ -338,13 +349,22 @@ class AntEnv(TaskEnv):
                  model_path: Optional[str | os.PathLike] = None,
                  render_mode: Optional[str] = None, seed: Optional[int] = None,
                  contact_forces_in_obs: bool = False,
-                 task_config: Optional[Mapping[str, Any] | str | os.PathLike] = None) -> None:
+                 task_config: Optional[Mapping[str, Any] | str | os.PathLike] = None,
+                 action_scale: float = ACTION_SCALE) -> None:
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) \
                 or horizon < 1:
             raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
         if isinstance(frame_skip, bool) or not isinstance(frame_skip, (int, np.integer)) \
                 or frame_skip < 1:
             raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}")
+        if isinstance(action_scale, bool) or not isinstance(action_scale, (int, float)) \
+                or not math.isfinite(action_scale) or action_scale <= 0:
+            raise ValueError(f"action_scale must be a positive finite number (1.0: normalised "
+                             f"control, {REFERENCE_ACTION_SCALE:g}: torques in N m), got "
+                             f"{action_scale!r}")
+        self.action_scale = float(action_scale)
+        self._inv_scale = 1.0 / self.action_scale
+        self._scale2 = self.action_scale * self.action_scale
         self.ctrl_cost_weight = _check_weight("ctrl_cost_weight", ctrl_cost_weight)
         self.contact_cost_weight = _check_weight("contact_cost_weight", contact_cost_weight)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -444,8 +464,8 @@ class AntEnv(TaskEnv):
         self.action_names = tuple(n or f"actuator_{i}" for i, n in enumerate(ph.names("actuator")))
         lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
         limited = m.actuator_ctrllimited.astype(bool)
-        low = np.where(limited, lo, -np.inf).astype(np.float32)
-        high = np.where(limited, hi, np.inf).astype(np.float32)
+        low = np.where(limited, lo * self.action_scale, -np.inf).astype(np.float32)
+        high = np.where(limited, hi * self.action_scale, np.inf).astype(np.float32)
         self.action_space = spaces.Box(low=low, high=high, dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(names),),
                                             dtype=np.float64)
@@ -507,7 +527,7 @@ class AntEnv(TaskEnv):
         return np.concatenate(parts)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Apply ``action`` (8 normalised torques) for ``frame_skip`` physics steps.
+        """Apply ``action`` (8 torques in units of ``action_scale``) for ``frame_skip`` steps.
 
         The hot path: no name lookups, no allocation but the returned observation and info.
         """
@@ -521,12 +541,14 @@ class AntEnv(TaskEnv):
         # the reward terms below are inlined copies of ctrl_cost, contact_cost, survive_reward
         # and the family terms (a Python call each costs about as much as the term); keep
         # them in step with those functions (test_ant_env checks the terms' formulas)
-        c_ctrl = self.ctrl_cost_weight * _mju_dot(a, a) / _ACTION_SCALE2
+        c_ctrl = self.ctrl_cost_weight * _mju_dot(a, a) / self._scale2
         if not math.isfinite(c_ctrl):  # NaN/inf entries (checked elementwise only then)
             self._reject_action(a)
         qpos, ctrl, m, d, ix, iz = self._hot
         x0 = qpos[ix]
         ctrl[:] = a
+        if self._inv_scale != 1.0:
+            ctrl *= self._inv_scale
         _mj_step(m, d, self.frame_skip)
         if self._need_cfrc:
             _mj_rnePostConstraint(m, d)  # fills cfrc_ext (mj_step leaves it empty)

@@ -6,6 +6,7 @@ family: ant_goal
 iterations: 500
 trajs_per_task: 20
 horizon: 200
+env_kwargs: {action_scale: 150.0, frame_skip: 2}   # as the MAML Ant presets
 max_kl: 0.01
 hidden_sizes: [100, 100]
 init_std: 1.0

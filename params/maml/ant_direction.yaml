@@ -7,6 +7,9 @@ family: ant_direction
 meta_batch_size: 40
 trajs_per_task: 40
 horizon: 200
+# the reference Ant convention: actions are torques in N m (range +-150, so the initial std
+# of 1.0 explores with +-1 N m) and one action lasts 0.02 s (aedist_ros/sim/ant.py)
+env_kwargs: {action_scale: 150.0, frame_skip: 2}
 num_iterations: 500
 fast_lr: 0.1
 num_inner_steps: 1

@@ -1,0 +1,34 @@
+# Ant forward/backward with the reference settings of cbfinn/maml_rl (params/maml/ant_direction.yaml)
+# except the meta-batch: 10 tasks instead of 40 (each still adapted on 40 trajectories of 200
+# steps). The task space has only two tasks (+1, -1), so the larger meta-batch repeats them;
+# this preset cuts an iteration's samples 4x so that a 2-core machine makes ~4x the
+# iterations in the same wall time. It is the preset of results/maml_ant_direction.
+description: MAML-TRPO on Ant direction, reference settings but a 10-task meta-batch (fits 2 cores)
+algo: maml
+family: ant_direction
+meta_batch_size: 10
+trajs_per_task: 40
+horizon: 200
+# the reference Ant convention: actions are torques in N m (range +-150, so the initial std
+# of 1.0 explores with +-1 N m) and one action lasts 0.02 s (aedist_ros/sim/ant.py)
+env_kwargs: {action_scale: 150.0, frame_skip: 2}
+num_iterations: 500
+fast_lr: 0.1
+num_inner_steps: 1
+first_order: false
+gamma: 0.99
+gae_lambda: 1.0
+max_kl: 0.01
+cg_iters: 10
+cg_damping: 1.0e-5
+ls_backtrack_ratio: 0.8
+ls_max_steps: 15
+hidden_sizes: [100, 100]
+init_std: 1.0
+seed: 0
+eval_interval: 25
+eval_num_tasks: 20
+eval_trajs_per_task: 20
+eval_inner_steps: 3
+eval_step_sizes: [0.1, 0.05]
+checkpoint_interval: 25
