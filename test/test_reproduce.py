@@ -228,3 +228,40 @@ def test_task_ids_are_codec_ids():
     assert ids == ["dir_m1", "vel_2p5", "incline_m15", "goal_1p5_m2"]
     for i in ids:
         check_task_id(f"maml_k20_{i}")
+
+
+def test_train_meta_resumes_an_interrupted_run(tmp_path):
+    """A reproduce run restarted with the same --work continues its MAML runs from their last
+    checkpoint (extending them if asked), and never reuses a longer or different run."""
+    import torch
+
+    from aedist_ros.experiments.reproduce import Run, train_meta
+    from aedist_ros.learn.config import load_preset
+
+    run = Run(load_reproduce_config("smoke"), tmp_path / "out", tmp_path / "work",
+              progress=False)
+    small = {"meta_batch_size": 2, "trajs_per_task": 3, "horizon": 8, "seed": 0,
+             "eval_interval": 0}
+    cfg2 = load_preset("point_goal", {**small, "num_iterations": 2})
+    run_dir = tmp_path / "work" / "runs" / "r"
+    first = train_meta(cfg2, run_dir, run)
+    assert len(first.history) == 2 and "resumed" not in first.source
+    params = [p.detach().clone() for p in first.policy.parameters()]
+
+    again = train_meta(cfg2, run_dir, run)  # finished: loaded, not retrained
+    assert "resumed at iteration 2" in again.source and len(again.history) == 2
+    assert all(torch.equal(a, b) for a, b in zip(params, again.policy.parameters()))
+
+    longer = train_meta(load_preset("point_goal", {**small, "num_iterations": 3}), run_dir, run)
+    assert "resumed at iteration 2" in longer.source and len(longer.history) == 3
+    assert [r["iteration"] for r in longer.history] == [0, 1, 2]
+    assert [r["pre_return"] for r in longer.history[:2]] == \
+        [r["pre_return"] for r in first.history]
+
+    shorter = train_meta(cfg2, run_dir, run)  # 3 done > 2 wanted: retrained from scratch
+    assert "resumed" not in shorter.source and len(shorter.history) == 2
+    assert all(torch.equal(a, b) for a, b in zip(params, shorter.policy.parameters()))
+
+    other = train_meta(load_preset("point_goal", {**small, "num_iterations": 2,
+                                                  "fast_lr": 0.05}), run_dir, run)
+    assert "resumed" not in other.source

@@ -1151,17 +1151,53 @@ def load_meta_checkpoint(path: Union[str, os.PathLike], family: str) -> MetaPoli
     return MetaPolicy(ckpt.make_policy(), cfg, f"checkpoint {path}", history, 0, str(path))
 
 
+def _resumable(cfg: Any, run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a readable last checkpoint of ``cfg`` that ``cfg`` can
+    continue: the same config but for the trainer's resumable fields, and no more iterations
+    done than ``cfg`` asks for (a longer run is never cut short and passed off as this one)."""
+    from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
+    from aedist_ros.learn.config import ConfigError, MAMLConfig
+    from aedist_ros.learn.train import RESUMABLE_FIELDS
+    last = run_dir / "checkpoints" / "last.safetensors"
+    if not last.is_file():
+        return False
+    try:
+        ckpt = load_checkpoint(last)
+        saved = MAMLConfig.from_dict(ckpt.config).to_dict()
+        done = int(ckpt.state.get("iteration", math.inf))
+    except (CheckpointError, ConfigError, OSError, TypeError, ValueError, OverflowError):
+        return False
+    want = cfg.to_dict()
+    same = all(saved.get(k) == v for k, v in want.items() if k not in RESUMABLE_FIELDS)
+    return same and done <= cfg.num_iterations
+
+
 def train_meta(cfg: Any, run_dir: Path, run: Run, hooks: Sequence[Any] = ()) -> MetaPolicy:
-    """Train a MAML run with ``hooks`` into ``run_dir`` (a fresh directory)."""
+    """Train a MAML run with ``hooks`` into ``run_dir``.
+
+    A ``run_dir`` whose last checkpoint (saved every iteration) was written with exactly
+    ``cfg`` (see :func:`_resumable`) -- an interrupted or finished earlier ``reproduce`` with
+    the same ``--work`` -- is resumed from it (a finished run is only loaded); anything else
+    there is replaced. The
+    budget counts the run's total environment steps, earlier sessions included. Hooks see only
+    the iterations run now: a run resumed complete keeps no last-iteration rollouts.
+    """
     import shutil
     from aedist_ros.learn.train import Trainer
-    if run_dir.exists():
+    resume = _resumable(cfg, run_dir)
+    if not resume and run_dir.exists():
         shutil.rmtree(run_dir)
-    trainer = Trainer(cfg, run_dir, hooks=list(hooks))
+    trainer = Trainer(cfg, run_dir, hooks=list(hooks), resume=resume)
+    source = f"trained here ({run.rel(run_dir)})"
+    if resume:
+        run.log(f"resuming {run.rel(run_dir)} at iteration {trainer.iteration} of "
+                f"{cfg.num_iterations}")
+        source = (f"trained here ({run.rel(run_dir)}, resumed at iteration "
+                  f"{trainer.iteration})")
     trainer.train()
     run.count(trainer.env_steps)
     trainer.sampler.close()
-    return MetaPolicy(trainer.policy, cfg, f"trained here ({run.rel(run_dir)})",
+    return MetaPolicy(trainer.policy, cfg, source,
                       [dict(r) for r in trainer.history], trainer.env_steps,
                       str(run_dir / "checkpoints" / "last.safetensors"))
 
