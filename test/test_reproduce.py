@@ -265,3 +265,42 @@ def test_train_meta_resumes_an_interrupted_run(tmp_path):
     other = train_meta(load_preset("point_goal", {**small, "num_iterations": 2,
                                                   "fast_lr": 0.05}), run_dir, run)
     assert "resumed" not in other.source
+
+
+def test_resume_keeps_finished_parts_and_runs_the_rest(smoke, tmp_path):
+    import shutil
+    src, report, _ = smoke
+    out = tmp_path / "out"
+    shutil.copytree(src, out)
+    prev = json.loads((out / "report.json").read_text())
+    prev["guided_ae"] = {"skipped": True, "reason": "failed: RuntimeError()", "error": "x"}
+    (out / "report.json").write_text(json.dumps(prev))
+    proc = subprocess.run([sys.executable, "-m", "aedist_ros.experiments.reproduce",
+                           "--preset", "smoke", "--out", str(out), "--resume", "--quiet"],
+                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=170)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    new = json.loads((out / "report.json").read_text())
+    kept = [p for p in PARTS if p != "guided_ae"]
+    assert new["resumed_parts"] == kept and new["complete"] is True
+    for p in kept:
+        assert new[p] == report[p]
+        assert new["budget"]["env_steps"][p] == report["budget"]["env_steps"][p]
+    assert "error" not in new["guided_ae"] and not new["guided_ae"].get("skipped")
+    assert new["budget"]["env_steps"]["guided_ae"] > 0
+    assert sorted(b["path"] for b in new["bags"]) == sorted(b["path"] for b in report["bags"])
+
+
+def test_resume_refuses_another_configuration(smoke, tmp_path, capsys):
+    import shutil
+    src, _, _ = smoke
+    out = tmp_path / "out"
+    out.mkdir()
+    shutil.copy(src / "report.json", out / "report.json")
+    rc = main(["--preset", "smoke", "--out", str(out), "--resume", "--quiet",
+               "--set", "transfer.steps=2"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "cannot resume" in err and "different transfer" in err and "fresh --out" in err
+    (out / "report.json").write_text("{not json")
+    assert main(["--preset", "smoke", "--out", str(out), "--resume", "--quiet"]) == 2
+    assert "not a readable report" in capsys.readouterr().err

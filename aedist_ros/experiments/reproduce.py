@@ -989,6 +989,8 @@ class Run:
         self._metas: dict = {}
         self._libraries: dict = {}
         self._trained_experts: set = set()
+        self.reused_meta_policies: dict = {}
+        """Budget rows of the meta-policies of parts kept from an earlier run (resume)."""
 
     # -- bookkeeping -------------------------------------------------------------------------
     def log(self, msg: str) -> None:
@@ -1931,10 +1933,13 @@ def _write_report(run: Run, report: dict, t_all: float, final: bool) -> dict:
     report["budget"] = {"env_steps": dict(run.env_steps),
                         "env_steps_total": int(sum(run.env_steps.values())),
                         "wall_s": dict(run.wall),
-                        "wall_s_total": round(time.perf_counter() - t_all, 2),
-                        "meta_policies": {f"{g}_seed{cfg.seeds[i]}": {
-                            "source": m.source, "training_env_steps": m.env_steps}
-                            for (g, i), m in run._metas.items()},
+                        "wall_s_total": round(time.perf_counter() - t_all + sum(
+                            run.wall.get(p, 0.0) for p in report.get("resumed_parts", [])),
+                            2),
+                        "meta_policies": {**run.reused_meta_policies, **{
+                            f"{g}_seed{cfg.seeds[i]}": {
+                                "source": m.source, "training_env_steps": m.env_steps}
+                            for (g, i), m in run._metas.items()}},
                         "notes": ["env steps count every sampled environment step (training, "
                                   "fine-tuning, AE data, expert training); the experts' "
                                   "return-evaluation rollouts are not counted"]}
@@ -1950,19 +1955,60 @@ def _write_report(run: Run, report: dict, t_all: float, final: bool) -> dict:
     return clean
 
 
+def previous_report(out: Union[str, Path], config: ReproduceConfig,
+                    checkpoints: Sequence[str] = (),
+                    tensegrity_checkpoints: Sequence[str] = ()) -> Optional[dict]:
+    """The report.json an earlier run left in ``out`` when it may be resumed with
+    ``config`` (None when there is none). It must come from the same preset content (every key
+    but ``parts``) and the same checkpoints; otherwise :class:`ReproduceConfigError` says what
+    differs (a finished part of another configuration is never passed off as this one's)."""
+    path = Path(out) / "report.json"
+    if not path.is_file():
+        return None
+    try:
+        prev = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ReproduceConfigError(f"cannot resume: {str(path)!r} is not a readable report "
+                                   f"({exc}); use a fresh --out or drop --resume") from None
+    if not isinstance(prev, dict) or prev.get("format") != REPORT_FORMAT:
+        raise ReproduceConfigError(f"cannot resume: {str(path)!r} is not a {REPORT_FORMAT} "
+                                   f"report")
+    old = {k: v for k, v in (prev.get("config") or {}).items() if k != "parts"}
+    new = {k: v for k, v in _jsonable(config.to_dict()).items() if k != "parts"}
+    diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    if prev.get("checkpoints") != list(checkpoints):
+        diff.append("--checkpoint")
+    if prev.get("tensegrity_checkpoints") != list(tensegrity_checkpoints):
+        diff.append("--tensegrity-checkpoint")
+    if diff:
+        raise ReproduceConfigError(f"cannot resume from {str(path)!r}: it was written with a "
+                                   f"different {', '.join(diff)}; use a fresh --out or drop "
+                                   f"--resume")
+    return prev
+
+
+def _finished_part(sec: Any) -> bool:
+    return isinstance(sec, Mapping) and not sec.get("skipped") and "error" not in sec
+
+
 def run_reproduce(config: ReproduceConfig, out: Union[str, Path],
                   work: Union[str, Path, None] = None, checkpoints: Sequence[str] = (),
                   tensegrity_checkpoints: Sequence[str] = (),
                   experts_dir: Optional[str] = None, progress: bool = True,
-                  command: str = "") -> dict:
+                  command: str = "", resume: bool = False) -> dict:
     """Run every part of ``config`` and write report.json, REPORT.md and the figures into
     ``out``; returns the report dict. A part that raises is recorded (``error``, with the
     traceback's last line) and the remaining parts still run; report.json and REPORT.md are
-    rewritten after every part."""
+    rewritten after every part.
+
+    ``resume``: keep the parts an earlier run with the same configuration finished in ``out``
+    (see :func:`previous_report`), with their budgets and bags, and run only the others; MAML
+    runs in ``work`` continue from their checkpoints either way (:func:`train_meta`)."""
     import torch
     import traceback
     config.validate()
     out = Path(out)
+    prev = previous_report(out, config, checkpoints, tensegrity_checkpoints) if resume else None
     out.mkdir(parents=True, exist_ok=True)
     work = Path(work) if work is not None else out / "work"
     work.mkdir(parents=True, exist_ok=True)
@@ -1991,8 +2037,24 @@ def run_reproduce(config: ReproduceConfig, out: Union[str, Path],
         else:
             report[part] = {"skipped": True, "reason": "not selected in parts / disabled in "
                                                        "the preset"}
+    # every part the earlier run finished is kept, selected now (--parts) or not
+    reused = [p for p in PARTS if prev is not None and _finished_part(prev.get(p))]
+    if reused:
+        pb = prev.get("budget") or {}
+        for part in reused:
+            report[part] = prev[part]
+            run.env_steps[part] = int((pb.get("env_steps") or {}).get(part, 0))
+            run.wall[part] = float((pb.get("wall_s") or {}).get(part, 0.0))
+            run.bags += [b for b in prev.get("bags", [])
+                         if str(b.get("section", "")).split("/")[0] == part]
+        run.notes += list(prev.get("notes", []))
+        run.reused_meta_policies = dict(pb.get("meta_policies") or {})
+        report["resumed_parts"] = reused
+        run.log(f"resuming: kept the finished parts {', '.join(reused)} of the earlier run")
     try:
         for part in todo:
+            if part in reused:
+                continue
             run.section = part
             t0 = time.perf_counter()
             run.log("start")
@@ -2263,6 +2325,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="override a preset key, dotted (value parsed as "
                                              "YAML), e.g. transfer.steps=5; repeatable")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the parts an earlier run with the same preset and checkpoints "
+                        "finished in --out and run the rest (MAML runs in --work continue "
+                        "from their checkpoints in any case)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
 
@@ -2299,7 +2365,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             if not Path(c).is_file():
                 raise FileNotFoundError(f"checkpoint {c!r} does not exist")
         rep = run_reproduce(config, args.out, args.work, args.checkpoint,
-                            args.tensegrity_checkpoint, args.experts, not args.quiet, command)
+                            args.tensegrity_checkpoint, args.experts, not args.quiet, command,
+                            resume=args.resume)
     except (ReproduceConfigError, ConfigError, CheckpointError, FileNotFoundError) as exc:
         msg = " ".join(str(exc).split())
         print(f"reproduce: error: {msg}", file=sys.stderr)
