@@ -50,7 +50,8 @@ def _raw_round(venv, tasks, trajs, horizon, seed, actions_fn) -> tuple[int, floa
     return steps, time.perf_counter() - t0, time.process_time() - c0
 
 
-def bench_sampler(family: str, num_tasks: int, trajs: int, horizon: int, rounds: int) -> dict:
+def bench_sampler(family: str, num_tasks: int, trajs: int, horizon: int, rounds: int,
+                  env_kwargs: dict | None = None) -> dict:
     """Sampler steps/s vs raw zero-action VectorTaskEnv steps/s on the same vector env.
 
     Also reports a *replay* baseline: the raw vector env stepped from the same reset seed with
@@ -58,8 +59,8 @@ def bench_sampler(family: str, num_tasks: int, trajs: int, horizon: int, rounds:
     physics as the sampler round. On the Ant, zero actions keep the robot standing for the
     whole horizon while the initial policy's actions make it fall and terminate early, and the
     physics cost per step differs between those states; the replay ratio isolates the
-    sampler's own overhead."""
-    sampler = BatchSampler(family, trajs, horizon, seed=0)
+    sampler's own overhead. ``env_kwargs``: as a preset's (the Ant presets' torque actions)."""
+    sampler = BatchSampler(family, trajs, horizon, env_kwargs or {}, seed=0)
     torch.manual_seed(0)
     policy = GaussianMLPPolicy(sampler.obs_dim, sampler.act_dim)
     tasks = sampler.sample_tasks(num_tasks, np.random.default_rng(0))
@@ -99,7 +100,8 @@ def bench_sampler(family: str, num_tasks: int, trajs: int, horizon: int, rounds:
 
     def ratio(a, b):
         return round(statistics.median(x / y for x, y in zip(rec[a], rec[b])), 3)
-    return {"family": family, "num_tasks": num_tasks, "trajs_per_task": trajs,
+    return {"family": family, "env_kwargs": dict(env_kwargs or {}), "num_tasks": num_tasks,
+            "trajs_per_task": trajs,
             "num_envs": num_tasks * trajs, "horizon": horizon, "rounds": rounds,
             "raw_steps_per_s": round(med("raw")), "sampler_steps_per_s": round(med("smp")),
             "replay_steps_per_s": round(med("replay")),
@@ -153,7 +155,8 @@ def main() -> None:
                  "goal_ratio": 0.7, "sampler": [], "meta_iteration": []}
     out["sampler"].append(bench_sampler("point_goal", 20, 20, 100, args.rounds))
     if have_ant:
-        out["sampler"].append(bench_sampler("ant_direction", 10, 40, 200, args.rounds))
+        out["sampler"].append(bench_sampler("ant_direction", 10, 40, 200, args.rounds,
+                                            load_preset("ant_direction").env_kwargs))
     out["ratio_min"] = min(s["ratio"] for s in out["sampler"])
     out["meta_iteration"].append(bench_iteration("point_goal", {}, "point_goal reference "
                                                  "preset (20 tasks x 20 trajs x 100 steps)", 2))

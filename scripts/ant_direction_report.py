@@ -24,6 +24,9 @@ def main() -> int:
     ap.add_argument("--preset", default="ant_direction_mb10",
                     help="MAML preset the runs were trained with (runs/<preset>_s<seed>)")
     ap.add_argument("--trajs", type=int, default=40, help="trajectories per task and step")
+    ap.add_argument("--experts", default=os.path.join(ROOT, "runs", "experts"),
+                    help="expert cache for the oracle row (train_experts --family "
+                         "ant_direction --cache DIR); skipped when it holds none")
     args = ap.parse_args()
     os.makedirs(OUT, exist_ok=True)
     rows = []
@@ -42,6 +45,8 @@ def main() -> int:
         cmd = [os.path.join(BIN, "adapt_maml"), "--checkpoint", ckpt, "--random", "--tasks",
                "20", "--steps", "1", "--trajs", str(args.trajs), "--seed", "0", "--out",
                os.path.join(dest, "adapt"), "--quiet"]
+        if args.experts and os.path.isdir(os.path.join(args.experts, "ant_direction")):
+            cmd[-1:-1] = ["--experts", args.experts]  # the oracle row (cached experts)
         subprocess.run(cmd, check=True)
         with open(os.path.join(dest, "adapt", "adapt.json")) as f:
             adapt = json.load(f)
@@ -82,14 +87,16 @@ def _write_readme(rows) -> None:
              f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, no GPU (both seeds "
              "trained at the same time, one torch thread each).", "",
              "| seed | meta-iterations | env steps | train wall s | MAML 0 steps | MAML 1 step "
-             "| random init 0 | random init 1 |", "|---|---|---|---|---|---|---|---|"]
+             "| random init 0 | random init 1 | oracle |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         m = r["adapt"]["methods"]
         cell = [f"{a:.2f} +- {b:.2f}" for a, b in zip(m["maml"]["mean"], m["maml"]["std"])]
         rnd = [f"{a:.2f} +- {b:.2f}" for a, b in zip(m["random"]["mean"], m["random"]["std"])]
+        orc = m.get("oracle")
+        orc = f"{orc['mean'][0]:.2f} +- {orc['std'][0]:.2f}" if orc else "n/a"
         lines.append(f"| {r['seed']} | {r['iterations']} | {r['env_steps']} | "
                      f"{float(r['train_wall_s']):.0f} | {cell[0]} | {cell[1]} | {rnd[0]} | "
-                     f"{rnd[1]} |")
+                     f"{rnd[1]} | {orc} |")
     lines += ["", "Training curve (`curve.csv`, returns of the sampled meta-batch, before / "
               "after the inner step):", "",
               "| seed | iteration 0 | last iteration | best post-adaptation (iteration) |",

@@ -51,9 +51,11 @@ settings. See ``docs/reproduce.md``.
 Command line::
 
     reproduce --preset smoke --out results/reproduce_smoke
-    reproduce --preset full --out results/reproduce_full \\
-        --checkpoint runs/ant_direction_s0/checkpoints/best.safetensors \\
-        --checkpoint runs/ant_direction_s1/checkpoints/best.safetensors
+    reproduce --preset full --out results/reproduce_full --work runs/reproduce_full \\
+        --experts runs/experts \\
+        --checkpoint runs/ant_direction_mb10_s0/checkpoints/best.safetensors \\
+        --checkpoint runs/ant_direction_mb10_s1/checkpoints/best.safetensors
+    reproduce ... --resume    # continue: keep finished parts, resume MAML runs
     # options: --work DIR, --experts DIR, --tensegrity-checkpoint P (repeatable),
     #          --seeds 0 1 2, --parts vanilla guided_ae ..., --set section.key=value
 """

@@ -1,25 +1,28 @@
 # Full (report-scale) preset of `reproduce` (aedist_ros/experiments/reproduce.py). Every key is
 # a field of the section dataclasses of reproduce.py (documented there); unknown keys are errors.
 #
-# Meant to be run with the Ant meta-policies of the long reference runs, one per seed:
-#   reproduce --preset full --out results/reproduce_full \
-#     --checkpoint runs/ant_direction_s0/checkpoints/best.safetensors \
-#     --checkpoint runs/ant_direction_s1/checkpoints/best.safetensors
-# (seed 2 then trains its own 500-iteration Ant meta-policy). Expected wall time on the 2-core
-# dev machine, estimated from measured step rates (Ant ~3-10k env steps/s, tensegrity ~1k env
-# steps/s, one Ant reference MAML iteration 30-55 s): about one day, most of it MAML training
-# (the third Ant meta-policy, 4-8 h; three 200-iteration guided runs, 5-9 h; three tensegrity
-# meta-policies, 3-6 h) and the tensegrity experts (~2.5 h); the curves, distances and bags
-# take about 2 h. A 16-core machine needs a few hours. report.json / REPORT.md are rewritten
-# after every part, so a long run can be inspected while it goes.
+# Meant to be run with the Ant meta-policies of the issue-evidence runs
+# (scripts/ant_direction_evidence.sh, preset ant_direction_mb10), one per seed, and the expert
+# cache those scripts fill:
+#   reproduce --preset full --out results/reproduce_full --work runs/reproduce_full \
+#     --experts runs/experts \
+#     --checkpoint runs/ant_direction_mb10_s0/checkpoints/best.safetensors \
+#     --checkpoint runs/ant_direction_mb10_s1/checkpoints/best.safetensors
+# (seed 2 then trains its own Ant meta-policy with the same preset). It takes longer than a
+# session on the 2-core dev machine (estimated 12-16 h: the Ant experts ~11 min each, the
+# tensegrity experts ~0.5 h each, the third Ant meta-policy ~3 h, the guided MAML runs ~1.2 h
+# each, three tensegrity meta-policies, and ~2 h of curves, distances and bags), so run it in
+# the background and continue it with `--resume` (same --out and --work): finished parts are
+# kept, MAML runs continue from their last checkpoint and experts come from the cache.
+# report.json / REPORT.md are rewritten after every part.
 description: report-scale reproduction of the seed paper's section 3 and the beyond-the-paper studies
 smoke: false
-expected_wall_time: about one day on the 2-core dev machine with two Ant checkpoints given (a few hours on 16 cores)
+expected_wall_time: 12-16 h on the 2-core dev machine with two Ant checkpoints given (resumable with --resume; a few hours on 16 cores)
 seeds: [0, 1, 2]
 torch_threads: 1
 
-ant:                      # reference MAML-TRPO settings (cbfinn/maml_rl): 500 iterations,
-  preset: ant_direction   # meta-batch 40, 40 trajectories, horizon 200
+ant:                      # the reference MAML-TRPO settings (cbfinn/maml_rl: 500 iterations,
+  preset: ant_direction_mb10  # 40 trajectories, horizon 200) with a 10-task meta-batch
   overrides: {}
 
 tensegrity:               # 100 iterations of a 10-task meta-batch (the project preset has 300 x 20)
