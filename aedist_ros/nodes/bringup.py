@@ -36,6 +36,35 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _checkpoint_env_kwargs(checkpoint: str, params_file: str):
+    """The sim's ``env_kwargs`` (JSON) from the checkpoint's training config when the params
+    file sets none, so that the simulated env is the one the policy was trained on (the Ant
+    presets' torque actions, for one); None leaves the params file's value. A params file
+    that sets other env_kwargs than the checkpoint's gets a warning and wins."""
+    import json
+
+    import yaml
+    from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
+    try:
+        trained = (load_checkpoint(checkpoint).config or {}).get("env_kwargs") or {}
+    except (CheckpointError, OSError):
+        return None   # the policy node reports the unreadable checkpoint
+    with open(params_file, encoding="utf-8") as f:
+        doc = yaml.safe_load(f) or {}
+    given = ((doc.get("sim_node") or {}).get("ros__parameters") or {}).get("env_kwargs")
+    if given is None:
+        return json.dumps(trained, sort_keys=True) if trained else None
+    try:
+        same = json.loads(given) == trained
+    except (TypeError, ValueError):
+        return None   # the sim node reports the malformed value
+    if not same:
+        rclpy.logging.get_logger("bringup").warning(
+            f"sim_node env_kwargs {given} differ from the checkpoint's training env_kwargs "
+            f"{json.dumps(trained, sort_keys=True)}; the policy may act in other units")
+    return None
+
+
 def run(argv=None) -> int:
     """Parse arguments, build the graph, spin; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -65,8 +94,12 @@ def run(argv=None) -> int:
             from aedist_ros.nodes.recorder_node import RecorderNode
             nodes.append(RecorderNode(parameter_overrides=[
                 Parameter("output", value=os.path.abspath(args.bag))]))
-        sim = SimNode(parameter_overrides=[Parameter("min_subscribers", value=subs),
-                                           Parameter("start_delay_s", value=1.0)])
+        sim_over = [Parameter("min_subscribers", value=subs),
+                    Parameter("start_delay_s", value=1.0)]
+        env_kwargs = _checkpoint_env_kwargs(args.checkpoint, params_file)
+        if env_kwargs is not None:
+            sim_over.append(Parameter("env_kwargs", value=env_kwargs))
+        sim = SimNode(parameter_overrides=sim_over)
         nodes.append(sim)
     except (StartupError, ValueError, FileNotFoundError) as exc:
         rclpy.logging.get_logger("bringup").error(f"invalid configuration: {exc}")

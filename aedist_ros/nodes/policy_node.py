@@ -52,6 +52,10 @@ class PolicyNode(Node):
         self.create_service(Trigger, T.SRV_POLICY_RESET, self._on_reset)
         self.get_logger().info(f"serving {cfg['checkpoint']} (obs {self.obs_dim}, act "
                                f"{self.act_dim}, trained on {self.family or 'unknown'})")
+        if mconf.get("env_kwargs"):
+            self.get_logger().info(
+                f"the policy was trained with env_kwargs {json.dumps(mconf['env_kwargs'])}: "
+                f"run sim_node with the same env_kwargs (bringup copies them)")
 
     def _drop(self, why: str) -> None:
         self.dropped += 1
