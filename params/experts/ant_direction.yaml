@@ -3,7 +3,7 @@
 description: single-task TRPO experts for ant_direction (forward and backward)
 family: ant_direction
 iterations: 500
-trajs_per_task: 20
+trajs_per_task: 100   # 20 000 steps per TRPO iteration (20 trajectories left the experts far below MAML)
 horizon: 200
 env_kwargs: {action_scale: 150.0, frame_skip: 2}   # as the MAML Ant presets
 max_kl: 0.01

@@ -4,7 +4,7 @@
 description: single-task TRPO experts for ant_velocity on a 0.25 m/s grid
 family: ant_velocity
 iterations: 500
-trajs_per_task: 20
+trajs_per_task: 100   # 20 000 steps per TRPO iteration (20 trajectories left the experts far below MAML)
 horizon: 200
 env_kwargs: {action_scale: 150.0, frame_skip: 2}   # as the MAML Ant presets
 max_kl: 0.01
