@@ -304,3 +304,23 @@ def test_resume_refuses_another_configuration(smoke, tmp_path, capsys):
     (out / "report.json").write_text("{not json")
     assert main(["--preset", "smoke", "--out", str(out), "--resume", "--quiet"]) == 2
     assert "not a readable report" in capsys.readouterr().err
+
+
+def test_resume_refuses_a_rewritten_checkpoint(smoke, tmp_path):
+    """A best.safetensors that a still-running training replaced is another meta-policy."""
+    from aedist_ros.experiments.reproduce import _file_digests, previous_report
+    _, report, _ = smoke
+    ck = tmp_path / "best.safetensors"
+    ck.write_bytes(b"meta-policy one")
+    prev = dict(report, checkpoints=[str(ck)],
+                checkpoint_digests={"checkpoints": _file_digests([str(ck)]),
+                                    "tensegrity_checkpoints": []})
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "report.json").write_text(json.dumps(prev))
+    config = load_reproduce_config("smoke")
+    assert previous_report(out, config, [str(ck)])["checkpoints"] == [str(ck)]
+    ck.write_bytes(b"meta-policy two")
+    with pytest.raises(ReproduceConfigError, match=r"--checkpoint \(paths or file contents\)"):
+        previous_report(out, config, [str(ck)])
+    assert previous_report(tmp_path / "nothing", config) is None

@@ -1978,15 +1978,30 @@ def previous_report(out: Union[str, Path], config: ReproduceConfig,
     old = {k: v for k, v in (prev.get("config") or {}).items() if k != "parts"}
     new = {k: v for k, v in _jsonable(config.to_dict()).items() if k != "parts"}
     diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
-    if prev.get("checkpoints") != list(checkpoints):
-        diff.append("--checkpoint")
-    if prev.get("tensegrity_checkpoints") != list(tensegrity_checkpoints):
-        diff.append("--tensegrity-checkpoint")
+    digests = prev.get("checkpoint_digests") or {}
+    for flag, key, paths in (("--checkpoint", "checkpoints", checkpoints),
+                             ("--tensegrity-checkpoint", "tensegrity_checkpoints",
+                              tensegrity_checkpoints)):
+        if prev.get(key) != list(paths) or digests.get(key) != _file_digests(paths):
+            diff.append(f"{flag} (paths or file contents)")
     if diff:
         raise ReproduceConfigError(f"cannot resume from {str(path)!r}: it was written with a "
                                    f"different {', '.join(diff)}; use a fresh --out or drop "
                                    f"--resume")
     return prev
+
+
+def _file_digests(paths: Sequence[str]) -> list:
+    """sha256 of each file (checkpoints may be rewritten while a long run goes on)."""
+    import hashlib
+    out = []
+    for p in paths:
+        h = hashlib.sha256()
+        with open(p, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+        out.append(h.hexdigest())
+    return out
 
 
 def _finished_part(sec: Any) -> bool:
@@ -2022,7 +2037,10 @@ def run_reproduce(config: ReproduceConfig, out: Union[str, Path],
                     "expected_wall_time": config.expected_wall_time,
                     "command": command, "config": config.to_dict(), "machine": _machine(),
                     "seeds": list(config.seeds), "checkpoints": list(checkpoints),
-                    "tensegrity_checkpoints": list(tensegrity_checkpoints)}
+                    "tensegrity_checkpoints": list(tensegrity_checkpoints),
+                    "checkpoint_digests": {
+                        "checkpoints": _file_digests(checkpoints),
+                        "tensegrity_checkpoints": _file_digests(tensegrity_checkpoints)}}
     funcs = {"vanilla": lambda: part_tables(run, "vanilla"),
              "guided_ae": lambda: part_tables(run, "guided_ae"),
              "guided_maml": lambda: part_guided_maml(run),
