@@ -27,7 +27,13 @@ def main() -> int:
     ap.add_argument("--experts", default=os.path.join(ROOT, "runs", "experts"),
                     help="expert cache for the oracle row (train_experts --family "
                          "ant_direction --cache DIR); skipped when it holds none")
+    ap.add_argument("--readme-only", action="store_true",
+                    help="rewrite README.md from summary.json (no evaluation)")
     args = ap.parse_args()
+    if args.readme_only:
+        with open(os.path.join(OUT, "summary.json")) as f:
+            _write_readme(json.load(f)["runs"])
+        return 0
     os.makedirs(OUT, exist_ok=True)
     rows = []
     for seed in (0, 1):
@@ -105,6 +111,33 @@ def _write_readme(rows) -> None:
         f0, fl, b = r["train_first"], r["train_last"], r["train_best"]
         lines.append(f"| {r['seed']} | {f0[0]:.1f} / {f0[1]:.1f} | {fl[0]:.1f} / {fl[1]:.1f} "
                      f"| {b[1]:.1f} / {b[2]:.1f} ({b[0]}) |")
+    lines += ["", "Where this stands against the reference (8.7 -> 499.2, a one-step gain of "
+              "490.5, oracle 524.8):", ""]
+    for r in rows:
+        m = r["adapt"]["methods"]
+        pre, post = m["maml"]["mean"][0], m["maml"]["mean"][1]
+        rnd = m["random"]["mean"][1] - m["random"]["mean"][0]
+        orc = m.get("oracle")
+        tail = (f"; {100 * post / orc['mean'][0]:.0f} % of this project's oracle"
+                if orc else "")
+        lines.append(f"* seed {r['seed']}: one step gains {post - pre:+.1f} ({pre:.1f} -> "
+                     f"{post:.1f}; the random initialisation gains {rnd:+.1f}), "
+                     f"{100 * (post - pre) / 490.5:.0f} % of the reference's gain after "
+                     f"{r['iterations']} of its 500-800 meta-iterations{tail}.")
+    lines += ["", "The gain from one adaptation step is reproduced in kind: the pre-update "
+              "return stays at the standing ant's ~9 (the reference's 8.7) while one VPG step "
+              "on 40 trajectories turns the meta-policy into a forward or backward walker. It "
+              "is not reproduced in size: the learning curves (`seed*/curve.png`) rise fast "
+              "for ~100 iterations and then flatten at 40-60 after the step, an order of "
+              "magnitude below 499. The budget differs too: the 10-task meta-batch samples a "
+              "quarter of the reference's data per iteration, and ~270 iterations are about "
+              "half of its 500-800; whether more iterations or the full meta-batch close the "
+              "gap is open. The "
+              "oracle row is single-task TRPO per direction (`params/experts/ant_direction.yaml`"
+              ": 500 iterations x 100 trajectories, 10 M steps each), far weaker than the "
+              "reference's oracle (524.8), which had the task in its observation and MAML's "
+              "batch sizes; the random-init row uses one fixed seed, so it is the same for "
+              "both meta-policy seeds."]
     lines += ["", "Cells: mean return over the 20 test tasks +- std over tasks. Reference "
               "(cbfinn/maml_rl, 40 test tasks, horizon 200): MAML 8.7 before and 499.2 after "
               "one step, oracle 524.8, after up to 500-800 meta-iterations.", "",

@@ -74,7 +74,8 @@ def test_ament_index_finds_every_executable(colcon_install):
     assert not missing, f"not installed as executables under lib/{PKG}: {missing}"
     assert os.path.isfile(os.path.join(share, "package.xml"))
     for sub in ("mjcf", "params", "launch"):
-        here = [f for f in os.listdir(os.path.join(ROOT, sub)) if not f.startswith(".")]
+        here = [f for f in os.listdir(os.path.join(ROOT, sub))
+                if not f.startswith(".") and f != "__pycache__"]   # a local byte-code cache
         if here:   # setup.py installs only what exists (an empty folder installs nothing)
             assert os.path.isdir(os.path.join(share, sub)), f"share/{PKG}/{sub} missing"
             assert set(here) <= set(os.listdir(os.path.join(share, sub)))
