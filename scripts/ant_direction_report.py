@@ -146,15 +146,18 @@ def _write_readme(rows) -> None:
               "History: the first runs (session 1; `ant_direction` preset with meta-batch 40) "
               "used normalised actions (`action_scale` 1, the Gymnasium convention) and a "
               "0.05 s control step. With the policy's initial std of 1.0 that explores with "
-              "+-150 N m torques, random-action episodes ended after ~30-55 steps (the ant "
-              "jumps over the 1.0 m healthy limit), and after 101 / 179 meta-iterations "
-              "(16.9 M / 19.4 M env steps) neither seed showed any gain from adaptation "
-              "(-1.47 -> -0.57 and 0.25 -> -0.83 on 20 held-out tasks; single-task TRPO made "
-              "no progress either in 150 iterations). The reference's actions are torques in "
-              "N m (rllab's ant.xml: gear 1, ctrlrange +-150), so its std of 1.0 means +-1 N m; "
-              "with that convention random episodes last the full 200 steps with return ~8.8 "
-              "(the reference's 8.7 pre-update) and single-task TRPO learns (11.3 -> 24.3 in 60 "
-              "iterations of 4 000 steps)."]
+              "+-150 N m torques, and after 101 / 179 meta-iterations (16.9 M / 19.4 M env "
+              "steps) neither seed showed any gain from adaptation (-1.47 -> -0.57 and "
+              "0.25 -> -0.83 on 20 held-out tasks). The reference's actions are torques in "
+              "N m (rllab's ant.xml: gear 1, ctrlrange +-150), so its std of 1.0 means "
+              "+-1 N m. `scripts/ant_action_scale_check.py` (output in "
+              "`action_scale_check.json`) shows the difference on ant_direction forward: a "
+              "unit-std random policy's episodes last 46.7 steps (return -6.4; the ant jumps "
+              "over the 1.0 m healthy limit) with normalised actions and the full 200 (return "
+              "8.8, the reference's 8.7 pre-update) with torques; 60 iterations of "
+              "single-task TRPO (20 trajectories each) move the return from -2.7 to -1.1 "
+              "(first / last tenth of the curve) with normalised actions and from 12.6 to "
+              "23.4 with torques."]
     with open(os.path.join(OUT, "README.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
 
