@@ -48,12 +48,15 @@ def main() -> int:
             if os.path.exists(os.path.join(run, name)):
                 shutil.copy(os.path.join(run, name), dest)
         t0 = time.time()
-        cmd = [os.path.join(BIN, "adapt_maml"), "--checkpoint", ckpt, "--random", "--tasks",
-               "20", "--steps", "1", "--trajs", str(args.trajs), "--seed", "0", "--out",
-               os.path.join(dest, "adapt"), "--quiet"]
+        # paths relative to the repository (run from there): the JSON records them
+        cmd = [os.path.join(BIN, "adapt_maml"), "--checkpoint", os.path.relpath(ckpt, ROOT),
+               "--random", "--tasks", "20", "--steps", "1", "--trajs", str(args.trajs),
+               "--seed", "0", "--out", os.path.relpath(os.path.join(dest, "adapt"), ROOT),
+               "--quiet"]
         if args.experts and os.path.isdir(os.path.join(args.experts, "ant_direction")):
-            cmd[-1:-1] = ["--experts", args.experts]  # the oracle row (cached experts)
-        subprocess.run(cmd, check=True)
+            # the oracle row (cached experts)
+            cmd[-1:-1] = ["--experts", os.path.relpath(args.experts, ROOT)]
+        subprocess.run(cmd, check=True, cwd=ROOT)
         with open(os.path.join(dest, "adapt", "adapt.json")) as f:
             adapt = json.load(f)
         with open(os.path.join(run, "curve.json")) as f:
