@@ -1161,30 +1161,28 @@ def _resumable(cfg: Any, run_dir: Path) -> bool:
     done than ``cfg`` asks for (a longer run is never cut short and passed off as this one)."""
     from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
     from aedist_ros.learn.config import ConfigError, MAMLConfig
-    from aedist_ros.learn.train import RESUMABLE_FIELDS
+    from aedist_ros.learn.train import unresumable_differences
     last = run_dir / "checkpoints" / "last.safetensors"
     if not last.is_file():
         return False
     try:
         ckpt = load_checkpoint(last)
-        saved = MAMLConfig.from_dict(ckpt.config).to_dict()
+        saved = MAMLConfig.from_dict(ckpt.config)
         done = int(ckpt.state.get("iteration", math.inf))
     except (CheckpointError, ConfigError, OSError, TypeError, ValueError, OverflowError):
         return False
-    want = cfg.to_dict()
-    same = all(saved.get(k) == v for k, v in want.items() if k not in RESUMABLE_FIELDS)
-    return same and done <= cfg.num_iterations
+    return not unresumable_differences(cfg, saved) and done <= cfg.num_iterations
 
 
 def train_meta(cfg: Any, run_dir: Path, run: Run, hooks: Sequence[Any] = ()) -> MetaPolicy:
     """Train a MAML run with ``hooks`` into ``run_dir``.
 
-    A ``run_dir`` whose last checkpoint (saved every iteration) was written with exactly
-    ``cfg`` (see :func:`_resumable`) -- an interrupted or finished earlier ``reproduce`` with
-    the same ``--work`` -- is resumed from it (a finished run is only loaded); anything else
-    there is replaced. The
-    budget counts the run's total environment steps, earlier sessions included. Hooks see only
-    the iterations run now: a run resumed complete keeps no last-iteration rollouts.
+    A ``run_dir`` whose last checkpoint (saved every iteration) ``cfg`` may continue (see
+    :func:`_resumable`) -- an interrupted or finished earlier ``reproduce`` with the same
+    ``--work`` -- is resumed from it (a finished run is only loaded); anything else there is
+    replaced. The budget counts the run's total environment steps, earlier sessions included.
+    Hooks see only the iterations run now: a run resumed complete keeps no last-iteration
+    rollouts.
     """
     import shutil
     from aedist_ros.learn.train import Trainer
@@ -1959,11 +1957,13 @@ def _write_report(run: Run, report: dict, t_all: float, final: bool) -> dict:
 
 def previous_report(out: Union[str, Path], config: ReproduceConfig,
                     checkpoints: Sequence[str] = (),
-                    tensegrity_checkpoints: Sequence[str] = ()) -> Optional[dict]:
+                    tensegrity_checkpoints: Sequence[str] = (),
+                    digests: Optional[Mapping[str, list]] = None) -> Optional[dict]:
     """The report.json an earlier run left in ``out`` when it may be resumed with
     ``config`` (None when there is none). It must come from the same preset content (every key
     but ``parts``) and the same checkpoints; otherwise :class:`ReproduceConfigError` says what
-    differs (a finished part of another configuration is never passed off as this one's)."""
+    differs (a finished part of another configuration is never passed off as this one's).
+    ``digests``: :func:`_checkpoint_digests` of the checkpoints when already computed."""
     path = Path(out) / "report.json"
     if not path.is_file():
         return None
@@ -1978,11 +1978,13 @@ def previous_report(out: Union[str, Path], config: ReproduceConfig,
     old = {k: v for k, v in (prev.get("config") or {}).items() if k != "parts"}
     new = {k: v for k, v in _jsonable(config.to_dict()).items() if k != "parts"}
     diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
-    digests = prev.get("checkpoint_digests") or {}
+    if digests is None:
+        digests = _checkpoint_digests(checkpoints, tensegrity_checkpoints)
+    then = prev.get("checkpoint_digests") or {}
     for flag, key, paths in (("--checkpoint", "checkpoints", checkpoints),
                              ("--tensegrity-checkpoint", "tensegrity_checkpoints",
                               tensegrity_checkpoints)):
-        if prev.get(key) != list(paths) or digests.get(key) != _file_digests(paths):
+        if prev.get(key) != list(paths) or then.get(key) != digests[key]:
             diff.append(f"{flag} (paths or file contents)")
     if diff:
         raise ReproduceConfigError(f"cannot resume from {str(path)!r}: it was written with a "
@@ -2002,6 +2004,13 @@ def _file_digests(paths: Sequence[str]) -> list:
                 h.update(block)
         out.append(h.hexdigest())
     return out
+
+
+def _checkpoint_digests(checkpoints: Sequence[str],
+                        tensegrity_checkpoints: Sequence[str]) -> dict:
+    """The ``checkpoint_digests`` entry of a report."""
+    return {"checkpoints": _file_digests(checkpoints),
+            "tensegrity_checkpoints": _file_digests(tensegrity_checkpoints)}
 
 
 def _finished_part(sec: Any) -> bool:
@@ -2025,7 +2034,9 @@ def run_reproduce(config: ReproduceConfig, out: Union[str, Path],
     import traceback
     config.validate()
     out = Path(out)
-    prev = previous_report(out, config, checkpoints, tensegrity_checkpoints) if resume else None
+    digests = _checkpoint_digests(checkpoints, tensegrity_checkpoints)
+    prev = previous_report(out, config, checkpoints, tensegrity_checkpoints,
+                           digests) if resume else None
     out.mkdir(parents=True, exist_ok=True)
     work = Path(work) if work is not None else out / "work"
     work.mkdir(parents=True, exist_ok=True)
@@ -2038,9 +2049,7 @@ def run_reproduce(config: ReproduceConfig, out: Union[str, Path],
                     "command": command, "config": config.to_dict(), "machine": _machine(),
                     "seeds": list(config.seeds), "checkpoints": list(checkpoints),
                     "tensegrity_checkpoints": list(tensegrity_checkpoints),
-                    "checkpoint_digests": {
-                        "checkpoints": _file_digests(checkpoints),
-                        "tensegrity_checkpoints": _file_digests(tensegrity_checkpoints)}}
+                    "checkpoint_digests": digests}
     funcs = {"vanilla": lambda: part_tables(run, "vanilla"),
              "guided_ae": lambda: part_tables(run, "guided_ae"),
              "guided_maml": lambda: part_guided_maml(run),

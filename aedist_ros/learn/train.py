@@ -53,6 +53,14 @@ RESUMABLE_FIELDS = ("num_iterations", "checkpoint_interval", "eval_interval", "t
                     "description", "max_envs")
 
 
+def unresumable_differences(config: MAMLConfig, saved: MAMLConfig) -> list[str]:
+    """Fields outside :data:`RESUMABLE_FIELDS` in which ``config`` differs from the ``saved``
+    config of a run (empty: ``config`` may resume that run)."""
+    old = saved.to_dict()
+    return [k for k, v in config.to_dict().items()
+            if k not in RESUMABLE_FIELDS and old.get(k) != v]
+
+
 class Trainer:
     """MAML-TRPO / multi-task TRPO trainer usable from Python.
 
@@ -284,8 +292,7 @@ class Trainer:
         path = self.checkpoint_dir / "last.safetensors"
         ckpt = load_checkpoint(path)
         saved = MAMLConfig.from_dict(ckpt.config)
-        diff = [k for k, v in self.config.to_dict().items()
-                if k not in RESUMABLE_FIELDS and saved.to_dict().get(k) != v]
+        diff = unresumable_differences(self.config, saved)
         if diff:
             raise CheckpointError(
                 f"cannot resume {str(path)!r} with a different config: {diff} differ "
