@@ -161,12 +161,22 @@ def test_presets_load():
               + len(f.many_tasks.tensegrity_inclines))
     assert n_full >= 16
     assert load_reproduce_config("smoke", {"transfer.steps": 2}).transfer.steps == 2
+    r = load_reproduce_config("report")
+    assert not r.smoke and len(r.seeds) >= 3
+    n_report = (len(r.many_tasks.ant_directions) + len(r.many_tasks.ant_velocities)
+                + len(r.many_tasks.tensegrity_inclines))
+    assert n_report >= 16 and r.many_tasks.trajs_per_task == 10
+    # every incline of the report's studies has an expert of its own on the grid
+    grid = r.experts.expert_config("tensegrity_incline").grid["incline"]
+    assert set(r.many_tasks.tensegrity_inclines) <= set(grid)
+    assert set(r.incline_study.inclines) <= set(grid)
 
 
 @pytest.mark.parametrize("text, words", [
     ("bogus: 1\n", ["bogus", "allowed", "seeds"]),
     ("transfer: {stepz: 3}\n", ["stepz", "transfer", "allowed", "steps"]),
     ("transfer: {steps: 0}\n", ["transfer.steps", ">= 1"]),
+    ("many_tasks: {trajs_per_task: 0}\n", ["many_tasks.trajs_per_task", ">= 1"]),
     ("seeds: nope\n", ["seeds", "list"]),
     ("aedist: {score_on: nowhere}\n", ["score_on", "expert", "adapted"]),
     ("ant: {overrides: {seed: 3}}\n", ["seed", "seeds"]),
@@ -265,6 +275,60 @@ def test_train_meta_resumes_an_interrupted_run(tmp_path):
     other = train_meta(load_preset("point_goal", {**small, "num_iterations": 2,
                                                   "fast_lr": 0.05}), run_dir, run)
     assert "resumed" not in other.source
+
+
+def test_train_meta_never_resumes_a_run_made_with_other_hooks(tmp_path):
+    """The MAMLConfig alone does not tell a guided run from a vanilla one: the run tag does."""
+    from aedist_ros.experiments.reproduce import (RUN_TAG_FILE, read_run_tag, run_tag,
+                                                  train_meta)
+    from aedist_ros.learn.config import load_preset
+
+    cfg = load_preset("point_goal", {"meta_batch_size": 2, "trajs_per_task": 3, "horizon": 8,
+                                     "seed": 0, "eval_interval": 0, "num_iterations": 1})
+    run_dir = tmp_path / "r"
+    train_meta(cfg, run_dir)
+    assert read_run_tag(run_dir) == run_tag()
+    mutual = run_tag("mutual", {"c": 1.0, "b": 1.0})
+    first = train_meta(cfg, run_dir, tag=mutual)  # a vanilla run is no mutual run
+    assert "resumed" not in first.source and read_run_tag(run_dir) == mutual
+    assert "resumed at iteration 1" in train_meta(cfg, run_dir, tag=mutual).source
+    other = run_tag("mutual", {"c": 2.0, "b": 1.0})
+    assert "resumed" not in train_meta(cfg, run_dir, tag=other).source
+    (run_dir / RUN_TAG_FILE).write_text("{broken")
+    assert read_run_tag(run_dir) is None
+    assert "resumed" not in train_meta(cfg, run_dir, tag=other).source
+    (run_dir / RUN_TAG_FILE).unlink()  # a directory without a tag holds a vanilla run
+    assert "resumed" in train_meta(cfg, run_dir).source
+
+
+def test_pretrained_meta_policy_and_experts_are_what_reproduce_loads(tmp_path):
+    """scripts/reproduce_pretrain.py trains exactly what reproduce would: reproduce then
+    loads the run (no retraining) and finds the experts cached."""
+    from aedist_ros.experiments.reproduce import Run
+    from aedist_ros.sim import Task
+
+    work = tmp_path / "work"
+    proc = subprocess.run([sys.executable, str(REPO / "scripts" / "reproduce_pretrain.py"),
+                           "--preset", "smoke", "--work", str(work),
+                           "--experts-for", "incline_study", "--meta", "tensegrity:1"],
+                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=170)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = proc.stdout.splitlines()
+    order = [ln.split(":")[0] for ln in lines if ln.endswith(" s") and "done in" in ln]
+    assert order == ["--experts-for incline_study", "--meta tensegrity"]
+    cfg = load_reproduce_config("smoke")
+    run = Run(cfg, tmp_path / "out", work, progress=False)
+    meta = run.meta("tensegrity", 1)
+    n_it = cfg.tensegrity.maml_config(cfg.seeds[1]).num_iterations
+    assert f"resumed at iteration {n_it}" in meta.source
+    for inc in cfg.incline_study.inclines:
+        assert run.library("tensegrity_incline").is_cached(
+            Task.make("tensegrity_incline", incline=inc, heading=0.0))
+    run.close()
+    bad = subprocess.run([sys.executable, str(REPO / "scripts" / "reproduce_pretrain.py"),
+                          "--preset", "smoke", "--work", str(work), "--meta", "cheetah:0"],
+                         cwd=REPO, env=_env(), capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "ant:N or tensegrity:N" in bad.stderr
 
 
 def test_resume_keeps_finished_parts_and_runs_the_rest(smoke, tmp_path):

@@ -329,6 +329,8 @@ class ManyTasksSection:
     """tensegrity_incline targets (degrees, in [-30, 30]) of the tensegrity meta-policy."""
     steps: Optional[int] = None
     """Fine-tuning steps of the learning curves; null: transfer.steps."""
+    trajs_per_task: Optional[int] = None
+    """Trajectories per task and fine-tuning step; null: transfer.trajs_per_task."""
     metrics: list = field(default_factory=lambda: list(METRIC_KINDS))
     """Distance metrics compared (kinds of aedist_ros.metric: ae, vae, recurrent, rbm)."""
     metric_configs: dict = field(default_factory=dict)
@@ -354,6 +356,8 @@ class ManyTasksSection:
             raise ReproduceConfigError(f"{where} needs at least 3 target tasks for a rank "
                                        f"correlation, got {n}")
         self.steps = _int(f"{where}.steps", self.steps, 1, allow_none=True)
+        self.trajs_per_task = _int(f"{where}.trajs_per_task", self.trajs_per_task, 1,
+                                   allow_none=True)
         if not isinstance(self.metrics, (list, tuple)) or not self.metrics:
             raise ReproduceConfigTypeError(f"{where}.metrics must be a non-empty list of "
                                            f"metric kinds ({', '.join(METRIC_KINDS)})")
@@ -1155,15 +1159,56 @@ def load_meta_checkpoint(path: Union[str, os.PathLike], family: str) -> MetaPoli
     return MetaPolicy(ckpt.make_policy(), cfg, f"checkpoint {path}", history, 0, str(path))
 
 
-def _resumable(cfg: Any, run_dir: Path) -> bool:
+#: file in a reproduce MAML run directory naming the training hooks the run was made with
+RUN_TAG_FILE = "reproduce_run.json"
+#: the tag of a run without hooks (also what a run directory without a tag file is taken for)
+VANILLA_TAG = {"mode": "vanilla"}
+
+
+def run_tag(mode: str = "vanilla", algorithm1: Optional[Mapping[str, Any]] = None) -> dict:
+    """What a MAML run's hooks were: the Algorithm 1 mode and, for a guided mode, its full
+    Algorithm1Config (the MAMLConfig alone does not tell a guided run from a vanilla one)."""
+    if mode == "vanilla":
+        return dict(VANILLA_TAG)
+    return {"mode": mode, "algorithm1": _jsonable(dict(algorithm1 or {}))}
+
+
+def read_run_tag(run_dir: Path) -> Optional[dict]:
+    """The tag of ``run_dir`` (:func:`run_tag`); a directory without a tag file holds a plain
+    (vanilla) run; None when the file is unreadable."""
+    path = Path(run_dir) / RUN_TAG_FILE
+    if not path.is_file():
+        return dict(VANILLA_TAG)
+    try:
+        tag = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return tag if isinstance(tag, dict) else None
+
+
+def write_run_tag(run_dir: Path, tag: Mapping[str, Any]) -> None:
+    """Record ``tag`` in ``run_dir`` (before its first iteration, so a run interrupted at any
+    point carries it)."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    tmp = run_dir / (RUN_TAG_FILE + ".tmp")
+    tmp.write_text(json.dumps(_jsonable(dict(tag)), indent=1, sort_keys=True))
+    os.replace(tmp, run_dir / RUN_TAG_FILE)
+
+
+def _resumable(cfg: Any, run_dir: Path, tag: Optional[Mapping[str, Any]] = None) -> bool:
     """Whether ``run_dir`` holds a readable last checkpoint of ``cfg`` that ``cfg`` can
-    continue: the same config but for the trainer's resumable fields, and no more iterations
-    done than ``cfg`` asks for (a longer run is never cut short and passed off as this one)."""
+    continue: the same config but for the trainer's resumable fields, the same hooks
+    (``tag``, :func:`run_tag`; default vanilla), and no more iterations done than ``cfg`` asks
+    for (a longer run is never cut short and passed off as this one)."""
     from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
     from aedist_ros.learn.config import ConfigError, MAMLConfig
     from aedist_ros.learn.train import unresumable_differences
     last = run_dir / "checkpoints" / "last.safetensors"
     if not last.is_file():
+        return False
+    want = _jsonable(dict(tag if tag is not None else VANILLA_TAG))
+    if read_run_tag(run_dir) != want:
         return False
     try:
         ckpt = load_checkpoint(last)
@@ -1174,30 +1219,36 @@ def _resumable(cfg: Any, run_dir: Path) -> bool:
     return not unresumable_differences(cfg, saved) and done <= cfg.num_iterations
 
 
-def train_meta(cfg: Any, run_dir: Path, run: Run, hooks: Sequence[Any] = ()) -> MetaPolicy:
-    """Train a MAML run with ``hooks`` into ``run_dir``.
+def train_meta(cfg: Any, run_dir: Path, run: Optional[Run] = None, hooks: Sequence[Any] = (),
+               tag: Optional[Mapping[str, Any]] = None) -> MetaPolicy:
+    """Train a MAML run with ``hooks`` (described by ``tag``, :func:`run_tag`; default
+    vanilla) into ``run_dir``.
 
-    A ``run_dir`` whose last checkpoint (saved every iteration) ``cfg`` may continue (see
-    :func:`_resumable`) -- an interrupted or finished earlier ``reproduce`` with the same
-    ``--work`` -- is resumed from it (a finished run is only loaded); anything else there is
-    replaced. The budget counts the run's total environment steps, earlier sessions included.
-    Hooks see only the iterations run now: a run resumed complete keeps no last-iteration
-    rollouts.
+    A ``run_dir`` whose last checkpoint (saved every iteration) ``cfg`` and ``tag`` may
+    continue (see :func:`_resumable`) -- an interrupted or finished earlier ``reproduce`` with
+    the same ``--work``, or scripts/reproduce_pretrain.py -- is resumed from it (a finished run
+    is only loaded); anything else there is replaced. The budget counts the run's total
+    environment steps, earlier sessions included. Hooks see only the iterations run now: a run
+    resumed complete keeps no last-iteration rollouts. ``run`` None: no budget or log.
     """
     import shutil
     from aedist_ros.learn.train import Trainer
-    resume = _resumable(cfg, run_dir)
+    tag = dict(tag if tag is not None else VANILLA_TAG)
+    resume = _resumable(cfg, run_dir, tag)
     if not resume and run_dir.exists():
         shutil.rmtree(run_dir)
+    if not resume:
+        write_run_tag(run_dir, tag)
     trainer = Trainer(cfg, run_dir, hooks=list(hooks), resume=resume)
-    source = f"trained here ({run.rel(run_dir)})"
+    rel = run.rel(run_dir) if run is not None else str(run_dir)
+    source = f"trained here ({rel})"
     if resume:
-        run.log(f"resuming {run.rel(run_dir)} at iteration {trainer.iteration} of "
-                f"{cfg.num_iterations}")
-        source = (f"trained here ({run.rel(run_dir)}, resumed at iteration "
-                  f"{trainer.iteration})")
+        if run is not None:
+            run.log(f"resuming {rel} at iteration {trainer.iteration} of {cfg.num_iterations}")
+        source = f"trained here ({rel}, resumed at iteration {trainer.iteration})"
     trainer.train()
-    run.count(trainer.env_steps)
+    if run is not None:
+        run.count(trainer.env_steps)
     trainer.sampler.close()
     return MetaPolicy(trainer.policy, cfg, source,
                       [dict(r) for r in trainer.history], trainer.env_steps,
@@ -1422,7 +1473,7 @@ def part_tables(run: Run, mode: str) -> dict:
         last = _LastRollouts()
         run.log(f"training MAML with guided_ae hooks ({mcfg.num_iterations} iterations)")
         gmeta = train_meta(mcfg, run.work / "runs" / f"ant_guided_ae_s{seed}", run,
-                           hooks + [last.hook])
+                           hooks + [last.hook], run_tag("guided_ae", a1.to_dict()))
         run.__dict__.setdefault("_guided_runs", {})["guided_ae"] = gmeta
         same = _same_run_config(meta.config, mcfg) and \
             meta.config.num_iterations == mcfg.num_iterations and \
@@ -1591,7 +1642,7 @@ def part_guided_maml(run: Run) -> dict:
         last = _LastRollouts()
         run.log(f"training MAML with {mode} hooks ({n_it} iterations)")
         gm = train_meta(mcfg, run.work / "runs" / f"ant_{mode}_s{seed}", run,
-                        hooks + [last.hook])
+                        hooks + [last.hook], run_tag(mode, a1.to_dict()))
         runs[mode] = _rows(gm.history, n_it)
         sources[mode] = gm.source
         if rec is not None:
@@ -1650,9 +1701,10 @@ def part_many_tasks(run: Run) -> dict:
     cfg = run.cfg
     mt = cfg.many_tasks
     steps = mt.steps or cfg.transfer.steps
+    trajs = mt.trajs_per_task or cfg.transfer.trajs_per_task
     groups = _many_targets(cfg)
     mconfs = {k: dict(v or {}) for k, v in mt.metric_configs.items()}
-    out: dict = {"steps": steps, "trajs_per_task": cfg.transfer.trajs_per_task,
+    out: dict = {"steps": steps, "trajs_per_task": trajs,
                  "metrics": list(mt.metrics), "transfer_metrics": list(TRANSFER_METRICS),
                  "expected_sign": dict(TRANSFER_METRICS), "bootstrap": mt.bootstrap,
                  "ci": mt.ci, "seeds": list(cfg.seeds), "groups": OrderedDict()}
@@ -1669,7 +1721,7 @@ def part_many_tasks(run: Run) -> dict:
                 ft = [t for t in targets if t.family == fam]
                 run.log(f"{gname} seed {seed}: transfer curves on {len(ft)} {fam} task(s)")
                 blocks[fam] = transfer_block(run, f"many_{gname}", seed, meta, fam, ft, steps,
-                                             cfg.transfer.trajs_per_task, horizon)
+                                             trajs, horizon)
                 _record_block(rec, run, blocks[fam])
                 for row in transfer_reports(run, blocks[fam]):
                     rows_by_task[row["task"]] = row
@@ -2189,7 +2241,9 @@ def render_markdown(rep: Mapping[str, Any]) -> str:
     m = rep["machine"]
     b = rep["budget"]
     alt = rep["command"].replace("reproduce ", "python -m aedist_ros.experiments.reproduce ", 1)
-    L += ["## Run", "", f"- command: `{rep['command']}` (without the console script: `{alt}`)",
+    desc = (rep.get("config") or {}).get("description")
+    L += ["## Run", ""] + ([f"- preset: {desc}"] if desc else []) + [
+          f"- command: `{rep['command']}` (without the console script: `{alt}`)",
           f"- seeds: {rep['seeds']}",
           f"- machine: {m['machine']} ({m['processor'] or 'cpu'}), {m['cpus']} CPU cores, no "
           f"GPU, load average at start {m['load_average_at_start']}; python {m['python']}, "
