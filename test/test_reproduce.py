@@ -116,6 +116,9 @@ def test_smoke_beyond_the_paper(smoke):
             c = s["correlations"]["ae"]["jumpstart"]
             assert c["n"] == n and -1 <= c["rho"] <= 1
     assert "correlations" in mt["pooled"] and mt["pooled"]["n_tasks"] == 7
+    assert mt["pooled_by_family"]["n_tasks"] == 7
+    assert mt["pooled_by_family"]["strata"] == ["ant/ant_direction", "ant/ant_velocity",
+                                                "tensegrity/tensegrity_incline"]
     ic = rep["incline_study"]
     n = len(ic["inclines"])
     rel = ic["mean_relative_k"]
@@ -226,6 +229,32 @@ def test_spearman_bootstrap():
     assert few["rho"] is None and few["n"] == 2
     flat = spearman_bootstrap([1, 1, 1, 1], [1, 2, 3, 4], 100, seed=0)
     assert flat["rho"] is None
+
+
+def test_pooling_by_family_puts_each_reward_function_on_its_own_scale():
+    """Within a group, two families' transfer metrics live on different scales: z-scored per
+    group the ordering inside each family is drowned by the offset, per family it is kept."""
+    from aedist_ros.experiments.reproduce import TRANSFER_METRICS, ManyTasksSection, _pooled
+
+    def group(tasks, dist, js):
+        tr = {m: list(js) for m in TRANSFER_METRICS}
+        return {"tasks": tasks, "mean": {"distance": {"ae": list(dist)}, "transfer": tr}}
+
+    groups = {"ant": group(["ant_direction[direction=1]", "ant_direction[direction=-1]",
+                            "ant_velocity[velocity=0]", "ant_velocity[velocity=0.5]",
+                            "ant_velocity[velocity=1]"],
+                           [1.0, 2.0, 1.5, 2.5, 3.5], [100.0, 90.0, 10.0, 5.0, 0.0]),
+              "tensegrity": group([f"tensegrity_incline[incline={i}]" for i in range(4)],
+                                  [1.0, 2.0, 3.0, 4.0], [4.0, 3.0, 2.0, 1.0])}
+    mt = ManyTasksSection(metrics=["ae"], bootstrap=0)
+    by_group = _pooled(groups, mt, 0)["correlations"]["ae"]["jumpstart"]["rho"]
+    by_family = _pooled(groups, mt, 0, by="family")
+    assert by_family["strata"] == ["ant/ant_direction", "ant/ant_velocity",
+                                   "tensegrity/tensegrity_incline"]
+    assert by_family["correlations"]["ae"]["jumpstart"]["rho"] < by_group < 0
+    assert by_family["correlations"]["ae"]["jumpstart"]["rho"] < -0.9
+    single = _pooled({"t": groups["tensegrity"]}, mt, 0, by="family")
+    assert "correlations" not in single and "only one family" in single["note"]
 
 
 def test_task_ids_are_codec_ids():

@@ -1759,6 +1759,9 @@ def part_many_tasks(run: Run) -> dict:
                                 "labels": [_label(t) for t in targets],
                                 "per_seed": per_seed, "mean": mean, "rho_across_seeds": across}
     out["pooled"] = _pooled(out["groups"], mt, derive_seed(cfg.seeds[0], "boot", "pooled"))
+    out["pooled_by_family"] = _pooled(out["groups"], mt,
+                                      derive_seed(cfg.seeds[0], "boot", "pooled", "family"),
+                                      by="family")
     if out["groups"]:
         out["figure"] = run.rel(plot_scatter(out["groups"], mt.metrics[0], "jumpstart",
                                              run.out / "many_tasks_scatter.png"))
@@ -1809,20 +1812,30 @@ def _zscore(v: Sequence[Optional[float]]) -> list:
     return [None if x is None else float((x - mu) / sd) for x in v]
 
 
-def _pooled(groups: Mapping[str, Any], mt: ManyTasksSection, seed: int) -> dict:
+def _pooled(groups: Mapping[str, Any], mt: ManyTasksSection, seed: int,
+            by: str = "group") -> dict:
     """Correlations over every target task of every group, on values z-scored within each
-    group (the distances of different groups come from different AEs on different tuples)."""
-    if len(groups) < 2:
-        return {"note": "only one group: the pooled correlation is the group's"}
+    stratum: ``by`` 'group' (the distances of different groups come from different AEs on
+    different tuples) or 'family' (also the transfer metrics of different reward functions
+    within a group, e.g. Ant directions and velocities, are put on one scale)."""
+    strata: "OrderedDict[tuple, list]" = OrderedDict()
+    for gname, g in groups.items():
+        for i, name in enumerate(g["tasks"]):
+            key = (gname,) if by == "group" else (gname, str(name).split("[")[0])
+            strata.setdefault(key, []).append(i)
+    if len(strata) < 2:
+        return {"note": f"only one {by}: the pooled correlation is the group's"}
     dist = {k: [] for k in mt.metrics}
     tr = {m: [] for m in TRANSFER_METRICS}
-    for g in groups.values():
+    for key, idx in strata.items():
+        g = groups[key[0]]
         for k in mt.metrics:
-            dist[k] += _zscore(g["mean"]["distance"][k])
+            dist[k] += _zscore([g["mean"]["distance"][k][i] for i in idx])
         for m in TRANSFER_METRICS:
-            tr[m] += _zscore(g["mean"]["transfer"][m])
-    return {"n_tasks": sum(len(g["tasks"]) for g in groups.values()),
-            "note": "seed-averaged values z-scored within each group, then pooled",
+            tr[m] += _zscore([g["mean"]["transfer"][m][i] for i in idx])
+    return {"n_tasks": sum(len(idx) for idx in strata.values()),
+            "strata": ["/".join(k) for k in strata],
+            "note": f"seed-averaged values z-scored within each {by}, then pooled",
             "correlations": _correlations(dist, tr, mt, seed)}
 
 
@@ -2330,8 +2343,9 @@ def render_markdown(rep: Mapping[str, Any]) -> str:
                                  f"{_f(acr['mean'], '.2f')}±{_f(acr['std'], '.2f')}")
                 L.append(f"| {k} | " + " | ".join(cells) + " |")
             L.append("")
-        pooled = mt.get("pooled", {})
-        if "correlations" in pooled:
+        for pooled in (mt.get("pooled", {}), mt.get("pooled_by_family", {})):
+            if "correlations" not in pooled:
+                continue
             L += [f"Pooled over {pooled['n_tasks']} tasks ({pooled['note']}):", "",
                   "| metric | " + " | ".join(mt["transfer_metrics"]) + " |",
                   "|---|" + "---|" * len(mt["transfer_metrics"])]
