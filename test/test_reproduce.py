@@ -128,6 +128,12 @@ def test_smoke_beyond_the_paper(smoke):
     b = rep["budget"]
     assert b["env_steps_total"] == sum(b["env_steps"].values()) > 0
     assert set(b["wall_s"]) == set(PARTS)
+    # every expert used is listed with its training budget (all trained here in the smoke)
+    assert set(rep["experts"]) == {"ant_direction", "ant_velocity", "tensegrity_incline"}
+    for fam, e in rep["experts"].items():
+        assert e["n_used"] == e["n_trained_here"] == len(e["used"]) >= 2, fam
+        assert e["training_env_steps_used"] == sum(v["training_env_steps"]
+                                                   for v in e["used"].values()) > 0
 
 
 def test_smoke_bag_is_rescored_by_score_bag(smoke, tmp_path):
@@ -330,6 +336,21 @@ def test_train_meta_never_resumes_a_run_made_with_other_hooks(tmp_path):
     assert "resumed" in train_meta(cfg, run_dir).source
 
 
+def test_checkpoint_meta_policy_carries_its_earlier_training_budget(tmp_path):
+    from aedist_ros.experiments.reproduce import load_meta_checkpoint, train_meta
+    from aedist_ros.learn.config import load_preset
+
+    cfg = load_preset("ant_direction", {"meta_batch_size": 2, "trajs_per_task": 2,
+                                        "horizon": 5, "num_iterations": 2, "eval_interval": 0,
+                                        "hidden_sizes": [8, 8], "checkpoint_interval": 1})
+    made = train_meta(cfg, tmp_path / "r")
+    mp = load_meta_checkpoint(tmp_path / "r" / "checkpoints" / "last.safetensors",
+                              "ant_direction")
+    assert mp.env_steps == 0 and mp.earlier["iterations"] == 2
+    assert mp.earlier["env_steps"] == made.env_steps == made.history[-1]["env_steps"] > 0
+    assert mp.earlier["wall_s"] > 0
+
+
 def test_pretrained_meta_policy_and_experts_are_what_reproduce_loads(tmp_path):
     """scripts/reproduce_pretrain.py trains exactly what reproduce would: reproduce then
     loads the run (no retraining) and finds the experts cached."""
@@ -381,6 +402,7 @@ def test_resume_keeps_finished_parts_and_runs_the_rest(smoke, tmp_path):
     assert "error" not in new["guided_ae"] and not new["guided_ae"].get("skipped")
     assert new["budget"]["env_steps"]["guided_ae"] > 0
     assert sorted(b["path"] for b in new["bags"]) == sorted(b["path"] for b in report["bags"])
+    assert new["experts"] == report["experts"]  # the kept parts' experts stay listed
 
 
 def test_resume_refuses_another_configuration(smoke, tmp_path, capsys):

@@ -969,6 +969,9 @@ class MetaPolicy:
     env_steps: int = 0
     """Environment steps spent training it in this run (0 for a checkpoint)."""
     checkpoint: Optional[str] = None
+    earlier: Optional[dict] = None
+    """For a checkpoint: its training run's env steps and wall seconds up to the checkpoint
+    (from the run's curve.json), None when unknown."""
 
 
 class Run:
@@ -994,7 +997,9 @@ class Run:
         self.notes: list = []
         self._metas: dict = {}
         self._libraries: dict = {}
-        self._trained_experts: set = set()
+        self.used_experts: dict = {}
+        """family -> {expert task name: {trained_here, training_env_steps}} of every expert
+        this run used (with resume: also those of the kept parts)."""
         self.reused_meta_policies: dict = {}
         """Budget rows of the meta-policies of parts kept from an earlier run (resume)."""
 
@@ -1063,15 +1068,16 @@ class Run:
     def _ensure_expert(self, family: str, task: Any) -> None:
         lib = self.library(family)
         target = lib.resolve(task)
-        if target.name in self._trained_experts:
+        used = self.used_experts.setdefault(family, OrderedDict())
+        if target.name in used and "cache" in used[target.name]:
             return
         cached = lib.is_cached(task)
         lib.get(task)
+        steps = int((lib.training_info(task).get("env_steps") or [0])[-1])
+        used[target.name] = {"trained_here": not cached, "training_env_steps": steps,
+                             "cache": self.rel(lib.root)}
         if not cached:
-            self._trained_experts.add(target.name)
-            st = lib.training_info(task)
-            steps = st.get("env_steps") or [0]
-            self.count(int(steps[-1]))
+            self.count(steps)
             self.log(f"trained expert {target.name} ({lib.config.iterations} TRPO iterations)")
 
     def expert_params(self, family: str, task: Any):
@@ -1097,13 +1103,20 @@ class Run:
         return fn
 
     def expert_info(self, family: str) -> dict:
-        """What the report says about the experts of ``family``."""
+        """What the report says about the experts of ``family``: their config and every
+        expert used, with the env steps its training took (in this run or earlier, cached)."""
         lib = self.library(family)
         c = lib.config
+        used = {k: v for k, v in self.used_experts.get(family, {}).items()
+                if v.get("cache") in (None, self.rel(lib.root))}
         return {"family": family, "config_hash": lib.config_hash, "iterations": c.iterations,
                 "trajs_per_task": c.trajs_per_task, "horizon": c.horizon,
                 "hidden_sizes": list(c.hidden_sizes), "lookup": c.lookup,
-                "cache": self.rel(lib.root), "proxy": bool(self.cfg.smoke)}
+                "cache": self.rel(lib.root), "proxy": bool(self.cfg.smoke),
+                "used": used, "n_used": len(used),
+                "n_trained_here": sum(1 for v in used.values() if v["trained_here"]),
+                "training_env_steps_used": int(sum(v["training_env_steps"]
+                                                   for v in used.values()))}
 
     # -- bags --------------------------------------------------------------------------------
     def bag(self, name: str, dt: float = 0.05) -> Optional[BagRecorder]:
@@ -1156,7 +1169,13 @@ def load_meta_checkpoint(path: Union[str, os.PathLike], family: str) -> MetaPoli
             history = [r for r in rows if r.get("iteration", math.inf) < upto]
         except (json.JSONDecodeError, TypeError, ValueError):
             history = None
-    return MetaPolicy(ckpt.make_policy(), cfg, f"checkpoint {path}", history, 0, str(path))
+    earlier = None
+    if history:
+        last = history[-1]
+        earlier = {"iterations": len(history), "env_steps": last.get("env_steps"),
+                   "wall_s": last.get("wall_time")}
+    return MetaPolicy(ckpt.make_policy(), cfg, f"checkpoint {path}", history, 0, str(path),
+                      earlier)
 
 
 #: file in a reproduce MAML run directory naming the training hooks the run was made with
@@ -2003,13 +2022,16 @@ def _write_report(run: Run, report: dict, t_all: float, final: bool) -> dict:
                             2),
                         "meta_policies": {**run.reused_meta_policies, **{
                             f"{g}_seed{cfg.seeds[i]}": {
-                                "source": m.source, "training_env_steps": m.env_steps}
+                                "source": m.source, "training_env_steps": m.env_steps,
+                                **({"checkpoint_training": m.earlier} if m.earlier else {})}
                             for (g, i), m in run._metas.items()}},
                         "notes": ["env steps count every sampled environment step (training, "
                                   "fine-tuning, AE data, expert training); the experts' "
                                   "return-evaluation rollouts are not counted"]}
     report["bags"] = list(run.bags)
-    report["experts"] = {f: run.expert_info(f) for f in run._libraries}
+    report["experts"] = {f: run.expert_info(f)
+                         for f in OrderedDict.fromkeys(list(run._libraries)
+                                                       + list(run.used_experts))}
     report["notes"] = list(dict.fromkeys(run.notes))
     report["work"] = run.rel(run.work)
     clean = _jsonable(report)
@@ -2143,6 +2165,9 @@ def run_reproduce(config: ReproduceConfig, out: Union[str, Path],
                          if str(b.get("section", "")).split("/")[0] == part]
         run.notes += list(prev.get("notes", []))
         run.reused_meta_policies = dict(pb.get("meta_policies") or {})
+        for fam, e in (prev.get("experts") or {}).items():
+            run.used_experts.setdefault(fam, OrderedDict()).update(
+                (e or {}).get("used") or {})
         report["resumed_parts"] = reused
         run.log(f"resuming: kept the finished parts {', '.join(reused)} of the earlier run")
     try:
@@ -2265,16 +2290,25 @@ def render_markdown(rep: Mapping[str, Any]) -> str:
           + ", ".join(f"{k} {v:.1f} s" for k, v in b["wall_s"].items()),
           f"- environment steps: {b['env_steps_total']} in total; per part: "
           + ", ".join(f"{k} {v}" for k, v in b["env_steps"].items()),
-          "- meta-policies: " + "; ".join(f"{k}: {v['source']}"
-                                          for k, v in b["meta_policies"].items()),
+          "- meta-policies: " + "; ".join(
+              f"{k}: {v['source']}" + (
+                  f" ({v['checkpoint_training']['iterations']} iterations, "
+                  f"{v['checkpoint_training']['env_steps']} env steps, "
+                  f"{_f(v['checkpoint_training']['wall_s'], '.0f')} s of training before this "
+                  "run)" if v.get("checkpoint_training") else "")
+              for k, v in b["meta_policies"].items()),
           f"- heavy artefacts (runs, expert cache, bags): `{rep['work']}`"]
     if rep.get("expected_wall_time"):
         L.append(f"- expected wall time of this preset: {rep['expected_wall_time']}")
     L.append("")
     for fam, e in rep.get("experts", {}).items():
+        used = (f"; {e['n_used']} used ({e['n_trained_here']} trained in this run), "
+                f"{e['training_env_steps_used']} env steps of training in all"
+                if e.get("n_used") else "")
         L.append(f"- experts {fam}: {e['iterations']} TRPO iterations x {e['trajs_per_task']} "
                  f"trajectories, horizon {e['horizon']}, hidden {e['hidden_sizes']}, lookup "
-                 f"{e['lookup']}" + (" (**cheap proxy, not experts**)" if e["proxy"] else ""))
+                 f"{e['lookup']}{used}"
+                 + (" (**cheap proxy, not experts**)" if e["proxy"] else ""))
     if rep.get("notes"):
         L += ["", "Notes:"] + [f"- {n}" for n in rep["notes"]]
     L += ["", "## Seed tables: how they fit together", "",
