@@ -11,9 +11,9 @@ this and a `reproduce` process at the same item at the same time.
   python scripts/reproduce_pretrain.py --preset report --work runs/reproduce_report \\
       --experts runs/experts --meta ant:2 --experts-for many_tasks --meta tensegrity:0
 
---meta GROUP:SEED_INDEX (repeatable, in order) and --experts-for SECTION (many_tasks,
-incline_study; the experts of every target of that section) may be mixed; they run in the
-order given.
+--meta GROUP:SEED_INDEX (repeatable) and --experts-for SECTION (many_tasks, incline_study or
+tables: the experts of every target of that section) may be mixed; they run in the order
+given.
 """
 import argparse
 import os
@@ -22,17 +22,28 @@ import time
 from pathlib import Path
 
 
+class _InOrder(argparse.Action):
+    """Append (option, value) to ``namespace.order``: --meta and --experts-for run in the
+    order they are given."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        order = list(getattr(namespace, "order", None) or [])
+        order.append((self.dest, values))
+        namespace.order = order
+
+
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.set_defaults(order=[])
     p.add_argument("--preset", required=True, help="reproduce preset name or YAML path")
     p.add_argument("--work", required=True, help="the reproduce run's --work directory")
     p.add_argument("--experts", default=None, help="the reproduce run's --experts cache")
     p.add_argument("--checkpoints", type=int, default=0,
                    help="Ant checkpoints the reproduce run is given (their seeds train none)")
-    p.add_argument("--meta", action="append", default=[], metavar="GROUP:SEED_INDEX",
+    p.add_argument("--meta", action=_InOrder, metavar="GROUP:SEED_INDEX",
                    help="train the meta-policy of group 'ant' or 'tensegrity' for study seed "
                         "number SEED_INDEX (0-based into the preset's seeds)")
-    p.add_argument("--experts-for", action="append", default=[], metavar="SECTION",
+    p.add_argument("--experts-for", action=_InOrder, metavar="SECTION",
                    choices=["many_tasks", "incline_study", "tables"],
                    help="train the experts of every target task of a section")
     return p.parse_args(argv)
@@ -50,13 +61,8 @@ def main(argv=None) -> int:
     torch.set_num_threads(cfg.torch_threads)
     work = Path(a.work)
     cache = Path(a.experts or cfg.experts.cache or work / "experts")
-    # the order of the command line: argparse keeps the two lists apart, so rebuild it
-    order = []
-    argv = list(sys.argv[1:] if argv is None else argv)
-    for i, tok in enumerate(argv):
-        if tok in ("--meta", "--experts-for") and i + 1 < len(argv):
-            order.append((tok, argv[i + 1]))
-    for kind, value in order:
+    for dest, value in a.order:
+        kind = "--meta" if dest == "meta" else "--experts-for"
         t0 = time.perf_counter()
         if kind == "--meta":
             group, _, idx = value.partition(":")

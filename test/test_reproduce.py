@@ -360,7 +360,7 @@ def test_pretrained_meta_policy_and_experts_are_what_reproduce_loads(tmp_path):
     work = tmp_path / "work"
     proc = subprocess.run([sys.executable, str(REPO / "scripts" / "reproduce_pretrain.py"),
                            "--preset", "smoke", "--work", str(work),
-                           "--experts-for", "incline_study", "--meta", "tensegrity:1"],
+                           "--experts-for", "incline_study", "--meta=tensegrity:1"],
                           cwd=REPO, env=_env(), capture_output=True, text=True, timeout=170)
     assert proc.returncode == 0, proc.stderr[-3000:]
     lines = proc.stdout.splitlines()
