@@ -27,7 +27,10 @@ if [ -f "$out/report.json" ]; then resume=(--resume); fi
 ( "${pre[@]}" --meta ant:2 --experts-for many_tasks --meta tensegrity:1 --meta tensegrity:2 \
     > "$work/lane_b.log" 2>&1; echo $? > "$work/lane_b.rc" ) &
 lane_b=$!
-"$venv/bin/reproduce" "${args[@]}" "${resume[@]}" --parts vanilla guided_ae guided_maml
+# a failed part (exit 1) is rerun by the final --resume; bad input (exit 2) stops here
+rc=0
+"$venv/bin/reproduce" "${args[@]}" "${resume[@]}" --parts vanilla guided_ae guided_maml || rc=$?
+if [ "$rc" -ne 0 ] && [ "$rc" -ne 1 ]; then wait "$lane_b" || true; exit "$rc"; fi
 "${pre[@]}" --meta tensegrity:0
 wait "$lane_b"
 echo "lane B exit status $(cat "$work/lane_b.rc")"
