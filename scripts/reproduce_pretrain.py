@@ -53,8 +53,8 @@ def main(argv=None) -> int:
     a = parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
-    from aedist_ros.experiments.reproduce import (_many_targets, _resumable,
-                                                  load_reproduce_config, train_meta)
+    from aedist_ros.experiments.reproduce import (_many_targets, load_reproduce_config,
+                                                  train_meta)
     from aedist_ros.learn.experts import ExpertLibrary
     from aedist_ros.sim import Task
     cfg = load_reproduce_config(a.preset)
@@ -77,8 +77,7 @@ def main(argv=None) -> int:
             mcfg = section.maml_config(cfg.seeds[si], group)
             run_dir = work / "runs" / f"{group}_vanilla_s{cfg.seeds[si]}"
             print(f"{group} seed {cfg.seeds[si]}: {mcfg.num_iterations} iterations into "
-                  f"{run_dir} ({'resuming' if _resumable(mcfg, run_dir) else 'new'})",
-                  flush=True)
+                  f"{run_dir}", flush=True)
             mp = train_meta(mcfg, run_dir)
             print(f"{group} seed {cfg.seeds[si]}: {mp.source}, {mp.env_steps} env steps",
                   flush=True)

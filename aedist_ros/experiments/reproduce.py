@@ -1069,7 +1069,7 @@ class Run:
         lib = self.library(family)
         target = lib.resolve(task)
         used = self.used_experts.setdefault(family, OrderedDict())
-        if target.name in used and "cache" in used[target.name]:
+        if used.get(target.name, {}).get("cache") == self.rel(lib.root):
             return
         cached = lib.is_cached(task)
         lib.get(task)
