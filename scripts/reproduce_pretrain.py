@@ -53,10 +53,9 @@ def main(argv=None) -> int:
     a = parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
-    from aedist_ros.experiments.reproduce import (_many_targets, load_reproduce_config,
+    from aedist_ros.experiments.reproduce import (load_reproduce_config, section_tasks,
                                                   train_meta)
     from aedist_ros.learn.experts import ExpertLibrary
-    from aedist_ros.sim import Task
     cfg = load_reproduce_config(a.preset)
     torch.set_num_threads(cfg.torch_threads)
     work = Path(a.work)
@@ -82,13 +81,7 @@ def main(argv=None) -> int:
             print(f"{group} seed {cfg.seeds[si]}: {mp.source}, {mp.env_steps} env steps",
                   flush=True)
         else:
-            if value == "many_tasks":
-                tasks = [t for ts in _many_targets(cfg).values() for t in ts]
-            elif value == "incline_study":
-                tasks = [Task.make("tensegrity_incline", incline=i, heading=0.0)
-                         for i in cfg.incline_study.inclines]
-            else:
-                tasks = [Task.make("ant_direction", direction=d) for d in (1.0, -1.0)]
+            tasks = section_tasks(cfg, value)
             libs = {}
             for t in tasks:
                 if t.family not in libs:

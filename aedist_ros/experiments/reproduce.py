@@ -1108,7 +1108,7 @@ class Run:
         lib = self.library(family)
         c = lib.config
         used = {k: v for k, v in self.used_experts.get(family, {}).items()
-                if v.get("cache") in (None, self.rel(lib.root))}
+                if v.get("cache") == self.rel(lib.root)}
         return {"family": family, "config_hash": lib.config_hash, "iterations": c.iterations,
                 "trajs_per_task": c.trajs_per_task, "horizon": c.horizon,
                 "hidden_sizes": list(c.hidden_sizes), "lookup": c.lookup,
@@ -1452,11 +1452,10 @@ def _table(run: Run, rows: list, aedist: Sequence[Optional[float]]) -> dict:
 def part_tables(run: Run, mode: str) -> dict:
     """Part 1 (mode 'vanilla') or part 2 (mode 'guided_ae') on ant_direction +1 / -1."""
     from aedist_ros.learn.algorithm1 import make_hooks
-    from aedist_ros.sim import Task
     cfg = run.cfg
     seed = cfg.seeds[0]
     meta = run.meta("ant", 0)
-    tasks = [Task.make("ant_direction", direction=1.0), Task.make("ant_direction", direction=-1.0)]
+    tasks = section_tasks(cfg, "tables")
     horizon = cfg.transfer.horizon or meta.config.horizon
     out: dict = {"seed": seed, "tasks": [t.name for t in tasks],
                  "experts": run.expert_info("ant_direction"),
@@ -1701,6 +1700,21 @@ def part_guided_maml(run: Run) -> dict:
 
 
 # -- part 4a: many tasks ---------------------------------------------------------------------
+def section_tasks(cfg: ReproduceConfig, section: str) -> list:
+    """The target tasks of a part: 'tables' (parts 1-2: ant_direction +1 and -1),
+    'many_tasks' (every group of :func:`_many_targets`) or 'incline_study' (the sweep)."""
+    from aedist_ros.sim import Task
+    if section == "tables":
+        return [Task.make("ant_direction", direction=d) for d in (1.0, -1.0)]
+    if section == "many_tasks":
+        return [t for ts in _many_targets(cfg).values() for t in ts]
+    if section == "incline_study":
+        return [Task.make("tensegrity_incline", incline=i, heading=0.0)
+                for i in cfg.incline_study.inclines]
+    raise ValueError(f"unknown section {section!r}; allowed: tables, many_tasks, "
+                     "incline_study")
+
+
 def _many_targets(cfg: ReproduceConfig) -> "OrderedDict[str, list]":
     from aedist_ros.sim import Task
     mt = cfg.many_tasks
@@ -1866,11 +1880,10 @@ def part_incline_study(run: Run) -> dict:
     from aedist_ros.learn.algorithm1 import episodes_to_transitions
     from aedist_ros.metric.matrix import cluster_tasks, plot_dendrogram, plot_matrix
     from aedist_ros.seeding import make_rng
-    from aedist_ros.sim import Task
     cfg = run.cfg
     ic = cfg.incline_study
     fam = "tensegrity_incline"
-    tasks = [Task.make(fam, incline=i, heading=0.0) for i in ic.inclines]
+    tasks = section_tasks(cfg, "incline_study")
     names = [f"{i:g}" for i in ic.inclines]
     lib = run.library(fam)
     horizon = ic.horizon or lib.config.horizon
