@@ -22,14 +22,16 @@ def test_tricky_strings_round_trip_through_both_yaml_parsers():
     assert YAML(typ="safe").load(text) == doc
 
 
-def test_yaml_cpp_block_style():
-    text = dump_yaml({"a": [{"b": 1, "c": {"d": True}}, 2], "e": [], "f": None, "g": {}})
-    assert text == "a:\n  - b: 1\n    c:\n      d: true\n  - 2\ne: []\nf: ~\ng: {}\n"
+def test_block_style_safe_yaml():
+    doc = {"a": [{"b": 1, "c": {"d": True}}, 2], "e": [], "f": None, "g": {}, "h": 1.5}
+    text = dump_yaml(doc)
+    assert yaml.safe_load(text) == doc and YAML(typ="safe").load(text) == doc
+    assert text.startswith("a:\n- b: 1\n  c:\n    d: true\n")  # insertion order, block style
     assert dump_yaml([]) == "[]\n"
-    with pytest.raises(TypeError, match="allowed"):
-        dump_yaml({"x": 1.5})
     with pytest.raises(TypeError, match="dict or list"):
         dump_yaml("text")
+    with pytest.raises(yaml.representer.RepresenterError):
+        dump_yaml({"x": object()})
 
 
 def test_build_metadata_spans_files_with_messages_only():

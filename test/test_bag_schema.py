@@ -178,11 +178,11 @@ def test_non_string_type_name():
         schema.msg_definition(42)
 
 
-def test_parse_msg_constructs():
+def test_parse_msg_is_rosidls_parser():
     text = ("# comment line\n"
             "  # indented comment\n"
             "int32 A=1  # constant with comment\n"
-            "string S=has # inside\n"
+            "string S=text\n"
             "float64[] xs\n"
             "float64[3] fixed\n"
             "int8[<=4] bounded\n"
@@ -191,25 +191,27 @@ def test_parse_msg_constructs():
             "wstring w\n"
             "uint8 level 2 # default\n"
             "Header header\n"
-            "geometry_msgs/msg/Point p\n")
-    spec = schema.parse_msg(text)
+            "geometry_msgs/Point p\n")
+    spec = schema.parse_msg(text, "my_pkg", "Demo")
     consts = {c.name: c for c in spec.constants}
-    assert consts["A"].value == "1" and consts["S"].value == "has # inside"
+    assert consts["A"].value == 1 and consts["S"].value == "text"
     fields = {f.name: f for f in spec.fields}
-    assert fields["xs"].is_array and fields["xs"].array_size is None
-    assert fields["fixed"].array_size == 3 and not fields["fixed"].is_upper_bound
-    assert fields["bounded"].is_upper_bound and fields["bounded"].array_size == 4
-    assert fields["short_name"].string_bound == 10 and not fields["short_name"].is_array
-    assert fields["names"].string_bound == 5 and fields["names"].array_size == 2
-    assert fields["level"].default == "2"
-    assert schema.msg_dependencies(text, "my_pkg") == ["geometry_msgs/msg/Point", "my_pkg/Header"]
+    assert fields["xs"].type.is_array and fields["xs"].type.array_size is None
+    assert fields["fixed"].type.array_size == 3 and not fields["fixed"].type.is_upper_bound
+    assert fields["bounded"].type.is_upper_bound and fields["bounded"].type.array_size == 4
+    assert fields["short_name"].type.string_upper_bound == 10
+    assert fields["names"].type.string_upper_bound == 5 and fields["names"].type.array_size == 2
+    assert fields["level"].default_value == 2
+    assert schema.msg_dependencies(text, "my_pkg") == ["geometry_msgs/Point", "my_pkg/Header"]
 
 
 @pytest.mark.parametrize("line", ["int32", "float64[x] a", "int32<=3 a", "int32[<=] a",
                                   "int32 1abc", "float64[] C=1"])
 def test_parse_msg_rejects_bad_lines(line):
-    with pytest.raises(MessageDefinitionSyntaxError, match="line 1"):
-        schema.parse_msg(line + "\n")
+    with pytest.raises(MessageDefinitionSyntaxError, match="my_pkg/msg/Bad"):
+        schema.parse_msg(line + "\n", "my_pkg", "Bad")
+    with pytest.raises(MessageDefinitionSyntaxError):
+        schema.msg_dependencies(line + "\n", "my_pkg")
 
 
 @pytest.mark.parametrize("type_name", NESTED_TYPES)

@@ -27,16 +27,12 @@ import json
 import os
 import re
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import MessageDefinitionNotFoundError, MessageDefinitionSyntaxError
 
 __all__ = [
     "PRIMITIVE_TYPES",
-    "MsgField",
-    "MsgConstant",
-    "MsgSpec",
     "ament_prefixes",
     "normalize_type_name",
     "find_interface_file",
@@ -59,53 +55,6 @@ PRIMITIVE_TYPES = frozenset({
 DEFINITION_SEPARATOR = "=" * 80
 
 _TYPE_NAME_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)/(?:(msg)/)?([A-Za-z][A-Za-z0-9_]*)$")
-# A field type token: base type, optional string bound, optional array suffix.
-_FIELD_TYPE_RE = re.compile(
-    r"^(?P<base>[A-Za-z][A-Za-z0-9_]*(?:/[A-Za-z][A-Za-z0-9_]*){0,2})"
-    r"(?:<=(?P<strbound>[0-9]+))?"
-    r"(?:\[(?P<array>(?:<=)?[0-9]*)\])?$"
-)
-_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-
-
-@dataclass(frozen=True)
-class MsgField:
-    """One field declaration of a ``.msg`` file.
-
-    Attributes:
-        type_name: base type as written (``float64``, ``Header``, ``std_msgs/Header``).
-        name: field name.
-        is_array: ``True`` for ``T[]``, ``T[N]`` and ``T[<=N]``.
-        array_size: ``N`` for ``T[N]`` / ``T[<=N]``, ``None`` for unbounded ``T[]``.
-        is_upper_bound: ``True`` for a bounded sequence ``T[<=N]``.
-        string_bound: ``N`` for ``string<=N`` / ``wstring<=N``, else ``None``.
-        default: default value text (``None`` if the field has none).
-    """
-
-    type_name: str
-    name: str
-    is_array: bool = False
-    array_size: int | None = None
-    is_upper_bound: bool = False
-    string_bound: int | None = None
-    default: str | None = None
-
-
-@dataclass(frozen=True)
-class MsgConstant:
-    """One constant declaration (``TYPE NAME=value``) of a ``.msg`` file."""
-
-    type_name: str
-    name: str
-    value: str
-
-
-@dataclass(frozen=True)
-class MsgSpec:
-    """A parsed ``.msg`` file: its fields and constants, in declaration order."""
-
-    fields: tuple[MsgField, ...]
-    constants: tuple[MsgConstant, ...]
 
 
 def ament_prefixes() -> tuple[Path, ...]:
@@ -159,100 +108,51 @@ def find_interface_file(type_name: str, extension: str,
     return None, looked
 
 
-def _split_type_and_rest(line: str, lineno: int) -> tuple[str, str]:
-    parts = line.split(None, 1)
-    if len(parts) < 2:
-        raise MessageDefinitionSyntaxError(
-            f"line {lineno}: {line!r} declares no name; expected 'TYPE name', "
-            "'TYPE name default' or 'TYPE NAME=value'")
-    return parts[0], parts[1]
+# rosbag2_storage_mcap's message_definition_cache.cpp finds dependencies with this regex over
+# the .msg text (not with a parser), keeping each type name as written.
+_ROSBAG2_FIELD_RE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
 
 
-def _parse_type_token(token: str, lineno: int) -> tuple[str, bool, int | None, bool, int | None]:
-    match = _FIELD_TYPE_RE.match(token)
-    if match is None:
-        raise MessageDefinitionSyntaxError(
-            f"line {lineno}: field type {token!r} is not valid; expected a primitive "
-            f"({', '.join(sorted(PRIMITIVE_TYPES))}), 'Type' or 'pkg/Type', optionally with "
-            "'<=N' (strings) and '[]', '[N]' or '[<=N]' (arrays)")
-    base = match.group("base")
-    array = match.group("array")
-    is_array = array is not None
-    upper = bool(array) and array.startswith("<=")
-    size_text = array[2:] if upper else array
-    if upper and not size_text:
-        raise MessageDefinitionSyntaxError(
-            f"line {lineno}: bounded sequence {token!r} has no bound; write 'T[<=N]'")
-    size = int(size_text) if size_text else None
-    strbound = match.group("strbound")
-    if strbound is not None and base not in ("string", "wstring"):
-        raise MessageDefinitionSyntaxError(
-            f"line {lineno}: only string and wstring take a '<=N' bound, got {token!r}")
-    return base, is_array, size, upper, int(strbound) if strbound else None
+def parse_msg(text: str, package: str = "pkg", name: str = "Msg"):
+    """Parse and validate the text of a ``.msg`` file with ROS 2's own parser.
 
-
-def _parse_line(line: str, lineno: int) -> MsgField | MsgConstant | None:
-    stripped = line.strip()
-    if not stripped or stripped.startswith("#"):
-        return None
-    type_token, rest = _split_type_and_rest(stripped, lineno)
-    base, is_array, size, upper, strbound = _parse_type_token(type_token, lineno)
-    name_part = re.split(r"[\s=]", rest, maxsplit=1)[0]
-    after_name = rest[len(name_part):].lstrip()
-    if not _NAME_RE.match(name_part):
-        raise MessageDefinitionSyntaxError(
-            f"line {lineno}: {name_part!r} is not a valid field or constant name "
-            "(letters, digits and '_', starting with a letter)")
-    if after_name.startswith("="):
-        value = after_name[1:].strip()
-        if base not in ("string", "wstring"):
-            value = value.split("#", 1)[0].strip()
-        if is_array or base not in PRIMITIVE_TYPES:
-            raise MessageDefinitionSyntaxError(
-                f"line {lineno}: constant {name_part} must have a primitive, non-array type")
-        return MsgConstant(base, name_part, value)
-    default = after_name
-    if base not in ("string", "wstring") or is_array:
-        default = default.split("#", 1)[0].strip()
-    elif default.startswith("#"):
-        default = ""
-    return MsgField(base, name_part, is_array, size, upper, strbound, default or None)
-
-
-def parse_msg(text: str) -> MsgSpec:
-    """Parse the text of a ``.msg`` file into fields and constants.
-
-    Handles comments (``#`` lines and trailing ``# ...``), constants ``TYPE NAME=value``,
-    default values, arrays ``T[]``, fixed ``T[N]``, bounded ``T[<=N]``, bounded strings
-    ``string<=N``, primitive types, relative (same package) and ``pkg/Type`` references.
+    Returns ``rosidl_adapter.parser.MessageSpecification`` (``.fields``, ``.constants``): the
+    parser the ROS 2 build (rosidl) uses, installed with the ROS wheels. ``package`` resolves
+    bare type names (``Header`` is ``std_msgs/Header`` there).
 
     Raises:
-        MessageDefinitionSyntaxError: a line is not a valid declaration (the message says
-            which line and what is allowed).
+        MessageDefinitionSyntaxError: the text is not a valid ``.msg`` definition (the message
+            is rosidl's, naming the offending field or value).
     """
-    fields: list[MsgField] = []
-    constants: list[MsgConstant] = []
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        item = _parse_line(line, lineno)
-        if isinstance(item, MsgField):
-            fields.append(item)
-        elif isinstance(item, MsgConstant):
-            constants.append(item)
-    return MsgSpec(tuple(fields), tuple(constants))
+    import contextlib
+    import io
+
+    from rosidl_adapter.parser import InvalidSpecification, InvalidValue, parse_message_string
+
+    try:
+        # rosidl also prints each error to stderr before raising it: keep one message
+        with contextlib.redirect_stderr(io.StringIO()):
+            return parse_message_string(package, name, text)
+    except (InvalidSpecification, InvalidValue, NameError, ValueError, TypeError,
+            IndexError) as exc:
+        raise MessageDefinitionSyntaxError(f"{package}/msg/{name}: {exc}") from None
 
 
 def msg_dependencies(text: str, package: str) -> list[str]:
     """Non-primitive field types of a ``.msg`` text, sorted, each once, as rosbag2 names them.
 
-    A type written with a package (``std_msgs/Header``, ``std_msgs/msg/Header``) is kept as
-    written; a bare type (``MultiArrayLayout``) becomes ``<package>/MultiArrayLayout``. The
-    order is plain byte order, as in rosbag2's ``std::set<std::string>``.
+    The text is validated by rosidl's parser (:func:`parse_msg`); the names follow rosbag2's
+    own rule, a regex over the text (``_ROSBAG2_FIELD_RE``): a type written with a package
+    (``std_msgs/Header``, ``std_msgs/msg/Header``) is kept as written; a bare type
+    (``MultiArrayLayout``) becomes ``<package>/MultiArrayLayout``. The order is plain byte
+    order, as in rosbag2's ``std::set<std::string>``.
     """
+    parse_msg(text, package)
     deps: set[str] = set()
-    for fld in parse_msg(text).fields:
-        if fld.type_name in PRIMITIVE_TYPES:
-            continue
-        deps.add(fld.type_name if "/" in fld.type_name else f"{package}/{fld.type_name}")
+    for match in _ROSBAG2_FIELD_RE.finditer(text):
+        name = match.group(1)
+        if name not in PRIMITIVE_TYPES:  # wstring too: see PRIMITIVE_TYPES
+            deps.add(name if "/" in name else f"{package}/{name}")
     return sorted(deps)
 
 
