@@ -172,31 +172,31 @@ def test_score_bag_then_replay_gives_identical_scores(recorded, tmp_path):
     m = np.array(offline["matrix"]["values"])
     assert m.shape == (3, 3)
 
+    # aedist_node is asked for what is checked: score_now waits until every recorded
+    # transition arrived and scores exactly that snapshot
+    steps = recorded["steps"]
     ae = spawn("aedist_node", "--ros-args", "--params-file", recorded["params"],
-               "-p", "score_on_timer:=false", log_dir=str(tmp_path))
+               "-p", "score_on_timer:=false", "-p", f"expect_received:={steps}",
+               "-p", "score_now_timeout_s:=120.0", log_dir=str(tmp_path))
     try:
-        rep = spawn("replay_bag", recorded["bag"], "--fast", "--topics", T.TRANSITION,
-                    "--wait-subscribers", "1", log_dir=str(tmp_path))
+        rep = spawn("replay_bag", recorded["bag"], "--fast", "--topics", T.SIM_TASKS,
+                    T.TRANSITION, "--wait-subscribers", "1", log_dir=str(tmp_path))
         assert rep.wait(90) == 0, rep.output()
         with ros_graph() as g:
-            n = g.node("asker")
-            cli = n.create_client(Trigger, T.SRV_SCORE_NOW)
+            cli = g.node("asker").create_client(Trigger, T.SRV_SCORE_NOW)
             assert cli.wait_for_service(timeout_sec=20)
-            result = {}
-
-            def ask():
-                fut = cli.call_async(Trigger.Request())
-                wait_for(fut.done, 120, what="score_now reply")
-                table = json.loads(fut.result().message)
-                result["t"] = table
-                return table["received"] == recorded["steps"] and table["status"] == "ok"
-            wait_for(ask, 150, interval=0.5, what="replayed scores")
-        live = {s["task"]: s["distance"] for s in result["t"]["scores"]}
+            fut = cli.call_async(Trigger.Request())
+            wait_for(fut.done, 180, what="score_now reply")
+            reply = json.loads(fut.result().message)
     finally:
         ae.stop()
-    assert live.keys() == off.keys()
-    for t in off:
-        assert live[t] == pytest.approx(off[t], rel=1e-9, abs=1e-12), (t, live, off)
+    assert (reply["received"], reply["dropped"], reply["unannounced"],
+            reply["sequence_gaps"]) == (steps, 0, 0, 0), reply
+    assert reply["status"] == "ok", reply
+    assert offline["read"]["task_list"] == list(POINT_TASKS)
+    live = {s["task"]: (s["distance"], s["n_samples"]) for s in reply["scores"]}
+    assert live == {s["task"]: (s["distance"], s["n_samples"])
+                    for s in offline["table"]["scores"]}
 
 
 def test_invalid_params_exit_nonzero_before_publishing(tmp_path):

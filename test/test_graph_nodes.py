@@ -81,6 +81,7 @@ def test_aedist_node_drops_malformed_and_mismatched_transitions_and_keeps_scorin
         ae = g.add(AEDistNode(context=g.context, parameter_overrides=[
             Parameter("source", value="a"), Parameter("min_source_samples", value=30),
             Parameter("min_target_samples", value=10), Parameter("score_on_timer", value=False),
+            Parameter("score_unannounced", value=True),
             Parameter("metric_config", value=json.dumps({"epochs": 5}))]))
         pub = g.node("feeder").create_publisher(Float64MultiArray, T.TRANSITION,
                                                 qos("reliable_deep"))

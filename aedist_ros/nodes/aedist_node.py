@@ -1,15 +1,20 @@
 """aedist_node: buffers every task's transitions and publishes per-task transfer distances.
 
-Tasks are discovered from the transitions themselves (a task that appears at run time is
-scored from the next round on). Each round (every ``score_period_s`` and on the
-``score_now`` service) calls :func:`aedist_ros.scoring.score_tasks`, the same function
-``score_bag`` uses offline, and publishes one DiagnosticStatus per task on ``/aedist/scores``
-and the plain number on ``/aedist/score/<task>``.
+Transitions go through :class:`aedist_ros.scoring.Intake` (the ingestion score_bag uses too):
+malformed, mis-shaped and out-of-range ones are dropped and counted; those of task ids no sim
+announced on ``/aedist/sim/tasks`` are held and not scored unless ``score_unannounced``. Each
+round (every ``score_period_s`` and on the ``score_now`` service) scores one snapshot of the
+buffers with :func:`aedist_ros.scoring.score_configured`, the function ``score_bag`` uses
+offline, and publishes one DiagnosticStatus per task on ``/aedist/scores`` and the plain number
+on ``/aedist/score/<task>``; the counts in a reply or status are those of the snapshot scored.
+
+``score_now`` (std_srvs/Trigger) with ``expect_received`` = N > 0 waits until N transitions
+were received and scores exactly that snapshot (taken under the intake's lock); after
+``score_now_timeout_s`` it answers success false with the counts so far.
 """
 from __future__ import annotations
 
 import json
-import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -17,9 +22,10 @@ from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from aedist_ros.nodes.common import declare_and_read, hot_subscription, qos, run_nodes
+from aedist_ros.nodes.common import (declare_and_read, hot_subscription, qos, run_nodes,
+                                     status_array)
 from aedist_ros.ros import codec, params as P, topics as T
-from aedist_ros.scoring import DimensionMismatch, TaskBuffers, score_tasks
+from aedist_ros.scoring import Intake, score_configured
 
 _LEVEL = {"ok": DiagnosticStatus.OK, "insufficient_data": DiagnosticStatus.WARN}
 
@@ -31,50 +37,59 @@ class AEDistNode(Node):
         super().__init__("aedist_node", **kwargs)
         self.cfg = declare_and_read(self, P.AEDIST)
         self.metric_config = json.loads(self.cfg["metric_config"])
-        self.buffers = TaskBuffers(int(self.cfg["max_samples_per_task"]))
-        self.lock = threading.Lock()
-        self.dropped = 0
-        self.received = 0
-        self.last_table = None
+        self.intake = Intake(int(self.cfg["max_samples_per_task"]),
+                             bool(self.cfg["score_unannounced"]))
+        self.last_table, self.last_counts = None, {}
         rx, work = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()
         hot_subscription(self, Float64MultiArray, T.TRANSITION, self._on_transition,
                          "reliable_deep", callback_group=rx)
+        self.create_subscription(Float64MultiArray, T.SIM_TASKS, self._on_tasks,
+                                 qos("task_list", subscriber=True), callback_group=rx)
         self.pub_scores = self.create_publisher(DiagnosticArray, T.SCORES,
+                                                qos("reliable_latched"))
+        self.pub_status = self.create_publisher(DiagnosticArray, T.METRIC_STATUS,
                                                 qos("reliable_latched"))
         self.pub_task = {}
         self.create_service(Trigger, T.SRV_SCORE_NOW, self._on_score_now, callback_group=work)
         if self.cfg["score_on_timer"]:
             self.create_timer(float(self.cfg["score_period_s"]), self.score_round,
                               callback_group=work)
+        self.create_timer(1.0, self._publish_status)
+
+    @property
+    def received(self) -> int:
+        """Transitions buffered for scoring."""
+        return self.intake.counts["received"]
+
+    @property
+    def dropped(self) -> int:
+        """Transitions rejected (malformed, dimension mismatch, out of range)."""
+        return self.intake.counts["dropped"]
 
     def _on_transition(self, msg) -> None:
-        try:
-            t = codec.decode_transition(msg)
-            with self.lock:
-                self.buffers.add(t)
-                self.received += 1
-        except (codec.CodecError, DimensionMismatch) as exc:
-            self.dropped += 1
-            self.get_logger().warning(f"dropped transition ({self.dropped} so far): {exc}",
+        why = self.intake.add_message(msg)
+        if why is not None:
+            self.get_logger().warning(f"dropped transition ({self.dropped} so far): {why}",
                                       throttle_duration_sec=5)
 
-    def score_round(self):
-        """Train on the source and publish the scores of every task seen so far."""
-        with self.lock:
-            snapshot = TaskBuffers(self.buffers.max_per_task)
-            for task in self.buffers.tasks:
-                snapshot.extend(self.buffers.rows(task))
-        cfg = self.cfg
-        table = score_tasks(snapshot, cfg["source"], cfg["metric"], self.metric_config,
-                            seed=int(cfg["seed"]),
-                            min_source_samples=int(cfg["min_source_samples"]),
-                            min_target_samples=int(cfg["min_target_samples"]),
-                            holdout_fraction=float(cfg["holdout_fraction"]))
-        self.last_table = table
-        self._publish(table)
+    def _on_tasks(self, msg) -> None:
+        try:
+            tasks = codec.decode_task_list(msg)
+        except codec.CodecError as exc:
+            self.get_logger().warning(f"ignored a malformed task list: {exc}")
+            return
+        self.intake.announce(tasks)
+
+    def score_round(self, snapshot=None):
+        """Train on the source and publish the scores of one ``(buffers, counts)`` snapshot
+        (default: taken now); returns the table (its counts are ``last_counts``)."""
+        buffers, counts = snapshot if snapshot is not None else self.intake.snapshot()
+        table = score_configured(buffers, self.cfg)
+        self.last_table, self.last_counts = table, counts
+        self._publish(table, counts)
         return table
 
-    def _publish(self, table) -> None:
+    def _publish(self, table, counts: dict) -> None:
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         for s in table.scores:
@@ -86,9 +101,8 @@ class AEDistNode(Node):
                          KeyValue(key="n_samples", value=str(s.n_samples)),
                          KeyValue(key="source", value=table.source),
                          KeyValue(key="metric", value=table.metric),
-                         KeyValue(key="status", value=s.status),
-                         KeyValue(key="dropped", value=str(self.dropped)),
-                         KeyValue(key="received", value=str(self.received))]
+                         KeyValue(key="status", value=s.status)]
+            st.values += [KeyValue(key=k, value=str(v)) for k, v in counts.items()]
             arr.status.append(st)
             if s.distance is not None:
                 if s.task not in self.pub_task:
@@ -97,11 +111,29 @@ class AEDistNode(Node):
                 self.pub_task[s.task].publish(Float64(data=float(s.distance)))
         self.pub_scores.publish(arr)
 
+    def _publish_status(self) -> None:
+        _, counts = self.intake.snapshot()
+        self.pub_status.publish(status_array(
+            self, "aedist_node", counts, warn=bool(counts["dropped"] or counts["sequence_gaps"]),
+            message=f"{len(self.intake.announced)} announced tasks"))
+
     def _on_score_now(self, request, response):
-        table = self.score_round()
+        expect = int(self.get_parameter("expect_received").value)
+        if expect > 0:
+            timeout = float(self.get_parameter("score_now_timeout_s").value)
+            reached, buffers, counts = self.intake.wait_snapshot(expect, timeout)
+            if not reached:
+                response.success = False
+                response.message = json.dumps(dict(
+                    status="timeout", message=f"received {counts['received']} of the "
+                    f"{expect} transitions expected within {timeout:g} s", **counts))
+                return response
+            table = self.score_round((buffers, counts))
+        else:
+            table = self.score_round()
         response.success = table.status == "ok"
         doc = table.to_dict()
-        doc.update(received=self.received, dropped=self.dropped)
+        doc.update(self.last_counts)
         response.message = json.dumps(doc)
         return response
 

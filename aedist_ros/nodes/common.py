@@ -10,7 +10,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from aedist_ros.ros import params as P
-from aedist_ros.ros.topics import QOS
+from aedist_ros.ros.topics import QOS, SUBSCRIBER_KEEP_ALL
 
 _REL = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
 _DUR = {"volatile": DurabilityPolicy.VOLATILE,
@@ -21,11 +21,25 @@ class StartupError(RuntimeError):
     """Invalid configuration found while a node starts (logged once, exit code 2)."""
 
 
-def qos(name: str) -> QoSProfile:
-    """The rclpy QoS profile of a named entry of :data:`aedist_ros.ros.topics.QOS`."""
+def qos(name: str, subscriber: bool = False) -> QoSProfile:
+    """The rclpy QoS profile of a named entry of :data:`aedist_ros.ros.topics.QOS` (for a
+    subscription with ``subscriber``: keep_all where :data:`SUBSCRIBER_KEEP_ALL` says so)."""
     rel, dur, depth = QOS[name]
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=_REL[rel],
-                      durability=_DUR[dur])
+    keep_all = subscriber and name in SUBSCRIBER_KEEP_ALL
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
+                      depth=depth, reliability=_REL[rel], durability=_DUR[dur])
+
+
+def status_array(node, name: str, counters: dict, message: str = "", warn: bool = False):
+    """A ``DiagnosticArray`` with one status ``name`` holding ``counters`` as key/values."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    st = DiagnosticStatus(name=name, hardware_id=node.get_name(), message=message,
+                          level=DiagnosticStatus.WARN if warn else DiagnosticStatus.OK)
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in counters.items()]
+    arr = DiagnosticArray(status=[st])
+    arr.header.stamp = node.get_clock().now().to_msg()
+    return arr
 
 
 def declare_and_read(node, specs) -> dict:
@@ -95,5 +109,5 @@ def hot_publisher(node, msg_type, topic: str, qos_name: str):
 
 def hot_subscription(node, msg_type, topic: str, callback, qos_name: str, **kwargs):
     """A subscription to a per-step topic (see :func:`quiet_events`)."""
-    return node.create_subscription(msg_type, topic, callback, qos(qos_name),
+    return node.create_subscription(msg_type, topic, callback, qos(qos_name, subscriber=True),
                                     event_callbacks=quiet_events()[1], **kwargs)

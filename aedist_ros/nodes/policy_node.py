@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 
 import torch
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
@@ -19,7 +20,7 @@ from std_srvs.srv import Trigger
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
 from aedist_ros.learn.online import OnlineAdapter
 from aedist_ros.nodes.common import (StartupError, declare_and_read, hot_publisher,
-                                     hot_subscription, qos, run_nodes)
+                                     hot_subscription, qos, run_nodes, status_array)
 from aedist_ros.ros import codec, params as P, topics as T
 
 
@@ -44,10 +45,16 @@ class PolicyNode(Node):
             seed=int(cfg["seed"]), deterministic=bool(cfg["deterministic"]))
         self.family = mconf.get("family", "")
         self.dropped = 0
+        self.served = 0
         self.pending: dict[str, tuple] = {}   # task -> (episode, step, obs, action) served
         self.pub_act = hot_publisher(self, Float64MultiArray, T.ACTION, "reliable_deep")
         self.pub_events = self.create_publisher(String, T.POLICY_EVENTS, qos("reliable_latched"))
         hot_subscription(self, Float64MultiArray, T.OBSERVATION, self._on_obs, "reliable_deep")
+        self.pub_status = self.create_publisher(DiagnosticArray, T.POLICY_STATUS,
+                                                qos("reliable_latched"))
+        self.create_timer(1.0, lambda: self.pub_status.publish(status_array(
+            self, "policy_node", {"served": self.served, "dropped": self.dropped},
+            warn=self.dropped > 0)))
         self.create_service(Trigger, T.SRV_POLICY_ADAPT, self._on_adapt)
         self.create_service(Trigger, T.SRV_POLICY_RESET, self._on_reset)
         self.get_logger().info(f"serving {cfg['checkpoint']} (obs {self.obs_dim}, act "
@@ -83,6 +90,7 @@ class PolicyNode(Node):
         self.pending[o.task] = (o.episode, o.step, o.obs, a)
         act = codec.Action(o.task, o.episode, o.step, a, self.adapter.tag(o.task))
         self.pub_act.publish(codec.to_msg(*codec.encode_action(act)))
+        self.served += 1
 
     def _publish_event(self, event: dict) -> None:
         self.pub_events.publish(String(data=json.dumps(event)))

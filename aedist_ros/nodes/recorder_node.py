@@ -48,8 +48,9 @@ from rclpy.validate_full_topic_name import validate_full_topic_name
 from aedist_ros.bag.errors import BagExistsError, WriterClosedError
 from aedist_ros.bag.qos import QosProfile
 from aedist_ros.bag.writer import BagWriter
-from aedist_ros.nodes.common import StartupError, declare_and_read, run_nodes
-from aedist_ros.ros import params as P
+from aedist_ros.nodes.common import (StartupError, declare_and_read, qos, run_nodes,
+                                     status_array)
+from aedist_ros.ros import params as P, topics as T
 
 #: depth given with the (keep_all) recording subscriptions
 QUEUE_DEPTH = 1000
@@ -67,12 +68,14 @@ def default_bag_name(now: Optional[float] = None) -> str:
 
 
 def message_class(type_name: str):
-    """The Python message class of ``pkg/msg/Type`` (ImportError/AttributeError if absent)."""
-    parts = type_name.split("/")
-    if len(parts) != 3 or not all(parts):
-        raise ValueError(f"type name {type_name!r} is not of the form 'pkg/msg/Type'")
-    module = importlib.import_module(f"{parts[0]}.{parts[1]}")
-    return getattr(module, parts[2])
+    """The Python message class of ``<pkg>/msg/<Name>``, resolved only for the interface
+    packages of :data:`aedist_ros.ros.topics.INTERFACE_PACKAGES` (ValueError before anything is
+    imported otherwise; ImportError/AttributeError if the type is absent)."""
+    pkg, name = T.check_type_name(type_name)
+    cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
+    if not isinstance(cls, type):
+        raise ValueError(f"type {type_name!r} does not name a message class")
+    return cls
 
 
 def _duration_ns(value) -> int:
@@ -140,6 +143,11 @@ class RecorderNode(Node):
                                            daemon=True)
         self._rx_thread.start()
         group = MutuallyExclusiveCallbackGroup()
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.pub_status = self.create_publisher(DiagnosticArray, T.RECORDER_STATUS,
+                                                qos("reliable_latched"))
+        self.exclude.add(self.pub_status.topic_name)   # its own counters are not recorded
+        self.create_timer(1.0, self._publish_status, callback_group=group)
         self.create_timer(float(cfg["discovery_period_s"]), self.discover, callback_group=group)
         self.create_timer(FLUSH_PERIOD_S, self._flush, callback_group=group)
         what = "every discovered topic" if not self.wanted else ", ".join(self.wanted)
@@ -260,6 +268,16 @@ class RecorderNode(Node):
             if got is None:
                 break
             self._write(topic, *got)
+
+    def _publish_status(self) -> None:
+        if self._closed:
+            return
+        counters = {"written": sum(self.counts.values()), "write_errors": self.write_errors,
+                    "skipped_topics": len(self._skipped)}
+        counters.update({f"written{t}": n for t, n in sorted(self.counts.items())})
+        self.pub_status.publish(status_array(self, "recorder_node", counters,
+                                             message=self.bag_dir,
+                                             warn=bool(self.write_errors)))
 
     def _flush(self) -> None:
         if not self._closed:

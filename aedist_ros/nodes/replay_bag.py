@@ -9,19 +9,23 @@ Usage::
   with ``bytes``), so they arrive byte-identical.
 * QoS: per topic from the recorded ``offered_qos_profiles``: reliable when every recorded
   publisher offered reliable (or nothing was recorded), else best effort; transient_local
-  when every one offered it, else volatile; history keep_last, as deep as the topic's message
-  count (at least :data:`HISTORY_DEPTH`, at most :data:`MAX_DEPTH`), so the publisher never
-  overwrites a sample a reliable subscriber has not acknowledged yet.
+  when every one offered it, else volatile; history keep_last :data:`HISTORY_DEPTH`
+  (transient_local topics: as deep as their message count, at most :data:`MAX_DEPTH`, so a
+  late subscriber gets all of them).
+* Pacing: every reliable topic waits for its subscribers' acknowledgements after each
+  :data:`ACK_CHUNK` messages and at the end, so the publisher never overwrites a sample a
+  reliable subscriber has not acknowledged: a reliable keep_all subscriber (aedist_node,
+  recorder_node) loses nothing at any ``--rate`` or ``--fast``; it only slows the replay down
+  to the subscriber's pace. A subscriber that does not acknowledge within
+  :data:`ACK_TIMEOUT_S` is reported (and the exit code is 1).
 * Timing: the recorded receive times (``log_time``), scaled by ``--rate``; ``--fast``
-  publishes as fast as possible. A reliable topic with more messages than its history depth
-  waits for its subscribers' acknowledgements every half history, and every reliable topic
-  waits for them at the end, so reliable subscribers that keep up lose nothing.
+  publishes as fast as the subscribers take it.
 * ``--wait-subscribers N`` waits (up to ``--wait-timeout`` s) until every replayed topic has
   at least ``N`` subscribers before the first message.
 * A corrupt or truncated bag plays what could be read; what was skipped is reported.
 
-Exit codes: 0 played, 1 a ``--wait-subscribers`` wait timed out, 2 the bag is missing or not
-readable (or bad arguments).
+Exit codes: 0 played, 1 a ``--wait-subscribers`` wait or an acknowledgement wait timed out,
+2 the bag is missing or not readable (or bad arguments).
 """
 from __future__ import annotations
 
@@ -34,12 +38,15 @@ from typing import Optional
 from aedist_ros.bag.errors import BagReadError
 from aedist_ros.bag.reader import open_bag
 
-#: smallest publisher history depth (keep_last) of a replayed topic
+#: publisher history depth (keep_last) of a replayed volatile topic
 HISTORY_DEPTH = 1000
-#: largest publisher history depth (samples are only held until acknowledged)
+#: largest publisher history depth of a replayed transient_local topic
 MAX_DEPTH = 100_000
-#: longest wait (s) for a reliable topic's acknowledgements before going on
-ACK_TIMEOUT_S = 10.0
+#: messages of a reliable topic between two waits for its subscribers' acknowledgements
+#: (at most the history depth, so nothing unacknowledged is overwritten)
+ACK_CHUNK = HISTORY_DEPTH // 2
+#: longest wait (s) for a reliable topic's acknowledgements before going on (reported)
+ACK_TIMEOUT_S = 30.0
 
 
 class ReplayError(RuntimeError):
@@ -114,8 +121,8 @@ class Player:
         wanted = None if topics is None else set(topics)
         self.publishers = {}
         self.reliable = set()
-        self.ack_batch = {}   # reliable topics longer than their history: wait every N
         self.unplayable = {}
+        self.ack_timeouts = {}   # topic -> waits for acknowledgements that timed out
         for t in info["topics"]:
             name, type_name = t["name"], t["type"]
             if wanted is not None and name not in wanted:
@@ -125,13 +132,12 @@ class Player:
             except (ImportError, AttributeError, ValueError) as exc:
                 self.unplayable[name] = f"type {type_name!r} not importable ({exc})"
                 continue
-            depth = min(max(int(t.get("message_count", 0)), HISTORY_DEPTH), MAX_DEPTH)
-            q = replay_qos(t.get("offered_qos_profiles") or [], depth)
+            q = replay_qos(t.get("offered_qos_profiles") or [], HISTORY_DEPTH)
+            if q.durability.name == "TRANSIENT_LOCAL":
+                q.depth = min(max(int(t.get("message_count", 0)), HISTORY_DEPTH), MAX_DEPTH)
             self.publishers[name] = node.create_publisher(cls, name, q)
             if q.reliability.name == "RELIABLE":
                 self.reliable.add(name)
-                if int(t.get("message_count", 0)) > depth:
-                    self.ack_batch[name] = depth // 2
         if wanted is not None:
             for name in sorted(wanted - {t["name"] for t in info["topics"]}):
                 self.unplayable[name] = "not in the bag"
@@ -153,15 +159,23 @@ class Player:
                 return False
             spin(0.05)
 
-    def _wait_acked(self, topic: str) -> None:
+    def _wait_acked(self, topic: str) -> bool:
+        """Wait until every subscriber acknowledged everything published on ``topic``; a
+        timeout is counted and reported."""
         from rclpy.duration import Duration
 
-        self.publishers[topic].wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        if self.publishers[topic].wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+            return True
+        self.ack_timeouts[topic] = self.ack_timeouts.get(topic, 0) + 1
+        if self.ack_timeouts[topic] == 1:
+            self.log(f"replay_bag: a subscriber of {topic} did not acknowledge within "
+                     f"{ACK_TIMEOUT_S:g} s; going on (it may miss messages)")
+        return False
 
     def play_once(self, rate: float, fast: bool, ok) -> int:
         """One pass over the bag; returns the messages published. ``ok()`` False stops."""
         published = 0
-        since_ack = {t: 0 for t in self.ack_batch}
+        since_ack = {t: 0 for t in self.reliable}
         t0_wall = t0_bag = None
         for rec in self.bag.records(list(self.publishers)):
             if not ok():
@@ -183,7 +197,7 @@ class Player:
             published += 1
             if rec.topic in since_ack:
                 since_ack[rec.topic] += 1
-                if since_ack[rec.topic] >= self.ack_batch[rec.topic]:
+                if since_ack[rec.topic] >= ACK_CHUNK:
                     self._wait_acked(rec.topic)
                     since_ack[rec.topic] = 0
         for topic in self.reliable:
@@ -259,6 +273,9 @@ def main(argv: Optional[list] = None) -> int:
             log(f"replay_bag:   {name}: {player.counts[name]}")
         if player.skipped:
             log(f"replay_bag: {player.skipped} messages could not be read and were skipped")
+        if player.ack_timeouts:
+            log(f"replay_bag: acknowledgement waits timed out: {player.ack_timeouts}")
+            code = 1
     except KeyboardInterrupt:
         log("replay_bag: interrupted")
     finally:

@@ -82,6 +82,10 @@ class SimNode(Node):
         self.delivered = False
         for s in self.slots:
             self._reset_slot(s)
+        # the hosted tasks, latched: aedist_node scores only announced tasks
+        self.pub_tasks = self.create_publisher(arr, T.SIM_TASKS, qos("task_list"))
+        self.pub_tasks.publish(codec.to_msg(*codec.encode_task_list(codec.TaskList(
+            [s.id for s in self.slots], [(s.obs.size, s.last_action.size) for s in self.slots]))))
         if cfg["mode"] == "lockstep":
             self.create_timer(0.05, self._lockstep_tick)
         else:

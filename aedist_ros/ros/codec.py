@@ -33,6 +33,7 @@ HEADERS = {
     "transition": ("episode", "step", "sim_time", "reward", "done"),
     "reward": ("episode", "step", "total"),
     "episode_return": ("episode", "return", "length"),
+    "tasks": (),
 }
 POLICY_TAGS = ("meta", "adapted", "expert", "scripted", "random", "fallback", "free", "unknown")
 
@@ -100,6 +101,15 @@ class EpisodeReturn:
     ret: float
     length: int
     policy: str = "unknown"
+
+
+@dataclass
+class TaskList:
+    """The tasks one sim hosts, in order, with each task's (state, action) dimensions. Wire
+    form: label ``aedist/tasks/1;ids=a,b,c``, data ``[s_a, a_a, s_b, a_b, ...]``."""
+
+    ids: list
+    dims: list
 
 
 # -- labels -----------------------------------------------------------------------------------
@@ -228,6 +238,15 @@ def encode_episode_return(e: EpisodeReturn) -> tuple[str, np.ndarray]:
             np.array([e.episode, e.ret, e.length], dtype=np.float64))
 
 
+def encode_task_list(t: TaskList) -> tuple[str, np.ndarray]:
+    ids = [check_task_id(i) for i in t.ids]
+    if len(ids) != len(t.dims) or len(set(ids)) != len(ids):
+        raise ValueError(f"task list needs unique ids and one (s, a) pair per id, got "
+                         f"{ids} and {t.dims}")
+    return (make_label("tasks", ids=",".join(ids)),
+            np.array([float(v) for d in t.dims for v in d], dtype=np.float64))
+
+
 # -- decoders ---------------------------------------------------------------------------------
 def decode_observation(msg: Any) -> Observation:
     kind, f, data = _payload(msg)
@@ -272,6 +291,24 @@ def decode_episode_return(msg: Any) -> EpisodeReturn:
     head, = _split(data, kind, [])
     return EpisodeReturn(_task(f), int(head[0]), float(head[1]), int(head[2]),
                          f.get("policy", "unknown"))
+
+
+def decode_task_list(msg: Any) -> TaskList:
+    kind, f, data = _payload(msg)
+    _expect("tasks", kind)
+    ids = [i for i in f.get("ids", "").split(",") if i]
+    try:
+        ids = [check_task_id(i) for i in ids]
+    except ValueError as exc:
+        raise CodecError(str(exc)) from None
+    if not ids or len(set(ids)) != len(ids):
+        raise CodecError(f"task list: ids must be a non-empty list of unique task ids, got "
+                         f"{f.get('ids', '')!r}")
+    head, dims = _split(data, kind, [2 * len(ids)])
+    if np.any(dims < 0) or np.any(dims != np.round(dims)):
+        raise CodecError(f"task list: dimensions must be non-negative integers, got {dims}")
+    pairs = [(int(dims[2 * k]), int(dims[2 * k + 1])) for k in range(len(ids))]
+    return TaskList(ids, pairs)
 
 
 # -- rclpy message construction ---------------------------------------------------------------

@@ -138,6 +138,13 @@ AEDIST = (
     ParamSpec("score_on_timer", True, "retrain and score every score_period_s (else only on "
               "the score_now service)"),
     ParamSpec("seed", 0, "seed of the metric's initialisation and training", _non_negative),
+    ParamSpec("score_unannounced", False, "also score transitions of task ids that no sim "
+              "announced on /aedist/sim/tasks (else they are held, counted and not scored)"),
+    ParamSpec("expect_received", 0, "score_now waits until this many transitions were "
+              "received, then scores exactly those (0 = score what has arrived); settable "
+              "at run time", _non_negative),
+    ParamSpec("score_now_timeout_s", 60.0, "longest wait of score_now for expect_received "
+              "(the reply then has success false and the counts so far)", _positive),
 )
 
 RECORDER = (

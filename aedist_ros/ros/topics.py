@@ -23,15 +23,30 @@ class TopicSpec:
     meaning: str
 
 
-#: QoS profiles by name: (reliability, durability, history depth)
+#: QoS profiles by name: (reliability, durability, history depth); publishers keep_last
+#: ``depth``, subscribers too unless the name is in :data:`SUBSCRIBER_KEEP_ALL`
 QOS = {
-    # every sample matters (transitions feed the metric, actions close the loop)
+    # every sample matters (transitions feed the metric, actions close the loop). The depth
+    # bounds the publisher's burst: a lockstep sim publishes one sample per task per step and
+    # waits for the policy, replay_bag waits for acknowledgements every half depth
     "reliable_deep": ("reliable", "volatile", 1000),
     # latest value is what matters (scores, status)
     "reliable_latched": ("reliable", "transient_local", 1),
+    # every publisher's last value matters (the task lists of several sims)
+    "task_list": ("reliable", "transient_local", 1),
     "sensor": ("best_effort", "volatile", 10),
     "clock": ("best_effort", "volatile", 1),
 }
+#: QoS names whose subscribers keep every sample until taken (reliable keep_all): a reader that
+#: falls behind stops acknowledging and the publisher holds the rest, so nothing is overwritten
+#: between our own nodes (a keep_last reader silently drops the oldest samples)
+SUBSCRIBER_KEEP_ALL = frozenset({"reliable_deep", "task_list"})
+
+#: interface packages whose message types may be resolved (imported) by name: the interface
+#: dependencies in package.xml (a test checks they agree); see :func:`check_type_name`
+INTERFACE_PACKAGES = ("builtin_interfaces", "diagnostic_msgs", "rosgraph_msgs", "std_msgs",
+                      "std_srvs")
+_TYPE_NAME = re.compile(r"^([a-z][a-z0-9_]*)/msg/([A-Z][A-Za-z0-9]*)$")
 
 OBSERVATION = f"{NAMESPACE}/observation"
 ACTION = f"{NAMESPACE}/action"
@@ -39,6 +54,10 @@ TRANSITION = f"{NAMESPACE}/transition"
 REWARD = f"{NAMESPACE}/reward"
 CLOCK = "/clock"
 SIM_STATUS = f"{NAMESPACE}/sim/status"
+SIM_TASKS = f"{NAMESPACE}/sim/tasks"
+POLICY_STATUS = f"{NAMESPACE}/policy/status"
+METRIC_STATUS = f"{NAMESPACE}/metric/status"
+RECORDER_STATUS = f"{NAMESPACE}/recorder/status"
 SCORES = f"{NAMESPACE}/scores"
 SCORE_PREFIX = f"{NAMESPACE}/score"
 POLICY_EVENTS = f"{NAMESPACE}/policy/events"
@@ -69,6 +88,16 @@ TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec(CLOCK, CLOCK_T, "clock", "per control step", "simulated time"),
     TopicSpec(SIM_STATUS, DIAG_ARRAY, "reliable_latched", "1 Hz",
               "sim counters: steps, episodes, lockstep timeouts, dropped messages"),
+    TopicSpec(SIM_TASKS, F64_ARRAY, "task_list", "once (latched)",
+              "the hosted task ids with their state and action dimensions (aedist_node scores "
+              "only announced tasks unless score_unannounced)"),
+    TopicSpec(POLICY_STATUS, DIAG_ARRAY, "reliable_latched", "1 Hz",
+              "policy counters: actions served, dropped observations"),
+    TopicSpec(METRIC_STATUS, DIAG_ARRAY, "reliable_latched", "1 Hz",
+              "aedist_node intake counters: received, dropped (malformed, dimension mismatch, "
+              "out of range), unannounced, sequence gaps"),
+    TopicSpec(RECORDER_STATUS, DIAG_ARRAY, "reliable_latched", "1 Hz",
+              "recorder counters: messages written per topic, write errors, skipped topics"),
     TopicSpec(SCORES, DIAG_ARRAY, "reliable_latched", "every score period and on request",
               "one status per target task: AEDist value, samples, source, metric"),
     TopicSpec(SCORE_PREFIX + "/<task>", F64, "reliable_latched", "with /aedist/scores",
@@ -90,6 +119,19 @@ def check_task_id(task_id: str) -> str:
     return task_id
 
 
+def check_type_name(type_name: str) -> tuple[str, str]:
+    """``(package, Name)`` of a message type name ``<pkg>/msg/<Name>`` whose package is in
+    :data:`INTERFACE_PACKAGES`; ValueError naming the type and what is allowed otherwise.
+    Nothing is imported for a type that fails this check."""
+    m = _TYPE_NAME.match(type_name) if isinstance(type_name, str) else None
+    if m is None:
+        raise ValueError(f"type name {type_name!r} is not of the form '<pkg>/msg/<Name>'")
+    if m.group(1) not in INTERFACE_PACKAGES:
+        raise ValueError(f"type {type_name!r}: package {m.group(1)!r} is not an interface "
+                         f"package of aedist_ros (allowed: {', '.join(INTERFACE_PACKAGES)})")
+    return m.group(1), m.group(2)
+
+
 def score_topic(task_id: str) -> str:
     """The plain numeric score topic of one task."""
     return f"{SCORE_PREFIX}/{check_task_id(task_id)}"
@@ -100,8 +142,9 @@ def markdown_table() -> str:
     rows = ["| topic | type | QoS | rate | meaning |", "|---|---|---|---|---|"]
     for t in TOPICS:
         rel, dur, depth = QOS[t.qos]
-        rows.append(f"| `{t.name}` | `{t.type}` | {rel}, {dur}, depth {depth} | {t.rate} | "
-                    f"{t.meaning} |")
+        sub = "; subscribers keep_all" if t.qos in SUBSCRIBER_KEEP_ALL else ""
+        rows.append(f"| `{t.name}` | `{t.type}` | {rel}, {dur}, depth {depth}{sub} | {t.rate} "
+                    f"| {t.meaning} |")
     return "\n".join(rows)
 
 

@@ -19,24 +19,35 @@ import sys
 import numpy as np
 
 from aedist_ros.ros import codec, params as P, topics as T
-from aedist_ros.scoring import DimensionMismatch, TaskBuffers, _to_set, score_tasks
+from aedist_ros.scoring import Intake, _to_set, score_configured
 
 
-def read_transitions(bag_path: str, max_per_task: int):
-    """Decode every transition of a bag into :class:`TaskBuffers`; returns (buffers, report)."""
+def read_transitions(bag_path: str, max_per_task: int, score_unannounced: bool = False):
+    """Decode every transition of a bag through :class:`aedist_ros.scoring.Intake` (the
+    ingestion aedist_node uses, with the bag's recorded task lists on ``/aedist/sim/tasks``;
+    a bag without one is scored whole); returns (buffers, report)."""
     from aedist_ros.bag import open_bag
 
     bag = open_bag(bag_path)
-    buffers = TaskBuffers(max_per_task)
-    malformed = 0
-    for m in bag.decoded_messages([T.TRANSITION]):
-        try:
-            buffers.add(codec.decode_transition(m.message))
-        except (codec.CodecError, DimensionMismatch):
-            malformed += 1
+    intake = Intake(max_per_task, score_unannounced)
+    bad_lists = 0
+    for m in bag.decoded_messages([T.TRANSITION, T.SIM_TASKS]):
+        if m.topic == T.SIM_TASKS:
+            try:
+                intake.announce(codec.decode_task_list(m.message))
+            except codec.CodecError:
+                bad_lists += 1
+        else:
+            intake.add_message(m.message)
+    task_list = list(intake.announced) or None
+    if task_list is None:
+        intake.release_held()
+    buffers, counts = intake.snapshot()
     rep = bag.report
     report = {"messages_read": rep.messages_read, "messages_skipped": rep.messages_skipped,
-              "truncated": rep.truncated, "malformed_transitions": malformed,
+              "truncated": rep.truncated,
+              "malformed_transitions": counts["malformed"] + counts["dimension_mismatch"],
+              "task_list": task_list, "malformed_task_lists": bad_lists, "intake": counts,
               "errors": list(rep.errors)}
     return buffers, report
 
@@ -64,7 +75,8 @@ def main(argv=None) -> int:
                          ("metric_config", args.metric_config), ("seed", args.seed)):
             if val is not None:
                 cfg[key] = P.validate({s.name: s for s in P.AEDIST}[key], val)
-        buffers, report = read_transitions(args.bag, int(cfg["max_samples_per_task"]))
+        buffers, report = read_transitions(args.bag, int(cfg["max_samples_per_task"]),
+                                           bool(cfg["score_unannounced"]))
     except (FileNotFoundError, ValueError) as exc:
         print(f"score_bag: {exc}", file=sys.stderr)
         return 2
@@ -73,10 +85,7 @@ def main(argv=None) -> int:
               f"(read report: {json.dumps(report)})", file=sys.stderr)
         return 2
     mconf = json.loads(cfg["metric_config"])
-    table = score_tasks(buffers, cfg["source"], cfg["metric"], mconf, seed=int(cfg["seed"]),
-                        min_source_samples=int(cfg["min_source_samples"]),
-                        min_target_samples=int(cfg["min_target_samples"]),
-                        holdout_fraction=float(cfg["holdout_fraction"]))
+    table = score_configured(buffers, cfg)
     out = args.out or (os.path.normpath(args.bag).rstrip("/") + "_scores")
     os.makedirs(out, exist_ok=True)
     result = {"bag": os.path.basename(os.path.normpath(args.bag)), "read": report,
@@ -102,7 +111,9 @@ def main(argv=None) -> int:
                 md.append(f"| {n} | " + " | ".join(f"{v:.4f}" for v in row) + " |")
     md += ["", f"read: {report['messages_read']} messages, skipped "
            f"{report['messages_skipped']}, truncated: {report['truncated']}, malformed "
-           f"transitions: {report['malformed_transitions']}"]
+           f"transitions: {report['malformed_transitions']}, out of range: "
+           f"{report['intake']['out_of_range']}, unannounced: "
+           f"{report['intake']['unannounced']}"]
     with open(os.path.join(out, "scores.json"), "w") as f:
         json.dump(result, f, indent=2)
     with open(os.path.join(out, "scores.md"), "w") as f:
