@@ -1025,11 +1025,13 @@ class Run:
     def tap(self, family: str, meta_cfg: Any, trajs: int, horizon: int) -> TapSampler:
         """A counting sampler of ``family`` with the meta-policy's sampler settings."""
         from aedist_ros.learn.sampler import BatchSampler
+        from aedist_ros.sim.parallel import resolve_num_workers
         inner = BatchSampler(family, int(trajs), int(horizon), meta_cfg.env_kwargs,
                              gamma=meta_cfg.gamma, gae_lambda=meta_cfg.gae_lambda,
                              baseline_reg=meta_cfg.baseline_reg,
                              normalize_advantages=meta_cfg.normalize_advantages,
-                             max_envs=meta_cfg.max_envs)
+                             max_envs=meta_cfg.max_envs,
+                             num_workers=resolve_num_workers(meta_cfg.num_workers))
         return TapSampler(inner, self.count)
 
     # -- meta-policies -----------------------------------------------------------------------
@@ -1614,7 +1616,7 @@ def _curve_summary(rows: Sequence[Mapping[str, Any]]) -> dict:
 
 #: MAMLConfig fields that may differ between two runs whose curves are compared row by row
 _COMPARABLE_EXEMPT = ("num_iterations", "checkpoint_interval", "eval_interval", "description",
-                      "preset", "torch_threads", "max_envs")
+                      "preset", "torch_threads", "max_envs", "num_workers")
 
 
 def guided_maml_config(cfg: ReproduceConfig, seed: int):

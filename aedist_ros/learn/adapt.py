@@ -66,6 +66,7 @@ from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler
 from aedist_ros.seeding import make_rng
 from aedist_ros.sim import FAMILIES, Task
+from aedist_ros.sim.parallel import resolve_num_workers
 
 #: entropy word of the held-out test-task generator (ASCII "TEST")
 TEST_TASK_STREAM = 0x54455354
@@ -533,7 +534,8 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
     sampler = BatchSampler(family, trajs_per_task, h, cfg.env_kwargs, gamma=cfg.gamma,
                            gae_lambda=cfg.gae_lambda, baseline_reg=cfg.baseline_reg,
                            normalize_advantages=cfg.normalize_advantages,
-                           max_envs=cfg.max_envs if max_envs is None else max_envs)
+                           max_envs=cfg.max_envs if max_envs is None else max_envs,
+                           num_workers=resolve_num_workers(cfg.num_workers))
     try:
         for name, pol, src, _ in starts:
             if (pol.obs_dim, pol.act_dim) != (sampler.obs_dim, sampler.act_dim):

@@ -57,6 +57,7 @@ from aedist_ros.metric.weights import (AEDIST_NORMALISATIONS, TRANSFER_RULES, Ru
                                        aedist_task_weights, sample_weights_for,
                                        transfer_loss_weights)
 from aedist_ros.seeding import make_rng, spawn_seeds
+from aedist_ros.sim.parallel import resolve_num_workers
 
 __all__ = ["MODES", "SCORE_ON", "RATIO_REFERENCES", "Algorithm1Config", "Algorithm1Hook",
            "VanillaAEDistHook", "VanillaAEDistResult", "make_hooks", "vanilla_aedist",
@@ -792,7 +793,8 @@ def vanilla_aedist(trainer_or_policy: Any, expert_rollouts: ExpertRollouts,
                                    gamma=tc.gamma, gae_lambda=tc.gae_lambda,
                                    baseline_reg=tc.baseline_reg,
                                    normalize_advantages=tc.normalize_advantages,
-                                   max_envs=tc.max_envs, rng=make_rng(s_sample))
+                                   max_envs=tc.max_envs, rng=make_rng(s_sample),
+                                   num_workers=resolve_num_workers(tc.num_workers))
             own_sampler = True
         if tasks is None:
             tasks = trainer.eval_tasks

@@ -107,6 +107,7 @@ class MAMLConfig:
     """Master seed: policy init, task sampling, rollout noise and evaluation streams."""
     torch_threads: int = 1
     """torch.set_num_threads for training (the trainer sets it process-wide)."""
+    num_workers: Optional[int] = None  # sampler workers (1..cores; None: all); outer step threads
 
     # -- evaluation -------------------------------------------------------------------------
     eval_interval: int = 0
@@ -151,6 +152,7 @@ class MAMLConfig:
             _at_least(name, getattr(self, name), 0)
         if self.max_envs is not None:
             _at_least("max_envs", self.max_envs, 1)
+        _num_workers(self.num_workers)
         if self.algo == "maml" and self.num_inner_steps < 1:
             raise ConfigError("num_inner_steps must be >= 1 for algo 'maml' (use algo "
                               "'pretrain' for training without adaptation)")
@@ -204,7 +206,7 @@ class MAMLConfig:
 _INT = {"meta_batch_size", "trajs_per_task", "horizon", "num_iterations", "num_inner_steps",
         "cg_iters", "ls_max_steps", "seed", "torch_threads", "eval_interval", "eval_num_tasks",
         "eval_trajs_per_task", "eval_inner_steps", "checkpoint_interval"}
-_OPT_INT = {"max_envs"}
+_OPT_INT = {"max_envs", "num_workers"}
 _FLOAT = {"fast_lr", "gamma", "gae_lambda", "baseline_reg", "max_kl", "cg_damping",
           "ls_backtrack_ratio", "init_std"}
 _BOOL = {"first_order", "normalize_advantages"}
@@ -277,6 +279,15 @@ def _at_least(name: str, v: int, low: int, why: str = "") -> None:
     if v < low:
         extra = f" ({why})" if why else ""
         raise ConfigError(f"{name} must be >= {low}, got {v!r}{extra}")
+
+
+def _num_workers(v: Optional[int]) -> None:
+    from aedist_ros.sim.parallel import check_num_workers  # local: config imports cheaply
+    if v is not None:
+        try:
+            check_num_workers(v)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
 
 
 def _interval(name: str, v: float, low: float, high: float, why: str = "") -> None:

@@ -83,6 +83,7 @@ from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch
 from aedist_ros.seeding import make_rng
 from aedist_ros.sim import FAMILIES, Task
+from aedist_ros.sim.parallel import check_num_workers, resolve_num_workers
 
 #: ``state['kind']`` of an expert checkpoint
 EXPERT_KIND = "expert"
@@ -179,6 +180,7 @@ class ExpertConfig:
     """At most this many environments are stepped together (None: all)."""
     torch_threads: int = 1
     """torch.set_num_threads while training."""
+    num_workers: Optional[int] = None  # sampler workers (1..cores; None: all cores)
 
     def __post_init__(self) -> None:
         self.validate()
@@ -204,6 +206,11 @@ class ExpertConfig:
                 raise ExpertConfigError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if self.max_envs is not None and self.max_envs < 1:
             raise ExpertConfigError(f"max_envs must be >= 1 or null, got {self.max_envs!r}")
+        if self.num_workers is not None:
+            try:
+                check_num_workers(self.num_workers)
+            except ValueError as exc:
+                raise ExpertConfigError(str(exc)) from None
         for name in ("gamma", "gae_lambda"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ExpertConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
@@ -282,9 +289,9 @@ def _coerce(name: str, v: Any) -> Any:
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
             raise ExpertConfigError(f"{name} must be an integer, got {v!r}")
         return int(v)
-    if name == "max_envs":
+    if name in ("max_envs", "num_workers"):
         if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer))):
-            raise ExpertConfigError(f"max_envs must be an integer or null, got {v!r}")
+            raise ExpertConfigError(f"{name} must be an integer or null, got {v!r}")
         return None if v is None else int(v)
     if name in _FLOAT:
         if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
@@ -591,7 +598,8 @@ def _make_sampler(config: ExpertConfig, trajs: int, horizon: int,
     return BatchSampler(config.family, trajs, horizon, config.env_kwargs, gamma=config.gamma,
                         gae_lambda=config.gae_lambda, baseline_reg=config.baseline_reg,
                         normalize_advantages=config.normalize_advantages,
-                        max_envs=config.max_envs, seed=seed)
+                        max_envs=config.max_envs, seed=seed,
+                        num_workers=resolve_num_workers(config.num_workers))
 
 
 def train_expert(task: Task, config: ExpertConfig, sampler: Optional[BatchSampler] = None,

@@ -1,11 +1,19 @@
 """Batched policy rollouts over many tasks and trajectories at once.
 
-:class:`BatchSampler` owns one :class:`~aedist_ros.sim.base.VectorTaskEnv` of
-``num_tasks * trajs_per_task`` environments (or per-task chunks of at most ``max_envs``
-environments) laid out task-major: environment ``i * B + b`` runs trajectory ``b`` of task
-``i``. Every time step does one batched policy forward for all environments (one batched
-matrix product per layer even when every task has its own adapted parameters), so policy
-inference costs little next to stepping the environments.
+:class:`BatchSampler` owns one vector env (:class:`~aedist_ros.sim.parallel.
+ParallelVectorEnv`) of ``num_tasks * trajs_per_task`` environments (or per-task chunks of at
+most ``max_envs`` environments) laid out task-major: environment ``i * B + b`` runs
+trajectory ``b`` of task ``i``. Every time step does one batched policy forward for all
+environments (one batched matrix product per layer even when every task has its own adapted
+parameters), so policy inference costs little next to stepping the environments.
+
+With ``num_workers > 1`` the environments are stepped by that many workers (the calling
+process and ``num_workers - 1`` worker processes, :class:`~aedist_ros.sim.parallel.
+ParallelVectorEnv`); the policy forward stays one batched pass over all environments in the
+calling process, and the results are bitwise the same for every ``num_workers`` (environment
+``i`` always gets reset seed ``seed + i`` and row ``i`` of the actions; the action noise is
+drawn for the whole batch at once). A worker that fails raises
+:class:`~aedist_ros.sim.parallel.WorkerError` naming the environment, task and reset seed.
 
 Each task's rollouts come back as an :class:`EpisodeBatch` of time-major tensors ``(T, B, .)``
 with the validity mask (the vector env does not auto-reset; steps after an episode ended are
@@ -24,7 +32,8 @@ from scipy.signal import lfilter
 from aedist_ros.learn.baseline import fit_predict
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.seeding import make_rng
-from aedist_ros.sim import Task, VectorTaskEnv, env_class
+from aedist_ros.sim import Task, env_class
+from aedist_ros.sim.parallel import ParallelVectorEnv, WorkerError, check_num_workers
 
 ParamsArg = Union[None, Mapping[str, torch.Tensor], Sequence[Mapping[str, torch.Tensor]]]
 
@@ -223,13 +232,18 @@ class BatchSampler:
     seed, rng:
         The sampler's random stream (environment reset seeds and action noise): a numpy
         ``Generator`` (``rng``) or a seed for a new one.
+    num_workers:
+        Workers stepping the environments, 1 .. the machine's cores (default 1: all in this
+        process). Results do not depend on it. Out of range: ValueError naming the range.
     """
 
     def __init__(self, family: str, trajs_per_task: int, horizon: int,
                  env_kwargs: Optional[Mapping[str, Any]] = None, *, gamma: float = 0.99,
                  gae_lambda: float = 1.0, baseline_reg: float = 1e-5,
                  normalize_advantages: bool = True, max_envs: Optional[int] = None,
-                 seed: Optional[int] = None, rng: Optional[np.random.Generator] = None) -> None:
+                 seed: Optional[int] = None, rng: Optional[np.random.Generator] = None,
+                 num_workers: int = 1) -> None:
+        self.num_workers = check_num_workers(num_workers)
         for name, v in (("trajs_per_task", trajs_per_task), ("horizon", horizon)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
@@ -255,17 +269,19 @@ class BatchSampler:
         self.obs_dim = int(np.prod(self.env.observation_space.shape))
         self.act_dim = int(np.prod(self.env.action_space.shape))
         self.obs_names = tuple(self.env.obs_names)
-        self._venvs: dict[int, VectorTaskEnv] = {}
+        self._venvs: dict[int, ParallelVectorEnv] = {}
 
     def _make_env(self):
         return self.cls(family=self.family, **self.env_kwargs)
 
-    def _venv(self, n: int) -> VectorTaskEnv:
+    def _venv(self, n: int) -> ParallelVectorEnv:
         if n not in self._venvs:
-            self._venvs[n] = VectorTaskEnv(self._make_env, n)
+            entry = f"{self.cls.__module__}:{self.cls.__qualname__}"
+            self._venvs[n] = ParallelVectorEnv(entry, self.family, self.env_kwargs, n,
+                                               self.num_workers)
         return self._venvs[n]
 
-    def vector_env(self, num_tasks: int) -> VectorTaskEnv:
+    def vector_env(self, num_tasks: int) -> ParallelVectorEnv:
         """The vector env used for ``num_tasks`` tasks (``num_tasks * trajs_per_task`` envs)."""
         return self._venv(num_tasks * self.trajs_per_task)
 
@@ -297,7 +313,12 @@ class BatchSampler:
         for start in range(0, m, chunk):
             sl = slice(start, min(m, start + chunk))
             sp = {k: v[sl] for k, v in stacked.items()}
-            parts.append(self._rollout(policy, tasks[sl], sp, deterministic))
+            try:
+                parts.append(self._rollout(policy, tasks[sl], sp, deterministic))
+            except WorkerError:
+                # that vector env has stopped its workers; a later call builds a fresh one
+                self._venvs.pop(len(tasks[sl]) * b, None)
+                raise
         arrays = [np.concatenate([p[i] for p in parts], axis=0) for i in range(6)]
         obs, act, rew, mask, nxt, term = arrays
         ret, val, adv = compute_advantages(obs, rew, mask, gamma=self.gamma,

@@ -43,6 +43,7 @@ from aedist_ros.learn.maml import MAMLTRPO, evaluate_adaptation
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, total_steps
 from aedist_ros.seeding import make_rng, seed_everything, spawn_seeds
+from aedist_ros.sim.parallel import resolve_num_workers
 
 #: columns of the learning curve (curve.csv / curve.json), in order
 CURVE_COLUMNS = ("iteration", "env_steps", "wall_time", "pre_return", "post_return", "kl",
@@ -50,7 +51,7 @@ CURVE_COLUMNS = ("iteration", "env_steps", "wall_time", "pre_return", "post_retu
                  "grad_norm", "weight_mean", "time_sample", "time_inner", "time_outer")
 #: config fields that may differ between a run and its resumption
 RESUMABLE_FIELDS = ("num_iterations", "checkpoint_interval", "eval_interval", "torch_threads",
-                    "description", "max_envs")
+                    "description", "max_envs", "num_workers")
 
 
 def unresumable_differences(config: MAMLConfig, saved: MAMLConfig) -> list[str]:
@@ -97,6 +98,7 @@ class Trainer:
             self.add_hook(h)
         self.progress = bool(progress)
         torch.set_num_threads(config.torch_threads)
+        self.num_workers = resolve_num_workers(config.num_workers)
         seed_everything(config.seed)
         s_task, s_sample, s_eval_tasks, s_eval = spawn_seeds(config.seed, 4)
         self.task_rng = make_rng(s_task)
@@ -105,7 +107,7 @@ class Trainer:
             config.family, config.trajs_per_task, config.horizon, config.env_kwargs,
             gamma=config.gamma, gae_lambda=config.gae_lambda, baseline_reg=config.baseline_reg,
             normalize_advantages=config.normalize_advantages, max_envs=config.max_envs,
-            rng=make_rng(s_sample))
+            rng=make_rng(s_sample), num_workers=self.num_workers)
         self.policy = GaussianMLPPolicy(self.sampler.obs_dim, self.sampler.act_dim,
                                         config.hidden_sizes, config.activation,
                                         config.init_std)
@@ -168,7 +170,12 @@ class Trainer:
         train = inner_eps[0] if inner_eps else valid
         weights = combine_task_weights(self.hooks, tasks, train, valid)
         t0 = time.perf_counter()
-        stats = self.maml.step(inner_eps, valid, task_weights=weights, adapted=adapted)
+        # the sampler's workers idle during the outer step: torch may use their cores
+        torch.set_num_threads(max(cfg.torch_threads, self.num_workers))
+        try:
+            stats = self.maml.step(inner_eps, valid, task_weights=weights, adapted=adapted)
+        finally:
+            torch.set_num_threads(cfg.torch_threads)
         del adapted
         t_outer = time.perf_counter() - t0
         steps = total_steps(valid) + sum(total_steps(e) for e in inner_eps)
@@ -256,7 +263,8 @@ class Trainer:
             self._eval_sampler = BatchSampler(
                 cfg.family, cfg.eval_trajs_per_task, cfg.horizon, cfg.env_kwargs,
                 gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, baseline_reg=cfg.baseline_reg,
-                normalize_advantages=cfg.normalize_advantages, max_envs=cfg.max_envs)
+                normalize_advantages=cfg.normalize_advantages, max_envs=cfg.max_envs,
+                num_workers=self.num_workers)
         self._eval_sampler.rng = make_rng(self._eval_seed)
         k = cfg.eval_inner_steps if num_steps is None else int(num_steps)
         res = evaluate_adaptation(self.policy, self._eval_sampler,

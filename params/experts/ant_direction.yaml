@@ -16,3 +16,5 @@ eval_seed: 0
 lookup: nearest       # the grid holds both tasks, so every lookup is exact
 grid:
   direction: [-1.0, 1.0]
+# sampler workers (processes, this one included; null: every core this process may use)
+num_workers: null

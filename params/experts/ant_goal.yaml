@@ -17,3 +17,5 @@ eval_seed: 0
 lookup: nearest
 grid:
   goal: {product: [[-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0], [-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0]]}
+# sampler workers (processes, this one included; null: every core this process may use)
+num_workers: null

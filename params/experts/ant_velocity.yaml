@@ -17,3 +17,5 @@ eval_seed: 0
 lookup: nearest
 grid:
   velocity: [0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0]
+# sampler workers (processes, this one included; null: every core this process may use)
+num_workers: null

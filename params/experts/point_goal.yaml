@@ -19,3 +19,5 @@ eval_seed: 0
 lookup: exact
 grid:
   goal: {product: [[-0.4, -0.2, 0.0, 0.2, 0.4], [-0.4, -0.2, 0.0, 0.2, 0.4]]}
+# sampler workers: 1 (a point_goal step takes microseconds, less than a hand-off to a worker)
+num_workers: 1

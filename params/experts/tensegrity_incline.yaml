@@ -18,3 +18,5 @@ lookup: nearest
 grid:
   incline: [-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0]
   heading: [0.0]
+# sampler workers (processes, this one included; null: every core this process may use)
+num_workers: null

@@ -29,3 +29,5 @@ eval_trajs_per_task: 20
 eval_inner_steps: 3
 eval_step_sizes: [0.1, 0.05]
 checkpoint_interval: 25
+# sampler workers (processes, this one included; null: every core this process may use)
+num_workers: null

@@ -18,3 +18,5 @@ eval_num_tasks: 2
 eval_trajs_per_task: 2
 eval_inner_steps: 1
 checkpoint_interval: 2
+# sampler workers (processes, this one included; null: every core this process may use)
+num_workers: null

@@ -26,3 +26,5 @@ eval_trajs_per_task: 20
 eval_inner_steps: 3
 eval_step_sizes: [0.1, 0.05]
 checkpoint_interval: 10
+# sampler workers: 1 (a point_goal step takes microseconds, less than a hand-off to a worker)
+num_workers: 1

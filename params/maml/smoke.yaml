@@ -16,3 +16,5 @@ eval_num_tasks: 4
 eval_trajs_per_task: 4
 eval_inner_steps: 1
 checkpoint_interval: 2
+# sampler workers: 1 (a point_goal step takes microseconds, less than a hand-off to a worker)
+num_workers: 1

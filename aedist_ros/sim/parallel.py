@@ -1,0 +1,469 @@
+"""Step a batch of task environments on several cores: :class:`ParallelVectorEnv`.
+
+The batch's ``num_envs`` environments are dealt to ``num_workers`` workers round-robin
+(environment ``i`` belongs to worker ``i % num_workers``). Worker 0 is the calling process
+itself; workers ``1 .. num_workers - 1`` are child processes (``python -m
+aedist_ros.sim.parallel``: a fresh interpreter, no fork of a threaded parent, no re-import of
+the caller's main module), each owning its environments for the life of the vector env.
+Actions go to the workers and observations, rewards and flags come back through one shared
+memory-mapped buffer; per step one short JSON message goes to each worker over a pipe and one
+comes back (nothing is pickled). The GIL is never shared: each worker is a process.
+
+Results do not depend on ``num_workers``: environment ``i`` is always built the same way,
+gets reset seed ``seed + i`` (as :class:`~aedist_ros.sim.base.VectorTaskEnv`) and steps with
+row ``i`` of the actions, so 1, 2 or 16 workers give bitwise identical observations and
+rewards (tested).
+
+Failures stop the vector env cleanly (every worker is shut down) and raise
+:class:`WorkerError` naming the environment, its task and its reset seed:
+
+* an environment that raises, or returns a non-finite observation or reward;
+* a worker process that dies (killed, crashed): detected through its process sentinel, so
+  the caller never waits on a dead worker.
+
+Why processes and not threads: MuJoCo releases the GIL inside ``mj_step``, but every
+environment step also runs Python (observations, reward terms) under the GIL; measured on
+the project's machine threads gave less than processes (``benchmarks/RESULTS.md``).
+"""
+from __future__ import annotations
+
+import json
+import mmap
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import traceback
+from multiprocessing import connection
+from typing import Any, Mapping, Optional, Sequence
+
+import numpy as np
+
+from aedist_ros.sim.base import Task, TaskEnv
+
+
+class WorkerError(RuntimeError):
+    """A sampler worker failed: an environment raised / went non-finite, or a worker died."""
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity; ``os.cpu_count()`` without one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - platforms without affinity
+        return max(1, os.cpu_count() or 1)
+
+
+def check_num_workers(value: Any, name: str = "num_workers") -> int:
+    """``value`` as an int in ``[1, available_cores()]``, else ValueError naming the range."""
+    cores = available_cores()
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+            or not 1 <= value <= cores:
+        raise ValueError(f"{name} must be an integer in [1, {cores}] (this machine's cores), "
+                         f"got {value!r}")
+    return int(value)
+
+
+def resolve_num_workers(value: Optional[int], name: str = "num_workers") -> int:
+    """``None`` -> every available core; otherwise :func:`check_num_workers`."""
+    return available_cores() if value is None else check_num_workers(value, name)
+
+
+def _make_envs(entry: str, family: str, env_kwargs: Mapping[str, Any], count: int):
+    import importlib
+    module, cls_name = entry.split(":")
+    cls = getattr(importlib.import_module(module), cls_name)
+    return [cls(family=family, **dict(env_kwargs)) for _ in range(count)]
+
+
+class _Slice:
+    """The environments of one worker and its views of the shared buffers."""
+
+    def __init__(self, envs: Sequence[TaskEnv], index: np.ndarray, bufs: dict) -> None:
+        self.envs = list(envs)
+        self.index = index
+        self.bufs = bufs
+        self.seeds: list[Optional[int]] = [None] * len(self.envs)
+        self.t = 0
+
+    def set_tasks(self, tasks: Sequence[Task]) -> None:
+        for env, task in zip(self.envs, tasks):
+            env.set_task(task)
+
+    def reset(self, seed: Optional[int]) -> None:
+        obs, active = self.bufs["obs"], self.bufs["active"]
+        for k, (i, env) in enumerate(zip(self.index, self.envs)):
+            s = None if seed is None else int(seed) + int(i)
+            self.seeds[k] = s
+            o, _ = env.reset(seed=s)
+            obs[i] = o
+            active[i] = 1
+        self.t = 0
+
+    def step(self) -> None:
+        b = self.bufs
+        act, obs, rew, term, trunc, active = (b["act"], b["obs"], b["rew"], b["term"],
+                                              b["trunc"], b["active"])
+        t = self.t
+        self.t += 1
+        for k, (i, env) in enumerate(zip(self.index, self.envs)):
+            if not active[i]:
+                rew[i] = 0.0
+                term[i] = 1
+                trunc[i] = 0
+                continue
+            try:
+                o, r, te, tr, _ = env.step(act[i])
+            except Exception as exc:  # noqa: BLE001 - reported with the env and its seed
+                raise _EnvFailure(k, t, f"{type(exc).__name__}: {exc}") from None
+            o = np.asarray(o, dtype=np.float64)
+            if not (np.isfinite(o).all() and np.isfinite(r)):
+                raise _EnvFailure(k, t, "returned a non-finite observation or reward "
+                                        f"(reward {r!r}, {int((~np.isfinite(o)).sum())} "
+                                        "non-finite observation entries)")
+            obs[i] = o
+            rew[i] = r
+            term[i] = bool(te)
+            trunc[i] = bool(tr)
+            if te or tr:
+                active[i] = 0
+
+    def describe(self, k: int) -> str:
+        env = self.envs[k]
+        return (f"env {int(self.index[k])} (task {env.task.name}, reset seed "
+                f"{self.seeds[k]})")
+
+
+class _EnvFailure(Exception):
+    def __init__(self, k: int, t: int, what: str) -> None:
+        super().__init__(what)
+        self.k, self.t, self.what = k, t, what
+
+
+_FLOAT_BUFS = ("act", "obs", "rew")
+_BUF_ORDER = ("act", "obs", "rew", "term", "trunc", "active")
+
+
+def _layout(n: int, obs_dim: int, act_dim: int) -> tuple[dict, int]:
+    """Byte offsets and shapes of the shared buffers; returns ``(layout, total bytes)``."""
+    shapes = {"act": (n, act_dim), "obs": (n, obs_dim), "rew": (n,), "term": (n,),
+              "trunc": (n,), "active": (n,)}
+    out, off = {}, 0
+    for k in _BUF_ORDER:
+        dtype = np.float64 if k in _FLOAT_BUFS else np.uint8
+        size = int(np.prod(shapes[k])) * np.dtype(dtype).itemsize
+        out[k] = (off, shapes[k], dtype)
+        off += -(-size // 8) * 8
+    return out, max(off, 8)
+
+
+def _views(buf, n: int, obs_dim: int, act_dim: int) -> dict:
+    layout, _ = _layout(n, obs_dim, act_dim)
+    return {k: np.ndarray(shape, dtype=dtype, buffer=buf, offset=off)
+            for k, (off, shape, dtype) in layout.items()}
+
+
+def _send(conn: connection.Connection, msg: Any) -> None:
+    conn.send_bytes(json.dumps(msg).encode())
+
+
+def _recv(conn: connection.Connection) -> Any:
+    return json.loads(conn.recv_bytes().decode())
+
+
+def worker_main(argv: Optional[Sequence[str]] = None) -> None:  # pragma: no cover - child
+    """Entry point of a worker process: ``python -m aedist_ros.sim.parallel RFD WFD``.
+
+    Reads its set-up (JSON) from the command pipe, builds its environments, maps the shared
+    buffer file and answers one message per command until 'close' or end of file.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent shuts workers down
+    args = list(sys.argv[1:] if argv is None else argv)
+    rconn = connection.Connection(int(args[0]), writable=False)
+    wconn = connection.Connection(int(args[1]), readable=False)
+    try:
+        cfg = _recv(rconn)
+        n, d, a = cfg["n"], cfg["obs_dim"], cfg["act_dim"]
+        with open(cfg["buffer"], "r+b") as fh:
+            buf = mmap.mmap(fh.fileno(), _layout(n, d, a)[1])
+        envs = _make_envs(cfg["entry"], cfg["family"], cfg["env_kwargs"], len(cfg["index"]))
+        sl = _Slice(envs, np.asarray(cfg["index"], dtype=np.int64), _views(buf, n, d, a))
+        _send(wconn, ["ready"])
+    except Exception as exc:  # noqa: BLE001 - reported by the parent
+        _send(wconn, ["error", None, f"could not build its environments: "
+                                     f"{type(exc).__name__}: {exc}"])
+        return
+    while True:
+        try:
+            msg = _recv(rconn)
+        except (EOFError, OSError):
+            return
+        cmd = msg[0]
+        try:
+            if cmd == "step":
+                sl.step()
+            elif cmd == "reset":
+                sl.reset(msg[1])
+            elif cmd == "tasks":
+                sl.set_tasks([Task.from_dict(t) for t in msg[1]])
+            elif cmd == "close":
+                for env in sl.envs:
+                    env.close()
+                _send(wconn, ["ok"])
+                return
+            _send(wconn, ["ok"])
+        except _EnvFailure as f:
+            _send(wconn, ["error", f.k, f"{sl.describe(f.k)} at step {f.t}: {f.what}"])
+        except Exception as exc:  # noqa: BLE001
+            _send(wconn, ["error", None, f"{cmd} failed: {type(exc).__name__}: {exc}\n"
+                                         f"{traceback.format_exc()}"])
+
+
+class _Worker:
+    """Parent-side handle of one worker process."""
+
+    def __init__(self, k: int, cfg: dict) -> None:
+        c_read, p_write = os.pipe()     # parent -> child commands
+        p_read, c_write = os.pipe()     # child -> parent replies
+        env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
+                   MKL_NUM_THREADS="1")
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "aedist_ros.sim.parallel", str(c_read), str(c_write)],
+                pass_fds=(c_read, c_write), env=env, stdin=subprocess.DEVNULL)
+        finally:
+            os.close(c_read)
+            os.close(c_write)
+        self.k = k
+        self.send_conn = connection.Connection(p_write, readable=False)
+        self.recv_conn = connection.Connection(p_read, writable=False)
+        _send(self.send_conn, cfg)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def send(self, msg: Any) -> None:
+        try:
+            _send(self.send_conn, msg)
+        except (BrokenPipeError, OSError):
+            pass                        # a dead worker: its reply channel reports it
+
+    def exit_status(self) -> str:
+        try:
+            code = self.proc.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            return "no reply, still running"
+        return f"killed by signal {-code}" if code < 0 else f"exit code {code}"
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.send(["close"])
+            try:
+                self.proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.terminate()
+                try:
+                    self.proc.wait(timeout=5.0)
+                except subprocess.TimeoutExpired:  # pragma: no cover - ignores SIGTERM
+                    self.proc.kill()
+                    self.proc.wait()
+        self.send_conn.close()
+        self.recv_conn.close()
+
+
+class ParallelVectorEnv:
+    """:class:`~aedist_ros.sim.base.VectorTaskEnv`'s interface, stepped by several workers.
+
+    Parameters
+    ----------
+    entry:
+        ``"module:Class"`` of the environment (see :data:`aedist_ros.sim.FAMILIES`).
+    family:
+        Task family passed to the constructor.
+    env_kwargs:
+        Constructor keyword arguments (JSON-serialisable: they are sent to the workers).
+    num_envs:
+        Batch size.
+    num_workers:
+        Workers, 1 .. :func:`available_cores` (1: everything in the calling process); more
+        workers than environments are not started.
+
+    ``step`` returns ``obs, rewards, terminated, truncated, {}`` (reward terms are not
+    gathered). After a :class:`WorkerError` the vector env is closed.
+    """
+
+    def __init__(self, entry: str, family: str, env_kwargs: Optional[Mapping[str, Any]],
+                 num_envs: int, num_workers: int = 1) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
+                or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        num_workers = check_num_workers(num_workers)
+        self.num_envs = n = int(num_envs)
+        self.num_workers = w = min(num_workers, n)
+        self.entry, self.family = entry, family
+        self.env_kwargs = dict(env_kwargs or {})
+        self._closed = False
+        self._error: Optional[str] = None
+        self.workers: list[_Worker] = []
+        self._index = [np.arange(k, n, w) for k in range(w)]
+        envs = _make_envs(entry, family, self.env_kwargs, len(self._index[0]))
+        first = envs[0]
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.obs_dim = d = int(np.prod(first.observation_space.shape))
+        self.act_dim = a = int(np.prod(first.action_space.shape))
+        self.obs_names = first.obs_names
+        self.action_names = first.action_names
+        size = _layout(n, d, a)[1]
+        self._file = None
+        if w > 1:
+            shm_dir = "/dev/shm" if os.path.isdir("/dev/shm") else None
+            self._file = tempfile.NamedTemporaryFile(prefix="aedist-sampler-", dir=shm_dir)
+            self._file.truncate(size)
+            self._buf = mmap.mmap(self._file.fileno(), size)
+        else:
+            self._buf = bytearray(size)
+        self._b = _views(self._buf, n, d, a)
+        self._own = _Slice(envs, self._index[0], self._b)
+        self._tasks: list[Optional[Task]] = [None] * n
+        for i, env in zip(self._index[0], envs):
+            self._tasks[int(i)] = env.task
+        self._seed: Optional[int] = None
+        try:
+            for k in range(1, w):
+                cfg = {"n": n, "obs_dim": d, "act_dim": a, "buffer": self._file.name,
+                       "entry": entry, "family": family, "env_kwargs": self.env_kwargs,
+                       "index": self._index[k].tolist()}
+                self.workers.append(_Worker(k, cfg))
+        except Exception:
+            self.close()
+            raise
+        self._gather("start")
+
+    # -- VectorTaskEnv interface -------------------------------------------------------------
+    @property
+    def active(self) -> np.ndarray:
+        """Which environments are still running their episode (copy)."""
+        return self._b["active"].astype(bool)
+
+    @property
+    def tasks(self) -> list[Optional[Task]]:
+        """The task of each environment (None before :meth:`set_tasks` for remote ones)."""
+        return list(self._tasks)
+
+    def set_tasks(self, tasks: Sequence[Task]) -> None:
+        """Give environment ``i`` task ``tasks[i]`` (exactly ``num_envs`` tasks)."""
+        self._check_open()
+        tasks = list(tasks)
+        if len(tasks) != self.num_envs:
+            raise ValueError(f"set_tasks needs exactly {self.num_envs} tasks, got {len(tasks)}")
+        self._own.set_tasks([tasks[i] for i in self._index[0]])  # validates first
+        for wk in self.workers:
+            wk.send(["tasks", [tasks[i].to_dict() for i in self._index[wk.k]]])
+        self._gather("set_tasks")
+        self._tasks = tasks
+
+    def reset(self, seed: Optional[int] = None) -> np.ndarray:
+        """Reset every environment (env ``i`` gets seed ``seed + i``); returns (n, obs_dim)."""
+        self._check_open()
+        self._seed = None if seed is None else int(seed)
+        for wk in self.workers:
+            wk.send(["reset", self._seed])
+        self._run_own(self._own.reset, self._seed)
+        self._gather("reset")
+        return self._b["obs"].copy()
+
+    def step(self, actions: np.ndarray):
+        """Step active environments; see :meth:`VectorTaskEnv.step` (no reward-term infos)."""
+        self._check_open()
+        actions = np.asarray(actions, dtype=np.float64)
+        expect = (self.num_envs, self.act_dim)
+        if actions.shape != expect:
+            raise ValueError(f"actions must have shape {expect}, got {actions.shape}")
+        b = self._b
+        b["act"][:] = actions
+        for wk in self.workers:
+            wk.send(["step"])
+        self._run_own(self._own.step)
+        self._gather("step")
+        return (b["obs"].copy(), b["rew"].copy(), b["term"].astype(bool),
+                b["trunc"].astype(bool), {})
+
+    def close(self) -> None:
+        """Shut the workers down (idempotent) and close the local environments."""
+        if self._closed:
+            return
+        self._closed = True
+        for wk in self.workers:
+            wk.stop()
+        for env in self._own.envs:
+            env.close()
+        if self._file is not None:
+            self._file.close()          # removes the shared buffer file
+
+    def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+    # -- internals ---------------------------------------------------------------------------
+    def _check_open(self) -> None:
+        if self._closed:
+            why = f" after a worker failure: {self._error}" if self._error else ""
+            raise WorkerError(f"this vector env is closed{why}")
+
+    def _run_own(self, fn, *args) -> None:
+        try:
+            fn(*args)
+        except _EnvFailure as f:
+            self._fail(f"worker 0 (this process): {self._own.describe(f.k)} at step {f.t}: "
+                       f"{f.what}")
+
+    def _fail(self, msg: str, drain: bool = True) -> None:
+        # drain the other workers' replies first so none is left mid-message, then stop all
+        try:
+            if drain:
+                self._gather("stop", raise_errors=False)
+        finally:
+            self._error = msg
+            self.close()
+        raise WorkerError(msg)
+
+    def _describe_worker(self, k: int) -> str:
+        idx = self._index[k]
+        seeds = "unset" if self._seed is None else \
+            f"{self._seed + int(idx[0])}..{self._seed + int(idx[-1])} (seed + env index)"
+        span = f"envs {int(idx[0])}..{int(idx[-1])} step {self.num_workers}"
+        tasks = sorted({t.name for t in (self._tasks[int(i)] for i in idx) if t is not None})
+        shown = ", ".join(tasks[:3]) + (f" and {len(tasks) - 3} more" if len(tasks) > 3 else "")
+        return (f"worker {k} (pid {self.workers[k - 1].pid}; {span}; tasks "
+                f"{shown or 'unset'}; reset seeds {seeds})")
+
+    def _gather(self, what: str, raise_errors: bool = True) -> None:
+        """Wait for one reply from every worker; a dead worker or an error is fatal.
+
+        A worker that dies closes its reply pipe, which wakes this wait (end of file), so a
+        dead worker never leaves the caller waiting.
+        """
+        pending = {wk.recv_conn: wk for wk in self.workers}
+        errors: list[str] = []
+        while pending:
+            for conn in connection.wait(list(pending)):
+                wk = pending.pop(conn)
+                try:
+                    msg = _recv(conn)
+                except (EOFError, OSError, ValueError):
+                    errors.append(f"{self._describe_worker(wk.k)} died "
+                                  f"({wk.exit_status()}) during {what}")
+                    continue
+                if msg[0] == "error":
+                    errors.append(f"worker {wk.k}: {msg[2]}")
+        if errors and raise_errors:
+            self._fail("; ".join(errors), drain=False)
+
+
+if __name__ == "__main__":  # pragma: no cover - the worker process
+    worker_main()
