@@ -1,0 +1,164 @@
+"""ParallelVectorEnv and the parallel BatchSampler: bitwise results for every worker count,
+bad worker counts, and failing workers (killed, non-finite env, raising env) reported with
+the environment and its seed, never a hang."""
+import os
+import signal
+
+import numpy as np
+import pytest
+import torch
+
+from aedist_ros.learn.config import ConfigError, load_preset
+from aedist_ros.learn.policy import GaussianMLPPolicy
+from aedist_ros.learn.sampler import BatchSampler
+from aedist_ros.sim import FAMILIES, Task, make_vector_env
+from aedist_ros.sim.parallel import (ParallelVectorEnv, WorkerError, available_cores,
+                                     check_num_workers)
+
+torch.set_num_threads(1)
+
+#: worker counts to compare (every count this machine allows, at most 3; 2 needs 2 cores)
+COUNTS = list(range(1, min(3, available_cores()) + 1))
+needs_two = pytest.mark.skipif(available_cores() < 2, reason="needs 2 cores for 2 workers")
+
+CASES = [("point_goal", {}, 3, 4, 20),
+         ("ant_direction", {"action_scale": 150.0, "frame_skip": 2}, 2, 3, 12),
+         ("tensegrity_incline", {}, 2, 2, 4)]
+
+
+def _policy(sampler):
+    torch.manual_seed(0)
+    return GaussianMLPPolicy(sampler.obs_dim, sampler.act_dim, hidden=(16,))
+
+
+@pytest.mark.parametrize("family,kwargs,tasks,trajs,horizon", CASES)
+def test_sampler_results_are_bitwise_equal_for_every_worker_count(family, kwargs, tasks,
+                                                                   trajs, horizon):
+    out = []
+    for w in COUNTS:
+        s = BatchSampler(family, trajs, horizon, kwargs, seed=3, num_workers=w)
+        try:
+            ts = s.sample_tasks(tasks, np.random.default_rng(1))
+            pol = _policy(s)
+            out.append([s.sample(pol, ts), s.sample(pol, ts)])   # reused envs too
+        finally:
+            s.close()
+    for other in out[1:]:
+        for rounds_a, rounds_b in zip(out[0], other):
+            for a, b in zip(rounds_a, rounds_b):
+                for name in ("obs", "actions", "rewards", "mask", "next_obs", "terminated",
+                             "advantages"):
+                    assert torch.equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_parallel_env_matches_vector_task_env_step_by_step():
+    kw = {"action_scale": 150.0, "frame_skip": 2}
+    n = 5
+    ref = make_vector_env("ant_direction", n, **kw)
+    par = ParallelVectorEnv(FAMILIES["ant_direction"], "ant_direction", kw, n, COUNTS[-1])
+    try:
+        tasks = ref.envs[0].sample_tasks(n, np.random.default_rng(0))
+        ref.set_tasks(tasks)
+        par.set_tasks(tasks)
+        assert np.array_equal(ref.reset(seed=11), par.reset(seed=11))
+        rng = np.random.default_rng(2)
+        for _ in range(15):
+            a = rng.standard_normal((n, 8))
+            for x, y in zip(ref.step(a)[:4], par.step(a)[:4]):
+                assert np.array_equal(x, y)
+            assert np.array_equal(ref.active, par.active)
+    finally:
+        par.close()
+        ref.close()
+
+
+@pytest.mark.parametrize("bad", [0, -1, available_cores() + 1, 1.5, True, "2", None])
+def test_bad_worker_counts_are_one_line_errors(bad):
+    msg = f"num_workers must be an integer in [1, {available_cores()}]"
+    with pytest.raises(ValueError, match=msg.replace("[", r"\[").replace("]", r"\]")):
+        check_num_workers(bad)
+    with pytest.raises(ValueError, match="num_workers"):
+        BatchSampler("point_goal", 2, 5, num_workers=bad)
+    if bad is not None:
+        with pytest.raises(ConfigError, match="num_workers") as exc:
+            load_preset("smoke", {"num_workers": bad})
+        assert "\n" not in str(exc.value) and repr(bad) in str(exc.value)
+
+
+def test_presets_default_to_every_core():
+    assert load_preset("ant_direction").num_workers is None       # None: all cores
+    assert load_preset("smoke").num_workers == 1
+
+
+def _procs(venv):
+    return [w.proc for w in venv.workers]
+
+
+@needs_two
+def test_killed_worker_is_reported_with_its_envs_and_seeds_and_stops_cleanly():
+    s = BatchSampler("point_goal", 2, 10, seed=0, num_workers=2)
+    tasks = s.sample_tasks(2, np.random.default_rng(0))
+    pol = _policy(s)
+    s.sample(pol, tasks)
+    venv = s.vector_env(2)
+    procs = _procs(venv)
+    os.kill(procs[0].pid, signal.SIGKILL)
+    procs[0].wait()
+    with pytest.raises(WorkerError) as exc:
+        s.sample(pol, tasks)
+    msg = str(exc.value)
+    assert "worker 1" in msg and "killed by signal 9" in msg and "envs 1..3" in msg
+    assert "point_goal[goal=" in msg and "reset seeds" in msg
+    assert all(p.poll() is not None for p in procs)          # every worker is gone
+    eps = s.sample(pol, tasks)                                # a fresh pool afterwards
+    assert len(eps) == 2
+    s.close()
+
+
+@needs_two
+def test_worker_killed_between_steps_is_reported_during_step():
+    par = ParallelVectorEnv(FAMILIES["point_goal"], "point_goal", {}, 4, 2)
+    par.set_tasks([Task.make("point_goal", goal=(0.1 * i, 0.0)) for i in range(4)])
+    par.reset(seed=100)
+    par.step(np.zeros((4, 2)))
+    p = _procs(par)[0]
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait()
+    with pytest.raises(WorkerError, match=r"during step") as exc:
+        par.step(np.zeros((4, 2)))
+    assert "reset seeds 101..103" in str(exc.value)
+    with pytest.raises(WorkerError, match="closed after a worker failure"):
+        par.step(np.zeros((4, 2)))
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+@pytest.mark.parametrize("bad_env", [0, 1])
+def test_non_finite_env_is_reported_with_env_task_and_seed(bad_env):
+    # max_action 1e308: two steps of 1e308 overflow the position to inf
+    w = 2 if available_cores() >= 2 else 1
+    par = ParallelVectorEnv(FAMILIES["point_goal"], "point_goal", {"max_action": 1e308}, 3, w)
+    procs = _procs(par)
+    goals = [Task.make("point_goal", goal=(0.0, 0.1 * i)) for i in range(3)]
+    par.set_tasks(goals)
+    par.reset(seed=40)
+    a = np.zeros((3, 2))
+    a[bad_env, 0] = 1e308
+    par.step(a)
+    with pytest.raises(WorkerError) as exc:
+        par.step(a)
+    msg = str(exc.value)
+    assert f"env {bad_env} (task {goals[bad_env].name}, reset seed {40 + bad_env}) at step 1"\
+        in msg and "non-finite" in msg
+    assert all(p.poll() is not None for p in procs)
+
+
+def test_env_that_raises_stops_the_sampler_with_env_and_seed():
+    s = BatchSampler("point_goal", 2, 5, seed=0, num_workers=COUNTS[-1])
+    pol = _policy(s)
+    with torch.no_grad():
+        pol.mu.bias.fill_(float("nan"))                   # NaN actions: the env refuses them
+    tasks = s.sample_tasks(2, np.random.default_rng(0))
+    with pytest.raises(WorkerError, match=r"env \d \(task point_goal\[goal=.*reset seed \d+\) "
+                                          r"at step 0: ValueError: action has 2 NaN"):
+        s.sample(pol, tasks)
+    s.close()
