@@ -114,28 +114,29 @@ def test_param_validation_messages_name_parameter_and_allowed_values():
     spec = {s.name: s for s in P.SIM}
     with pytest.raises(P.ParamError, match="'mode'.*one of lockstep, free"):
         P.validate(spec["mode"], "turbo")
-    with pytest.raises(P.ParamError, match="'horizon': expected int"):
+    with pytest.raises(P.ParamError, match="'horizon'='200': expected an integer"):
         P.validate(spec["horizon"], "200")
-    with pytest.raises(P.ParamError, match="positive"):
+    with pytest.raises(P.ParamError, match=r"out of range: allowed a number in \(0, 3600\]"):
         P.validate(spec["action_timeout_s"], -1.0)
     assert P.validate(spec["action_timeout_s"], 3) == 3.0
     with pytest.raises(P.ParamError, match="unknown task family"):
         P.validate(spec["task_specs"], ["nope:x=1"])
 
 
-def test_every_key_in_graph_params_files_is_declared():
+def test_every_graph_params_file_validates_for_every_node():
+    """Every params/graph_*.yaml uses /**/<node> sections and passes the start-up checks of
+    every node (unknown names, types, ranges) with rcl's section rules, in any namespace."""
     files = glob.glob(os.path.join(ROOT, "params", "graph_*.yaml"))
     assert files, "expected at least one params/graph_*.yaml"
-    declared = {node: {s.name for s in specs} for node, specs in P.NODES.items()}
     for path in files:
-        with open(path) as f:
-            doc = yaml.safe_load(f)
-        for node, body in doc.items():
-            keys = set(body["ros__parameters"])
-            if node in declared:
-                assert keys <= declared[node], (path, node, keys - declared[node])
-            else:  # bringup-level or wildcard sections may only use keys some node declares
-                assert keys <= set().union(*declared.values()), (path, node)
+        sections = [s for s, _ in P.load_params_file(path)]
+        assert all(s.startswith("/**/") or s == "/**" for s in sections), (path, sections)
+        for ns in ("/", "/robot1"):
+            argv = ["--ros-args", "--params-file", path, "-r", f"__ns:={ns}"]
+            over = {"policy_node": {"checkpoint": path}}  # any existing file
+            configs, warnings = P.preflight(argv, list(P.NODES), over)
+            assert not warnings, warnings
+            assert set(configs) == set(P.NODES)
 
 
 def test_topic_table_lists_every_topic():

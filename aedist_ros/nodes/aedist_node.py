@@ -27,9 +27,11 @@ _LEVEL = {"ok": DiagnosticStatus.OK, "insufficient_data": DiagnosticStatus.WARN}
 class AEDistNode(Node):
     """Subscribes to ``/aedist/transition``; publishes ``/aedist/scores`` and per-task scores."""
 
+    node_name = "aedist_node"
+
     def __init__(self, **kwargs):
-        super().__init__("aedist_node", **kwargs)
-        self.cfg = declare_and_read(self, P.AEDIST)
+        super().__init__(self.node_name, **kwargs)
+        self.cfg = declare_and_read(self, P.AEDIST, self._apply_params)
         self.metric_config = json.loads(self.cfg["metric_config"])
         self.buffers = TaskBuffers(int(self.cfg["max_samples_per_task"]))
         self.lock = threading.Lock()
@@ -43,9 +45,27 @@ class AEDistNode(Node):
                                                 qos("reliable_latched"))
         self.pub_task = {}
         self.create_service(Trigger, T.SRV_SCORE_NOW, self._on_score_now, callback_group=work)
+        self._work_group = work
+        self._score_timer = None
+        self._set_score_timer()
+
+    def _set_score_timer(self) -> None:
+        if self._score_timer is not None:
+            self.destroy_timer(self._score_timer)
+            self._score_timer = None
         if self.cfg["score_on_timer"]:
-            self.create_timer(float(self.cfg["score_period_s"]), self.score_round,
-                              callback_group=work)
+            self._score_timer = self.create_timer(float(self.cfg["score_period_s"]),
+                                                  self.score_round,
+                                                  callback_group=self._work_group)
+
+    def _apply_params(self, changed: dict) -> None:
+        """Run-time parameter changes (the dynamic ones of ``params.AEDIST``): the next
+        round uses them."""
+        with self.lock:
+            self.cfg = {**self.cfg, **changed}
+            self.metric_config = json.loads(self.cfg["metric_config"])
+        if {"score_period_s", "score_on_timer"} & set(changed):
+            self._set_score_timer()
 
     def _on_transition(self, msg) -> None:
         try:
@@ -64,8 +84,8 @@ class AEDistNode(Node):
             snapshot = TaskBuffers(self.buffers.max_per_task)
             for task in self.buffers.tasks:
                 snapshot.extend(self.buffers.rows(task))
-        cfg = self.cfg
-        table = score_tasks(snapshot, cfg["source"], cfg["metric"], self.metric_config,
+            cfg, metric_config = self.cfg, self.metric_config
+        table = score_tasks(snapshot, cfg["source"], cfg["metric"], metric_config,
                             seed=int(cfg["seed"]),
                             min_source_samples=int(cfg["min_source_samples"]),
                             min_target_samples=int(cfg["min_target_samples"]),

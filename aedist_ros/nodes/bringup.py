@@ -1,16 +1,21 @@
 """bringup: the whole graph in one process on a MultiThreadedExecutor, from one params file.
 
     bringup --params params/graph_tensegrity.yaml --checkpoint runs/x/best.safetensors \\
-            [--bag bags/run1 | --no-record] [--until-finished] [--timeout 300] \\
-            [--scores-json out.json] [--ros-args ...]
+            [--bag bags/run1] [--until-finished] [--timeout 300] \\
+            [--scores-json out.json [--force]] [--ros-args ...]
 
-With ``--until-finished`` it stops once every task has run ``max_episodes`` and the
-aedist_node has received every transition, scores once more, prints the per-task table and
-finalises the bag. Without it, it runs until Ctrl-C.
+Without ``--bag`` nothing is recorded. With ``--until-finished`` it stops once every task
+has run ``max_episodes`` and the aedist_node has received every transition, scores once
+more, prints the per-task table and finalises the bag. Without it, it runs until Ctrl-C (or
+``--timeout``). Every node reads the params file (and ``--ros-args``) with rcl's section
+rules; everything is validated before any node starts (one error line, exit 2), including
+``--scores-json``, which must go into an existing directory and does not replace a file
+unless ``--force`` is given.
 """
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -19,8 +24,9 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 
-from aedist_ros.nodes.common import StartupError
+from aedist_ros.nodes.common import STARTUP_ERRORS, preflight, startup_failure
 from aedist_ros.resources import params_path
+from aedist_ros.ros import params as P
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,27 +37,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bag", default=None, help="bag directory to record (default: none)")
     p.add_argument("--until-finished", action="store_true",
                    help="stop when every task reached max_episodes")
-    p.add_argument("--timeout", type=float, default=0.0, help="stop after this many seconds")
+    p.add_argument("--timeout", type=float, default=0.0,
+                   help="stop after this many seconds (0 = no limit)")
     p.add_argument("--scores-json", default=None, help="write the final score table here")
+    p.add_argument("--force", action="store_true",
+                   help="let --scores-json replace an existing file")
     return p
 
 
-def _checkpoint_env_kwargs(checkpoint: str, params_file: str):
+def _checkpoint_env_kwargs(checkpoint: str, params_file: str, ros_args=()):
     """The sim's ``env_kwargs`` (JSON) from the checkpoint's training config when the params
-    file sets none, so that the simulated env is the one the policy was trained on (the Ant
-    presets' torque actions, for one); None leaves the params file's value. A params file
-    that sets other env_kwargs than the checkpoint's gets a warning and wins."""
+    file (and ``ros_args``, read with rcl's rules) give none, so that the simulated env is
+    the one the policy was trained on (the Ant presets' torque actions, for one); None leaves
+    the params' value. Params that set other env_kwargs than the checkpoint's get a warning
+    and win."""
     import json
 
-    import yaml
     from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
     try:
         trained = (load_checkpoint(checkpoint).config or {}).get("env_kwargs") or {}
     except (CheckpointError, OSError):
         return None   # the policy node reports the unreadable checkpoint
-    with open(params_file, encoding="utf-8") as f:
-        doc = yaml.safe_load(f) or {}
-    given = ((doc.get("sim_node") or {}).get("ros__parameters") or {}).get("env_kwargs")
+    ros = P.parse_ros_args(["--ros-args", "--params-file", params_file, *ros_args])
+    given, _ = P.resolve(ros.sources, P.fqn("sim_node", ros.namespace))
+    given = given.get("env_kwargs", (None,))[0]
     if given is None:
         return json.dumps(trained, sort_keys=True) if trained else None
     try:
@@ -65,8 +74,46 @@ def _checkpoint_env_kwargs(checkpoint: str, params_file: str):
     return None
 
 
+def _check_outputs(args) -> None:
+    """Argument checks before anything starts (ParamError)."""
+    if not (math.isfinite(args.timeout) and args.timeout >= 0):
+        raise P.ParamError(f"--timeout {args.timeout:g}: must be a number of seconds >= 0 "
+                           "(0 = no limit)")
+    if args.scores_json:
+        path = os.path.abspath(args.scores_json)
+        folder = os.path.dirname(path)
+        if not os.path.isdir(folder):
+            raise P.ParamError(f"--scores-json {args.scores_json!r}: directory {folder!r} does "
+                               "not exist; create it first")
+        if os.path.isdir(path):
+            raise P.ParamError(f"--scores-json {args.scores_json!r} is a directory; give a "
+                               "file path")
+        if os.path.exists(path) and not args.force:
+            raise P.ParamError(f"--scores-json {args.scores_json!r} exists; pass --force to "
+                               "replace it")
+        if not os.access(folder, os.W_OK):
+            raise P.ParamError(f"--scores-json {args.scores_json!r}: directory {folder!r} is "
+                               "not writable")
+
+
+def _check_graph(configs: dict) -> None:
+    """Checks across the nodes of the graph (ParamError)."""
+    source = configs["aedist_node"]["source"]
+    tasks = configs["sim_node"]["task_ids"]
+    if source != "meta" and source not in tasks:
+        raise P.ParamError(f"parameter 'source'={source!r} of aedist_node is no task of "
+                           f"sim_node (task_ids: {tasks}); use one of them or 'meta'")
+
+
+def _write_atomic(path: str, text: str) -> None:
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
 def run(argv=None) -> int:
-    """Parse arguments, build the graph, spin; returns the exit code."""
+    """Parse arguments, validate, build the graph, spin; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args = []
     if "--ros-args" in argv:
@@ -74,40 +121,48 @@ def run(argv=None) -> int:
         argv, ros_args = argv[:i], argv[i:]
     args = build_parser().parse_args(argv)
     try:
+        _check_outputs(args)
         params_file = params_path(args.params)
-    except FileNotFoundError as exc:
-        print(f"bringup: {exc}", file=sys.stderr)
-        return 2
+        rcl_argv = ["bringup", "--ros-args", "--params-file", params_file, *ros_args[1:]]
+        env_kwargs = _checkpoint_env_kwargs(args.checkpoint, params_file, ros_args)
+    except (P.ParamError, FileNotFoundError) as exc:
+        return startup_failure("bringup", exc)
+    subs = 2 if args.bag else 1   # aedist_node (+ recorder) on /aedist/transition
+    policy_over = {"checkpoint": os.path.abspath(args.checkpoint)}
+    sim_over = {"min_subscribers": subs, "start_delay_s": 1.0}
+    if env_kwargs is not None:
+        sim_over["env_kwargs"] = env_kwargs
+    overrides = {"policy_node": policy_over, "sim_node": sim_over}
+    names = ["policy_node", "aedist_node", "sim_node"]
+    if args.bag:
+        overrides["recorder_node"] = {"output": os.path.abspath(args.bag)}
+        names.insert(2, "recorder_node")
+    code = preflight("bringup", rcl_argv, names, overrides, _check_graph)
+    if code is not None:
+        return code
     from aedist_ros.nodes.aedist_node import AEDistNode
     from aedist_ros.nodes.policy_node import PolicyNode
     from aedist_ros.nodes.sim_node import SimNode
 
-    rclpy.init(args=["bringup", "--ros-args", "--params-file", params_file, *ros_args[1:]])
+    def over(node):
+        return [Parameter(k, value=v) for k, v in overrides.get(node, {}).items()]
+
     nodes = []
     try:
-        subs = 2 if args.bag else 1   # aedist_node (+ recorder) on /aedist/transition
-        nodes.append(PolicyNode(parameter_overrides=[
-            Parameter("checkpoint", value=os.path.abspath(args.checkpoint))]))
+        nodes.append(PolicyNode(parameter_overrides=over("policy_node")))
         ae = AEDistNode()
         nodes.append(ae)
         if args.bag:
             from aedist_ros.nodes.recorder_node import RecorderNode
-            nodes.append(RecorderNode(parameter_overrides=[
-                Parameter("output", value=os.path.abspath(args.bag))]))
-        sim_over = [Parameter("min_subscribers", value=subs),
-                    Parameter("start_delay_s", value=1.0)]
-        env_kwargs = _checkpoint_env_kwargs(args.checkpoint, params_file)
-        if env_kwargs is not None:
-            sim_over.append(Parameter("env_kwargs", value=env_kwargs))
-        sim = SimNode(parameter_overrides=sim_over)
+            nodes.append(RecorderNode(parameter_overrides=over("recorder_node")))
+        sim = SimNode(parameter_overrides=over("sim_node"))
         nodes.append(sim)
-    except (StartupError, ValueError, FileNotFoundError) as exc:
-        rclpy.logging.get_logger("bringup").error(f"invalid configuration: {exc}")
+    except STARTUP_ERRORS as exc:
         for n in nodes:
             getattr(n, "close", lambda: None)()
             n.destroy_node()
         rclpy.shutdown()
-        return 2
+        return startup_failure("bringup", exc)
     executor = MultiThreadedExecutor(num_threads=4)
     for n in nodes:
         executor.add_node(n)
@@ -129,8 +184,7 @@ def run(argv=None) -> int:
               f"{sim.counters['lockstep_timeouts']} lockstep timeouts, {wall:.1f} s wall")
         print(table.to_markdown())
         if args.scores_json:
-            with open(args.scores_json, "w") as f:
-                f.write(table.to_json())
+            _write_atomic(args.scores_json, table.to_json())
     except KeyboardInterrupt:
         pass
     finally:

@@ -6,6 +6,7 @@ import sys
 from typing import Callable, Optional, Sequence
 
 import rclpy
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -28,33 +29,76 @@ def qos(name: str) -> QoSProfile:
                       durability=_DUR[dur])
 
 
-def declare_and_read(node, specs) -> dict:
-    """Declare the node's parameters and return them validated (StartupError if invalid)."""
-    P.declare(node, specs)
+def declare_and_read(node, specs, apply=None) -> dict:
+    """Declare the node's parameters (with descriptors and run-time callbacks, see
+    :func:`aedist_ros.ros.params.declare`; ``apply(dict)`` receives accepted run-time
+    changes) and return them validated (StartupError if invalid)."""
     try:
+        P.declare(node, specs, apply)
         return P.read(node, specs)
+    except (P.ParamError, ParameterException) as exc:
+        raise StartupError(_one_line(exc)) from None
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split())
+
+
+#: what a node's construction raises on bad configuration (one error line, exit 2)
+STARTUP_ERRORS = (StartupError, ValueError, FileNotFoundError, KeyError, ParameterException,
+                  NameValidationException)
+
+
+def startup_failure(name: str, exc) -> int:
+    """Log ``exc`` as the one ``invalid configuration`` error line of ``name``; exit code 2."""
+    rclpy.logging.get_logger(name).error(f"invalid configuration: {_one_line(exc)}")
+    return 2
+
+
+def preflight(name: str, argv: list, nodes: Sequence[str], overrides=None, check=None):
+    """Validate the ROS arguments for ``nodes`` before ``rclpy.init`` (see
+    :func:`aedist_ros.ros.params.preflight`; ``check(configs)`` may raise ParamError on
+    checks across nodes) and init rclpy with ``argv``: None when all is well, else the exit
+    code (2) after one error line. Warnings (sections that match no node) are logged."""
+    try:
+        configs, warnings = P.preflight(argv, nodes, overrides)
+        if check is not None:
+            check(configs)
     except P.ParamError as exc:
-        raise StartupError(str(exc)) from None
+        return startup_failure(name, exc)
+    for w in warnings:
+        rclpy.logging.get_logger(name).warning(w)
+    try:
+        rclpy.init(args=argv)
+    except RuntimeError as exc:   # rcl's RCLError: arguments rcl could not parse
+        return startup_failure(name, f"invalid ROS arguments: {exc}")
+    return None
 
 
 def run_nodes(factories: Sequence[Callable[[], object]], args: Optional[list] = None,
               executor_threads: Optional[int] = None) -> int:
-    """Init rclpy, build the nodes, spin them on a MultiThreadedExecutor until shutdown.
+    """Validate the ROS arguments, init rclpy, build the nodes, spin them on a
+    MultiThreadedExecutor until shutdown.
 
-    A :class:`StartupError` (or ValueError/FileNotFoundError) raised while a node is built is
-    logged as one error line and gives exit code 2, before any node publishes.
+    Every user error (bad ROS arguments or params files, unknown parameters, values of the
+    wrong type or range, and a :class:`StartupError` / ValueError / FileNotFoundError /
+    rclpy parameter exception raised while a node is built) is logged as one error line and
+    gives exit code 2, before any node publishes. Each factory's ``node_name`` attribute
+    names its section of :data:`aedist_ros.ros.params.NODES`.
     """
-    rclpy.init(args=args if args is not None else sys.argv)
+    argv = list(args if args is not None else sys.argv)
+    names = [getattr(f, "node_name", None) for f in factories]
+    code = preflight(names[0] or "node", argv, [n for n in names if n])
+    if code is not None:
+        return code
     nodes = []
     code = 0
     try:
         try:
             for make in factories:
                 nodes.append(make())
-        except (StartupError, ValueError, FileNotFoundError, KeyError) as exc:
-            name = getattr(make, "__name__", "node")
-            rclpy.logging.get_logger(name).error(f"invalid configuration: {exc}")
-            return 2
+        except STARTUP_ERRORS as exc:
+            return startup_failure(getattr(make, "node_name", "node"), exc)
         executor = MultiThreadedExecutor(num_threads=executor_threads)
         for n in nodes:
             executor.add_node(n)

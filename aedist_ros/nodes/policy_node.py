@@ -26,8 +26,10 @@ from aedist_ros.ros import codec, params as P, topics as T
 class PolicyNode(Node):
     """Answers ``/aedist/observation`` with ``/aedist/action``; publishes adaptation events."""
 
+    node_name = "policy_node"
+
     def __init__(self, **kwargs):
-        super().__init__("policy_node", **kwargs)
+        super().__init__(self.node_name, **kwargs)
         self.cfg = cfg = declare_and_read(self, P.POLICY)
         torch.set_num_threads(1)
         try:

@@ -109,9 +109,11 @@ def subscription_qos(offered, depth: int = QUEUE_DEPTH) -> QoSProfile:
 class RecorderNode(Node):
     """Records topics into a bag directory (see the module docstring)."""
 
+    node_name = "recorder_node"
+
     def __init__(self, **kwargs):
-        super().__init__("recorder_node", **kwargs)
-        self.cfg = cfg = declare_and_read(self, P.RECORDER)
+        super().__init__(self.node_name, **kwargs)
+        self.cfg = cfg = declare_and_read(self, P.RECORDER, self._apply_params)
         self.wanted = self._names(cfg["topics"], "topics")
         self.exclude = set(self._names(cfg["exclude"], "exclude"))
         out = cfg["output"] or default_bag_name()
@@ -139,14 +141,23 @@ class RecorderNode(Node):
         self._rx_thread = threading.Thread(target=self._rx_spin, name="recorder_rx",
                                            daemon=True)
         self._rx_thread.start()
-        group = MutuallyExclusiveCallbackGroup()
-        self.create_timer(float(cfg["discovery_period_s"]), self.discover, callback_group=group)
+        self._group = group = MutuallyExclusiveCallbackGroup()
+        self._discovery_timer = self.create_timer(float(cfg["discovery_period_s"]),
+                                                  self.discover, callback_group=group)
         self.create_timer(FLUSH_PERIOD_S, self._flush, callback_group=group)
         what = "every discovered topic" if not self.wanted else ", ".join(self.wanted)
         self.get_logger().info(f"recording {what} into {self.bag_dir}")
         self.discover()
 
     # -- configuration ------------------------------------------------------------------------
+    def _apply_params(self, changed: dict) -> None:
+        """Run-time parameter changes (the dynamic ones of ``params.RECORDER``)."""
+        self.cfg.update(changed)
+        if "discovery_period_s" in changed:
+            self.destroy_timer(self._discovery_timer)
+            self._discovery_timer = self.create_timer(
+                float(self.cfg["discovery_period_s"]), self.discover, callback_group=self._group)
+
     def _names(self, names, param: str) -> list:
         out = []
         for name in names:

@@ -46,18 +46,22 @@ class _TaskSlot:
 class SimNode(Node):
     """Hosts the configured tasks; see the module docstring for the stepping modes."""
 
+    node_name = "sim_node"
+
     def __init__(self, **kwargs):
-        super().__init__("sim_node", **kwargs)
-        self.cfg = declare_and_read(self, P.SIM)
+        super().__init__(self.node_name, **kwargs)
+        self.cfg = declare_and_read(self, P.SIM, self._apply_params)
         cfg = self.cfg
-        if len(cfg["task_ids"]) != len(cfg["task_specs"]):
-            raise StartupError(f"task_ids has {len(cfg['task_ids'])} entries but task_specs has "
-                               f"{len(cfg['task_specs'])}; they must pair up one to one")
         env_kwargs = json.loads(cfg["env_kwargs"])
         self.slots = []
         for i, (tid, spec) in enumerate(zip(cfg["task_ids"], cfg["task_specs"])):
             task = parse_task_spec(spec)
-            env = make_env(task.family, task=task, horizon=int(cfg["horizon"]), **env_kwargs)
+            try:
+                env = make_env(task.family, task=task, horizon=int(cfg["horizon"]),
+                               **env_kwargs)
+            except (TypeError, ValueError) as exc:
+                raise StartupError(f"task {tid!r} ({spec}) with env_kwargs "
+                                   f"{cfg['env_kwargs']}: {exc}") from None
             self.slots.append(_TaskSlot(tid, task, env, int(cfg["seed"]) + 1000 * i))
         self.by_id = {s.id: s for s in self.slots}
         self.dt = float(self.slots[0].env.unwrapped.dt) if hasattr(
@@ -85,9 +89,20 @@ class SimNode(Node):
         if cfg["mode"] == "lockstep":
             self.create_timer(0.05, self._lockstep_tick)
         else:
-            rtf = float(cfg["real_time_factor"])
-            self.create_timer(self.dt / rtf if rtf > 0 else 1e-4, self._free_tick)
+            self._free_timer = self.create_timer(self._free_period(), self._free_tick)
         self.create_timer(1.0, self._publish_status)
+
+    def _free_period(self) -> float:
+        rtf = float(self.cfg["real_time_factor"])
+        return self.dt / rtf if rtf > 0 else 1e-4
+
+    def _apply_params(self, changed: dict) -> None:
+        """Run-time parameter changes (the dynamic ones of ``params.SIM``)."""
+        with self.lock:
+            self.cfg.update(changed)
+            if "real_time_factor" in changed and self.cfg["mode"] == "free":
+                self.destroy_timer(self._free_timer)
+                self._free_timer = self.create_timer(self._free_period(), self._free_tick)
 
     # -- episode bookkeeping ---------------------------------------------------------------
     def _reset_slot(self, s: _TaskSlot) -> None:
