@@ -227,6 +227,7 @@ def test_bad_inputs(tmp_path):
         reindex(tmp_path / "f.mcap")
     (tmp_path / "junk").mkdir()
     (tmp_path / "junk" / "junk_0.mcap").write_bytes(b"not an mcap at all")
-    report = reindex(tmp_path / "junk")
-    assert report.messages_recovered == 0 and report.truncated
-    assert "bad magic" in report.files[0].errors[0] and not report.files[0].repaired
+    with pytest.raises(BagReadError, match="nothing to recover.*bad magic"):
+        reindex(tmp_path / "junk")
+    assert (tmp_path / "junk" / "junk_0.mcap").read_bytes() == b"not an mcap at all"
+    assert sorted(p.name for p in (tmp_path / "junk").iterdir()) == ["junk_0.mcap"]

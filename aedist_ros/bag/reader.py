@@ -125,7 +125,7 @@ def _read_metadata_yaml(bag_dir: Path, report: ReadReport) -> dict | None:
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
         return data["rosbag2_bagfile_information"]
-    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError) as exc:
         report.add_error(f"{METADATA_FILENAME} unreadable ({exc}); using the .mcap files")
         return None
 
@@ -313,15 +313,20 @@ def _file_summary(path: Path) -> tuple[dict[str, Any], McapScan | None, Any]:
         if summary is not None and summary.statistics is not None:
             stats = summary.statistics
             return ({"path": path.name, "size_bytes": size, "finished": True,
-                     "message_count": stats.message_count,
+                     "readable": True, "message_count": stats.message_count,
                      "start_ns": stats.message_start_time,
                      "end_ns": stats.message_end_time}, None, summary)
     except Exception:  # noqa: BLE001 - fall back to a scan below
         pass
     scan = McapScan(path).run()
     return ({"path": path.name, "size_bytes": size, "finished": scan.finished,
-             "message_count": scan.message_count, "start_ns": scan.message_start_time,
-             "end_ns": scan.message_end_time}, scan, None)
+             "readable": scan_usable(scan), "message_count": scan.message_count,
+             "start_ns": scan.message_start_time, "end_ns": scan.message_end_time}, scan, None)
+
+
+def scan_usable(scan: McapScan) -> bool:
+    """A scanned file holds something (an MCAP file with at least one channel or message)."""
+    return bool(scan.valid_magic and (scan.channels or scan.message_count))
 
 
 def _topics_from(channels: dict, schemas: dict, counts: dict,
@@ -438,8 +443,12 @@ def main(argv: list[str] | None = None) -> int:
     ns = parser.parse_args(args)
     try:
         info = bag_info(ns.path)
-    except (FileNotFoundError, BagReadError) as exc:
+    except (FileNotFoundError, BagReadError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if not any(f["readable"] for f in info["files"]):
+        why = "; ".join(info["report"]["errors"][:2]) or "no channel and no message"
+        print(f"error: {ns.path!r} holds no readable MCAP data ({why})", file=sys.stderr)
         return 2
     print(json.dumps(info, indent=2) if ns.json else format_info(info))
     return 0

@@ -29,7 +29,7 @@ from .metadata import (
     FileInfo, TopicInfo, build_metadata, serialized_metadata_text, write_metadata_file,
 )
 from .qos import parse_qos_profiles
-from .reader import find_bag_files
+from .reader import find_bag_files, scan_usable
 
 __all__ = ["FileRecovery", "ReindexReport", "reindex", "main"]
 
@@ -133,18 +133,24 @@ def reindex(bag_dir: str | Path, *, repair: bool = True) -> ReindexReport:
 
     Raises:
         FileNotFoundError: ``bag_dir`` does not exist.
-        BagReadError: it is not a directory or holds no ``.mcap``.
+        BagReadError: it is not a directory, holds no ``.mcap``, or no ``.mcap`` holds a
+            channel or a message (then nothing is written and no file is touched).
     """
     bag_dir = Path(bag_dir)
     paths = _check_dir(bag_dir)
     scans = [McapScan(path, collect_index=repair).run() for path in paths]
+    if not any(scan_usable(scan) for scan in scans):
+        errors = "; ".join(e for scan in scans for e in scan.errors[:1]) or \
+            "no channel and no message"
+        raise BagReadError(f"bag directory {str(bag_dir)!r} holds nothing to recover "
+                           f"({errors}); nothing was written")
     files = [_file_info(scan) for scan in scans]
     metadata = build_metadata(_topics(scans), files)
     recoveries = [_recovery(scan) for scan in scans]
     if repair:
         text = serialized_metadata_text(metadata)
         for scan, rec in zip(scans, recoveries):
-            if not scan.finished and scan.valid_magic:
+            if not scan.finished and scan_usable(scan):
                 rec.bytes_dropped = write_summary_tail(scan, {"serialized_metadata": text})
                 rec.repaired = True
     target = write_metadata_file(bag_dir, metadata)
@@ -180,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     ns = parser.parse_args(argv)
     try:
         report = reindex(ns.bag_dir, repair=not ns.no_repair)
-    except (FileNotFoundError, BagReadError) as exc:
+    except (FileNotFoundError, BagReadError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if ns.json:

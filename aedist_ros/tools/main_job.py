@@ -48,10 +48,10 @@ def main(argv=None) -> int:
         bag = os.path.join(args.out, time.strftime("bag_%Y_%m_%d-%H_%M_%S"))
         _run([_exe("bringup"), "--params", args.params, "--checkpoint", ckpt, "--bag", bag,
               "--until-finished", "--timeout", "240",
-              "--scores-json", os.path.join(args.out, "live_scores.json")])
+              "--scores-json", os.path.join(args.out, "live_scores.json"), "--force"])
         t_graph = time.monotonic() - t0 - t_train
         _run([_exe("score_bag"), bag, "--params", args.params,
-              "--out", os.path.join(args.out, "offline_scores")])
+              "--out", os.path.join(args.out, "offline_scores"), "--force"])
     except subprocess.CalledProcessError as exc:
         print(f"main_job: step failed with exit code {exc.returncode}: {' '.join(exc.cmd)}",
               file=sys.stderr)

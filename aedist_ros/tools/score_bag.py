@@ -1,20 +1,28 @@
 """score_bag: score a recorded bag offline, without a running graph.
 
     score_bag BAG [--params params/graph_tensegrity.yaml] [--source TASK|meta] [--metric ae]
-              [--out DIR] [--no-matrix]
+              [--out DIR [--force]] [--no-matrix]
 
 Reads ``/aedist/transition`` from a bag directory or a bare ``.mcap`` (a truncated or corrupt
 bag is read as far as possible and the report says what was skipped), trains the metric on the
 source exactly as ``aedist_node`` does (:func:`aedist_ros.scoring.score_tasks`, settings from
 the ``aedist_node`` section of the params file) and writes the per-task table and the
 source x target matrix as JSON, Markdown and a PNG heatmap.
+
+Bad input (a params file that does not parse or has no section for ``aedist_node``, a bad
+value or ``--metric-config``, a ``--source`` that is no task of the bag, an ``--out`` that is
+a file, unwritable, or an existing directory without ``--force``, a bag with no readable
+transition) is one line on stderr and exit 2, before anything is written. The outputs are
+written into a new directory that appears complete (renamed into place) or not at all.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import shutil
 import sys
+import tempfile
 
 import numpy as np
 
@@ -50,7 +58,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--metric", default=None, choices=["ae", "vae", "recurrent", "rbm"])
     p.add_argument("--metric-config", default=None, help="JSON object of metric settings")
     p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--out", default=None, help="output directory (default: <bag>_scores)")
+    p.add_argument("--out", default=None, help="output directory to create (default: "
+                   "<bag>_scores)")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even if it exists (its score files are replaced)")
     p.add_argument("--no-matrix", action="store_true", help="skip the source x target matrix")
     return p
 
@@ -58,27 +69,52 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Console script ``score_bag``; exit 0 on success, 2 on unusable input."""
     args = build_parser().parse_args(argv)
+    out = args.out or (os.path.normpath(args.bag).rstrip("/") + "_scores")
     try:
         cfg = P.load_node_params(args.params, "aedist_node")
         for key, val in (("source", args.source), ("metric", args.metric),
                          ("metric_config", args.metric_config), ("seed", args.seed)):
             if val is not None:
                 cfg[key] = P.validate({s.name: s for s in P.AEDIST}[key], val)
+        P.check_config("aedist_node", cfg)
+        check_out(out, args.force)
         buffers, report = read_transitions(args.bag, int(cfg["max_samples_per_task"]))
-    except (FileNotFoundError, ValueError) as exc:
-        print(f"score_bag: {exc}", file=sys.stderr)
+    except (FileNotFoundError, ValueError, OSError) as exc:
+        print(f"score_bag: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     if buffers.total() == 0:
         print(f"score_bag: no readable transitions on {T.TRANSITION} in {args.bag} "
               f"(read report: {json.dumps(report)})", file=sys.stderr)
         return 2
+    if cfg["source"] != "meta" and cfg["source"] not in buffers.tasks:
+        print(f"score_bag: source {cfg['source']!r} is no task of {args.bag} (tasks: "
+              f"{', '.join(buffers.tasks)}, or 'meta')", file=sys.stderr)
+        return 2
     mconf = json.loads(cfg["metric_config"])
-    table = score_tasks(buffers, cfg["source"], cfg["metric"], mconf, seed=int(cfg["seed"]),
-                        min_source_samples=int(cfg["min_source_samples"]),
-                        min_target_samples=int(cfg["min_target_samples"]),
-                        holdout_fraction=float(cfg["holdout_fraction"]))
-    out = args.out or (os.path.normpath(args.bag).rstrip("/") + "_scores")
-    os.makedirs(out, exist_ok=True)
+    try:
+        table = score_tasks(buffers, cfg["source"], cfg["metric"], mconf,
+                            seed=int(cfg["seed"]),
+                            min_source_samples=int(cfg["min_source_samples"]),
+                            min_target_samples=int(cfg["min_target_samples"]),
+                            holdout_fraction=float(cfg["holdout_fraction"]))
+    except DimensionMismatch as exc:
+        print(f"score_bag: {exc}", file=sys.stderr)
+        return 2
+    final = out
+    out = tempfile.mkdtemp(prefix=".score_bag_", dir=os.path.dirname(os.path.abspath(final)))
+    try:
+        result, md = _write_outputs(out, args, cfg, mconf, buffers, report, table)
+        _move_into_place(out, final)
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    print("\n".join(md))
+    extra = ", matrix.png" if "matrix" in result else ""
+    print(f"\nwrote {final}/scores.json, scores.md{extra}")
+    return 0
+
+
+def _write_outputs(out, args, cfg, mconf, buffers, report, table):
+    """scores.json, scores.md and matrix.png into ``out``; returns (result, markdown)."""
     result = {"bag": os.path.basename(os.path.normpath(args.bag)), "read": report,
               "table": table.to_dict()}
     md = ["# score_bag", "", table.to_markdown(), ""]
@@ -107,10 +143,37 @@ def main(argv=None) -> int:
         json.dump(result, f, indent=2)
     with open(os.path.join(out, "scores.md"), "w") as f:
         f.write("\n".join(md) + "\n")
-    print("\n".join(md))
-    extra = ", matrix.png" if "matrix" in result else ""
-    print(f"\nwrote {out}/scores.json, scores.md{extra}")
-    return 0
+    return result, md
+
+
+def check_out(out: str, force: bool) -> None:
+    """``--out`` must be a directory this run creates (or, with ``force``, an existing
+    directory) whose parent is writable; ValueError naming the problem."""
+    parent = os.path.dirname(os.path.abspath(out))
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise ValueError(f"--out {out!r} is a file; give a directory to create")
+    if os.path.isdir(out) and not force:
+        raise ValueError(f"--out {out!r} exists; score_bag writes a new directory (pass "
+                         "--force to replace its score files)")
+    if not os.path.isdir(parent):
+        raise ValueError(f"--out {out!r}: parent directory {parent!r} does not exist")
+    target = out if os.path.isdir(out) else parent
+    if not os.access(target, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {out!r}: {target!r} is not writable")
+
+
+def _move_into_place(tmp: str, final: str) -> None:
+    """Rename the finished temporary directory to ``final`` (or, when ``final`` exists and
+    ``--force`` was given, move each file over)."""
+    if not os.path.isdir(final):
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)   # mkdtemp's 0700 -> what makedirs would give
+        os.rename(tmp, final)
+        return
+    for name in os.listdir(tmp):
+        os.replace(os.path.join(tmp, name), os.path.join(final, name))
+    shutil.rmtree(tmp, ignore_errors=True)
 
 
 if __name__ == "__main__":
