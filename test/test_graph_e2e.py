@@ -130,24 +130,25 @@ def test_bag_holds_every_message_readable_by_independent_readers(recorded):
 
     steps = recorded["steps"]
     assert steps == len(POINT_TASKS) * 6 * 40
+    tr = T.full_name(T.TRANSITION)
     with AnyReader([Path(recorded["bag"])]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         n_tr = 0
         for conn, _, raw in reader.messages([c for c in reader.connections
-                                             if c.topic == T.TRANSITION]):
+                                             if c.topic == tr]):
             msg = reader.deserialize(raw, conn.msgtype)
             assert msg.layout.dim[0].label.startswith("aedist/transition/1;")
             n_tr += 1
-    assert counts[T.TRANSITION] == steps == n_tr
+    assert counts[tr] == steps == n_tr
     # one observation per step plus every episode's final state
-    assert counts[T.OBSERVATION] == steps + len(POINT_TASKS) * 6
-    assert counts[T.ACTION] == steps
-    assert counts[T.REWARD] == steps
-    assert counts[T.EPISODE_RETURN] == len(POINT_TASKS) * 6
+    assert counts[T.full_name(T.OBSERVATION)] == steps + len(POINT_TASKS) * 6
+    assert counts[T.full_name(T.ACTION)] == steps
+    assert counts[T.full_name(T.REWARD)] == steps
+    assert counts[T.full_name(T.EPISODE_RETURN)] == len(POINT_TASKS) * 6
     mcap_file = os.path.join(recorded["bag"], os.path.basename(recorded["bag"]) + "_0.mcap")
     with open(mcap_file, "rb") as f:
         decoded = [codec.decode_transition(m) for _, _, _, m in make_reader(
-            f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=[T.TRANSITION])]
+            f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=[tr])]
     assert len(decoded) == steps
     per_task = {t: sorted((x.episode, x.step) for x in decoded if x.task == t)
                 for t in POINT_TASKS}
@@ -175,7 +176,7 @@ def test_score_bag_then_replay_gives_identical_scores(recorded, tmp_path):
     ae = spawn("aedist_node", "--ros-args", "--params-file", recorded["params"],
                "-p", "score_on_timer:=false", log_dir=str(tmp_path))
     try:
-        rep = spawn("replay_bag", recorded["bag"], "--fast", "--topics", T.TRANSITION,
+        rep = spawn("replay_bag", recorded["bag"], "--fast", "--topics", T.full_name(T.TRANSITION),
                     "--wait-subscribers", "1", log_dir=str(tmp_path))
         assert rep.wait(90) == 0, rep.output()
         with ros_graph() as g:

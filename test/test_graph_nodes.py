@@ -109,8 +109,9 @@ def test_score_bag_reports_what_it_read_and_skipped_on_a_truncated_bag(tmp_path)
 
     bag = tmp_path / "b"
     rng = np.random.default_rng(1)
+    topic = T.full_name(T.TRANSITION)
     with BagWriter(str(bag), chunk_size=4096) as w:
-        w.add_topic(T.TRANSITION, T.F64_ARRAY)
+        w.add_topic(topic, T.F64_ARRAY)
         t_ns = 1
         for task in ("a", "b"):
             for ep in range(6):
@@ -118,7 +119,7 @@ def test_score_bag_reports_what_it_read_and_skipped_on_a_truncated_bag(tmp_path)
                     t = codec.Transition(task, ep, k, 0.05 * k, 0.0, k == 29,
                                          rng.normal(size=3), rng.normal(size=2),
                                          rng.normal(size=3), "meta")
-                    w.write(T.TRANSITION, serialize_message(codec.to_msg(
+                    w.write(topic, serialize_message(codec.to_msg(
                         *codec.encode_transition(t))), t_ns)
                     t_ns += 1000
     mcap = bag / "b_0.mcap"

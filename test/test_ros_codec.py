@@ -104,7 +104,10 @@ def test_task_specs_parse_and_reject_bad_input():
 
 
 def test_task_ids_are_checked():
-    assert T.score_topic("incline_10") == "/aedist/score/incline_10"
+    assert T.score_topic("incline_10") == "aedist/score/incline_10"
+    assert T.full_name(T.score_topic("incline_10")) == "/aedist/score/incline_10"
+    assert T.full_name(T.score_topic("incline_10"), "/robot1") == \
+        "/robot1/aedist/score/incline_10"
     for bad in ("", "10deg", "a-b", "a" * 64):
         with pytest.raises(ValueError, match="task id"):
             T.check_task_id(bad)

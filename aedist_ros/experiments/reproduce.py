@@ -773,7 +773,7 @@ class BagRecorder:
         self.path = Path(bag_dir)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.writer = BagWriter(self.path)
-        self.topic = T.TRANSITION
+        self.topic = T.full_name(T.TRANSITION)
         rel, dur, depth = T.QOS["reliable_deep"]
         self.writer.add_topic(self.topic, T.F64_ARRAY,
                               [QosProfile(depth=depth, reliability=rel, durability=dur)])

@@ -3,8 +3,8 @@
 Tasks are discovered from the transitions themselves (a task that appears at run time is
 scored from the next round on). Each round (every ``score_period_s`` and on the
 ``score_now`` service) calls :func:`aedist_ros.scoring.score_tasks`, the same function
-``score_bag`` uses offline, and publishes one DiagnosticStatus per task on ``/aedist/scores``
-and the plain number on ``/aedist/score/<task>``.
+``score_bag`` uses offline, and publishes one DiagnosticStatus per task on ``aedist/scores``
+and the plain number on ``aedist/score/<task>``.
 """
 from __future__ import annotations
 
@@ -17,15 +17,16 @@ from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from aedist_ros.nodes.common import declare_and_read, hot_subscription, qos, run_nodes
-from aedist_ros.ros import codec, params as P, topics as T
+from aedist_ros.nodes.common import (SimTimeCheck, declare_and_read, hot_subscription, qos,
+                                     run_nodes, steady_timer)
+from aedist_ros.ros import codec, diagnostics as D, params as P, topics as T
 from aedist_ros.scoring import DimensionMismatch, TaskBuffers, score_tasks
 
 _LEVEL = {"ok": DiagnosticStatus.OK, "insufficient_data": DiagnosticStatus.WARN}
 
 
 class AEDistNode(Node):
-    """Subscribes to ``/aedist/transition``; publishes ``/aedist/scores`` and per-task scores."""
+    """Subscribes to ``aedist/transition``; publishes ``aedist/scores`` and per-task scores."""
 
     def __init__(self, **kwargs):
         super().__init__("aedist_node", **kwargs)
@@ -46,6 +47,11 @@ class AEDistNode(Node):
         if self.cfg["score_on_timer"]:
             self.create_timer(float(self.cfg["score_period_s"]), self.score_round,
                               callback_group=work)
+        # /diagnostics about once a second (wall time, as diagnostic tools expect)
+        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS,
+                                              qos("reliable_deep"))
+        steady_timer(self, 1.0, self.publish_diagnostics)
+        self.sim_time_check = SimTimeCheck(self, [T.TRANSITION])
 
     def _on_transition(self, msg) -> None:
         try:
@@ -96,6 +102,12 @@ class AEDistNode(Node):
                         Float64, T.score_topic(s.task), qos("reliable_latched"))
                 self.pub_task[s.task].publish(Float64(data=float(s.distance)))
         self.pub_scores.publish(arr)
+
+    def publish_diagnostics(self) -> None:
+        """One status per scored task and a summary (:mod:`aedist_ros.ros.diagnostics`)."""
+        statuses = D.score_statuses(self.get_namespace(), self.get_name(), self.last_table,
+                                    self.received, self.dropped)
+        self.pub_diag.publish(D.to_msg(statuses, self.get_clock().now().to_msg()))
 
     def _on_score_now(self, request, response):
         table = self.score_round()

@@ -2,11 +2,13 @@
 
     bringup --params params/graph_tensegrity.yaml --checkpoint runs/x/best.safetensors \\
             [--bag bags/run1 | --no-record] [--until-finished] [--timeout 300] \\
-            [--scores-json out.json] [--ros-args ...]
+            [--scores-json out.json] [--namespace /robot1] [--use-sim-time] [--ros-args ...]
 
 With ``--until-finished`` it stops once every task has run ``max_episodes`` and the
 aedist_node has received every transition, scores once more, prints the per-task table and
-finalises the bag. Without it, it runs until Ctrl-C.
+finalises the bag. Without it, it runs until Ctrl-C. ``--namespace`` moves every node and
+topic (``-r __ns:=...`` for all nodes); ``--use-sim-time`` sets ``use_sim_time`` on every
+node (the sim steps on the steady clock and publishes /clock, everyone else follows it).
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 
-from aedist_ros.nodes.common import StartupError
+from aedist_ros.nodes.common import StartupError, check_namespace, check_namespace_args
 from aedist_ros.resources import params_path
 
 
@@ -33,6 +35,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop when every task reached max_episodes")
     p.add_argument("--timeout", type=float, default=0.0, help="stop after this many seconds")
     p.add_argument("--scores-json", default=None, help="write the final score table here")
+    p.add_argument("--namespace", default=None,
+                   help="namespace of every node and topic, e.g. /robot1 (default: root)")
+    p.add_argument("--use-sim-time", action="store_true",
+                   help="use_sim_time:=true on every node (they follow the sim's /clock)")
     return p
 
 
@@ -78,14 +84,25 @@ def run(argv=None) -> int:
     except FileNotFoundError as exc:
         print(f"bringup: {exc}", file=sys.stderr)
         return 2
+    extra = []
+    try:
+        if args.namespace is not None:
+            extra += ["-r", f"__ns:={check_namespace(args.namespace)}"]
+        check_namespace_args(ros_args)
+    except StartupError as exc:
+        print(f"bringup: {exc}", file=sys.stderr)
+        return 2
+    if args.use_sim_time:
+        extra += ["-p", "use_sim_time:=true"]
     from aedist_ros.nodes.aedist_node import AEDistNode
     from aedist_ros.nodes.policy_node import PolicyNode
     from aedist_ros.nodes.sim_node import SimNode
 
-    rclpy.init(args=["bringup", "--ros-args", "--params-file", params_file, *ros_args[1:]])
+    rclpy.init(args=["bringup", "--ros-args", "--params-file", params_file, *extra,
+                     *ros_args[1:]])
     nodes = []
     try:
-        subs = 2 if args.bag else 1   # aedist_node (+ recorder) on /aedist/transition
+        subs = 2 if args.bag else 1   # aedist_node (+ recorder) on aedist/transition
         nodes.append(PolicyNode(parameter_overrides=[
             Parameter("checkpoint", value=os.path.abspath(args.checkpoint))]))
         ae = AEDistNode()

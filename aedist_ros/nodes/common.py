@@ -1,5 +1,6 @@
 """Helpers every node shares: QoS objects from :mod:`aedist_ros.ros.topics`, start-up
-validation that exits non-zero before anything is published, and the spin/shutdown wrapper."""
+validation that exits non-zero before anything is published (parameters, the namespace), the
+spin/shutdown wrapper, steady-clock timers and the graph's use_sim_time consistency check."""
 from __future__ import annotations
 
 import sys
@@ -10,7 +11,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from aedist_ros.ros import params as P
-from aedist_ros.ros.topics import QOS
+from aedist_ros.ros.topics import QOS, check_namespace as check_ns
 
 _REL = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
 _DUR = {"volatile": DurabilityPolicy.VOLATILE,
@@ -26,6 +27,52 @@ def qos(name: str) -> QoSProfile:
     rel, dur, depth = QOS[name]
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=_REL[rel],
                       durability=_DUR[dur])
+
+
+def check_namespace(namespace: str) -> str:
+    """:func:`aedist_ros.ros.topics.check_namespace` raising StartupError."""
+    try:
+        return check_ns(namespace)
+    except ValueError as exc:
+        raise StartupError(str(exc)) from None
+
+
+def namespace_remaps(ros_args) -> list:
+    """The namespaces that ``__ns`` remap rules in a command line set (``-r __ns:=/x``,
+    ``--remap __ns:=/x``, ``-r node:__ns:=/x``)."""
+    out, args = [], list(ros_args or [])
+    for i, arg in enumerate(args):
+        rule = None
+        if arg in ("-r", "--remap") and i + 1 < len(args):
+            rule = args[i + 1]
+        elif arg.startswith("--remap="):
+            rule = arg.split("=", 1)[1]
+        if rule is None:
+            continue
+        lhs, sep, rhs = rule.partition(":=")
+        if sep and lhs.rsplit(":", 1)[-1] == "__ns":
+            out.append(rhs)
+    return out
+
+
+def check_namespace_args(ros_args) -> None:
+    """StartupError if a ``__ns`` remap in ``ros_args`` sets an invalid namespace (rcl would
+    fail with a traceback instead). Namespaces must be absolute, as rcl requires."""
+    for ns in namespace_remaps(ros_args):
+        if not ns.startswith("/"):
+            raise StartupError(f"invalid namespace {ns!r} in '__ns:={ns}' (it must be "
+                               f"absolute: '__ns:=/{ns}')")
+        check_namespace(ns)
+
+
+def steady_timer(node, period_s: float, callback, **kwargs):
+    """A timer on the steady clock: it runs whatever ``use_sim_time`` says (the sim publishes
+    /clock, so its own stepping must not wait for it; discovery and diagnostics are wall-time
+    chores)."""
+    from rclpy.clock import Clock, ClockType
+
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME),
+                             **kwargs)
 
 
 def declare_and_read(node, specs) -> dict:
@@ -44,7 +91,14 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Optional[list] = 
     A :class:`StartupError` (or ValueError/FileNotFoundError) raised while a node is built is
     logged as one error line and gives exit code 2, before any node publishes.
     """
-    rclpy.init(args=args if args is not None else sys.argv)
+    args = args if args is not None else sys.argv
+    try:
+        check_namespace_args(args)
+    except StartupError as exc:
+        name = getattr(factories[0], "__name__", "node") if factories else "node"
+        print(f"[ERROR] [{name}]: {exc}", file=sys.stderr)
+        return 2
+    rclpy.init(args=args)
     nodes = []
     code = 0
     try:
@@ -97,3 +151,77 @@ def hot_subscription(node, msg_type, topic: str, callback, qos_name: str, **kwar
     """A subscription to a per-step topic (see :func:`quiet_events`)."""
     return node.create_subscription(msg_type, topic, callback, qos(qos_name),
                                     event_callbacks=quiet_events()[1], **kwargs)
+
+
+class SimTimeCheck:
+    """Warns once per peer node whose ``use_sim_time`` differs from ``node``'s.
+
+    The peers are the nodes subscribed to ``node``'s publishers or publishing to its
+    subscriptions on ``topics`` (graph names); each is asked for its ``use_sim_time`` through
+    its parameter service (nodes without one, such as the recorder's receive node, are
+    skipped after a few tries). Runs on a steady timer, so it works before /clock exists.
+    """
+
+    TRIES = 10
+
+    def __init__(self, node, topics, period_s: float = 1.0):
+        self.node = node
+        self.topics = [node.resolve_topic_name(t) for t in topics]
+        self.own = bool(node.get_parameter("use_sim_time").value)
+        self.done: set = set()
+        self.tries: dict = {}
+        self.pending: dict = {}
+        self.mismatches: dict = {}
+        self._spent: list = []
+        self.timer = steady_timer(node, period_s, self.poll)
+
+    def _peers(self) -> set:
+        me = (self.node.get_namespace(), self.node.get_name())
+        out = set()
+        for topic in self.topics:
+            infos = self.node.get_subscriptions_info_by_topic(topic) + \
+                self.node.get_publishers_info_by_topic(topic)
+            out.update((i.node_namespace, i.node_name) for i in infos)
+        out.discard(me)
+        return out
+
+    def poll(self) -> None:
+        """One pass: ask every peer not asked yet (answers arrive asynchronously)."""
+        from rcl_interfaces.srv import GetParameters
+
+        while self._spent:   # clients of answered calls (not destroyed inside their callback)
+            self.node.destroy_client(self._spent.pop())
+        for peer in self._peers() - self.done - set(self.pending):
+            ns, name = peer
+            self.tries[peer] = self.tries.get(peer, 0) + 1
+            if self.tries[peer] > self.TRIES:
+                self.done.add(peer)
+                continue
+            service = f"{ns.rstrip('/')}/{name}/get_parameters"
+            client = self.node.create_client(GetParameters, service)
+            if not client.service_is_ready():
+                self.node.destroy_client(client)
+                continue
+            future = client.call_async(GetParameters.Request(names=["use_sim_time"]))
+            self.pending[peer] = client
+            future.add_done_callback(lambda f, p=peer: self._answer(p, f))
+
+    def _answer(self, peer, future) -> None:
+        client = self.pending.pop(peer, None)
+        self.done.add(peer)
+        try:
+            values = future.result().values
+        except Exception:  # noqa: BLE001 - the peer went away
+            values = []
+        if client is not None:
+            self._spent.append(client)
+        if not values or values[0].type != 1:   # ParameterType.PARAMETER_BOOL
+            return
+        theirs = bool(values[0].bool_value)
+        if theirs != self.own:
+            fqn = f"{peer[0].rstrip('/')}/{peer[1]}"
+            self.mismatches[fqn] = theirs
+            self.node.get_logger().warning(
+                f"use_sim_time conflict: this node has use_sim_time={self.own}, {fqn} has "
+                f"use_sim_time={theirs}; give every node of the graph the same value "
+                "(bringup --use-sim-time, the launch file's use_sim_time:=)")

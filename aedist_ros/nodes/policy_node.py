@@ -24,7 +24,7 @@ from aedist_ros.ros import codec, params as P, topics as T
 
 
 class PolicyNode(Node):
-    """Answers ``/aedist/observation`` with ``/aedist/action``; publishes adaptation events."""
+    """Answers ``aedist/observation`` with ``aedist/action``; publishes adaptation events."""
 
     def __init__(self, **kwargs):
         super().__init__("policy_node", **kwargs)

@@ -1,10 +1,14 @@
 """recorder_node: records live topics into a rosbag2-layout MCAP bag (what ``ros2 bag record
 -s mcap`` writes), without rosbag2.
 
-* Topics: the ``topics`` parameter, or (``['']`` / empty) every topic discovered, polled every
+* Topics: the ``topics`` parameter (relative names resolve against the recorder's
+  namespace), or (``['']`` / empty) every topic discovered in the recorder's namespace (in the
+  root namespace: every topic; under ``/robot1``: the ``/robot1/...`` topics only, so a
+  namespaced graph's bag holds its own graph's messages), polled every
   ``discovery_period_s`` with ``get_topic_names_and_types``; ``exclude`` is never recorded and
   hidden topics (a name token starting with ``_``) only when listed explicitly. A topic is
-  subscribed once it has at least one publisher, so its offered QoS is known.
+  subscribed once it has at least one publisher, so its offered QoS is known. Discovery and
+  flushing run on the steady clock, so ``use_sim_time`` does not hold them back until /clock.
 * Messages are taken RAW (the CDR bytes as received) and written by
   :class:`aedist_ros.bag.writer.BagWriter` with ``log_time`` = receive time and
   ``publish_time`` = the sender's source timestamp from the message info.
@@ -48,7 +52,7 @@ from rclpy.validate_full_topic_name import validate_full_topic_name
 from aedist_ros.bag.errors import BagExistsError, WriterClosedError
 from aedist_ros.bag.qos import QosProfile
 from aedist_ros.bag.writer import BagWriter
-from aedist_ros.nodes.common import StartupError, declare_and_read, run_nodes
+from aedist_ros.nodes.common import StartupError, declare_and_read, run_nodes, steady_timer
 from aedist_ros.ros import params as P
 
 #: depth given with the (keep_all) recording subscriptions
@@ -140,9 +144,11 @@ class RecorderNode(Node):
                                            daemon=True)
         self._rx_thread.start()
         group = MutuallyExclusiveCallbackGroup()
-        self.create_timer(float(cfg["discovery_period_s"]), self.discover, callback_group=group)
-        self.create_timer(FLUSH_PERIOD_S, self._flush, callback_group=group)
-        what = "every discovered topic" if not self.wanted else ", ".join(self.wanted)
+        steady_timer(self, float(cfg["discovery_period_s"]), self.discover, callback_group=group)
+        steady_timer(self, FLUSH_PERIOD_S, self._flush, callback_group=group)
+        ns = self.get_namespace()
+        what = ", ".join(self.wanted) if self.wanted else \
+            "every discovered topic" + ("" if ns == "/" else f" under {ns}/")
         self.get_logger().info(f"recording {what} into {self.bag_dir}")
         self.discover()
 
@@ -166,7 +172,9 @@ class RecorderNode(Node):
             return False
         if self.wanted:
             return topic in self.wanted
-        return not topic_or_service_is_hidden(topic)
+        ns = self.get_namespace()
+        return (ns == "/" or topic.startswith(ns + "/")) and \
+            not topic_or_service_is_hidden(topic)
 
     # -- discovery ----------------------------------------------------------------------------
     def discover(self) -> None:

@@ -23,9 +23,10 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from aedist_ros.graph_tasks import parse_task_spec
-from aedist_ros.nodes.common import (StartupError, declare_and_read, hot_publisher,
-                                     hot_subscription, qos, run_nodes)
-from aedist_ros.ros import codec, params as P, topics as T
+from aedist_ros.nodes.common import (SimTimeCheck, StartupError, declare_and_read,
+                                     hot_publisher, hot_subscription, qos, run_nodes,
+                                     steady_timer)
+from aedist_ros.ros import codec, diagnostics as D, params as P, topics as T
 from aedist_ros.sim import make_env
 
 
@@ -41,6 +42,7 @@ class _TaskSlot:
         self.finished = False
         self.episode_return = 0.0
         self.reward_in = 0.0      # reward of the step that led to ``obs`` (0 after a reset)
+        self.timeouts = 0         # lockstep timeouts of this task (fallback actions applied)
 
 
 class SimNode(Node):
@@ -74,6 +76,7 @@ class SimNode(Node):
         self.pub_clock = hot_publisher(self, Clock, T.CLOCK, "clock")
         self.pub_status = self.create_publisher(DiagnosticArray, T.SIM_STATUS,
                                                 qos("reliable_latched"))
+        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS, qos("reliable_deep"))
         hot_subscription(self, arr, T.ACTION, self._on_action, "reliable_deep")
         self.create_service(Trigger, T.SRV_SIM_RESET, self._on_reset)
         self.create_service(SetBool, T.SRV_SIM_PAUSE, self._on_pause)
@@ -82,12 +85,15 @@ class SimNode(Node):
         self.delivered = False
         for s in self.slots:
             self._reset_slot(s)
+        # the sim's own timers run on the steady clock: with use_sim_time the node's ROS clock
+        # follows /clock, which only this node publishes
         if cfg["mode"] == "lockstep":
-            self.create_timer(0.05, self._lockstep_tick)
+            steady_timer(self, 0.05, self._lockstep_tick)
         else:
             rtf = float(cfg["real_time_factor"])
-            self.create_timer(self.dt / rtf if rtf > 0 else 1e-4, self._free_tick)
-        self.create_timer(1.0, self._publish_status)
+            steady_timer(self, self.dt / rtf if rtf > 0 else 1e-4, self._free_tick)
+        steady_timer(self, 1.0, self._publish_status)
+        self.sim_time_check = SimTimeCheck(self, [T.OBSERVATION, T.TRANSITION, T.ACTION])
 
     # -- episode bookkeeping ---------------------------------------------------------------
     def _reset_slot(self, s: _TaskSlot) -> None:
@@ -199,6 +205,7 @@ class SimNode(Node):
                     continue
                 if now - s.waiting_since > self.cfg["action_timeout_s"]:
                     self.counters["lockstep_timeouts"] += 1
+                    s.timeouts += 1
                     fb = s.last_action if self.cfg["fallback"] == "hold" else \
                         np.zeros_like(s.last_action)
                     self._advance(s, fb, "fallback")
@@ -259,6 +266,17 @@ class SimNode(Node):
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.pub_status.publish(arr)
+        self._publish_diagnostics(st.message, arr.header.stamp)
+
+    def _publish_diagnostics(self, state: str, stamp) -> None:
+        """/diagnostics: one status per task and a summary (:mod:`aedist_ros.ros.diagnostics`)."""
+        if state == "running" and not self.started and self.cfg["mode"] == "lockstep":
+            state = "waiting for subscribers"
+        tasks = [{"id": s.id, "episode": s.episode, "step": s.step, "sim_time": s.sim_time,
+                  "lockstep_timeouts": s.timeouts, "finished": s.finished} for s in self.slots]
+        statuses = D.sim_statuses(self.get_namespace(), self.get_name(), tasks, self.counters,
+                                  state)
+        self.pub_diag.publish(D.to_msg(statuses, stamp))
 
     @property
     def finished(self) -> bool:

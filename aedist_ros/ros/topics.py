@@ -1,15 +1,21 @@
 """Topic and service names, message types and QoS: defined once, imported everywhere.
 
-Every name is relative to the graph namespace ``/aedist`` so several graphs can share a DDS
-domain by using different namespaces. The README's interface table is generated from
-:data:`TOPICS` (``python -m aedist_ros.ros.topics``).
+Every graph name is relative (``aedist/observation``, ...), so it resolves against the node's
+namespace: in the root namespace to ``/aedist/observation``, and under
+``--ros-args -r __ns:=/robot1`` (or bringup's ``--namespace``, the launch file's
+``namespace:=``) to ``/robot1/aedist/observation``. Several graphs can share one DDS domain
+in different namespaces. ``/clock`` and ``/diagnostics`` stay absolute (ROS conventions: one
+clock and one diagnostics stream per domain, read by ROS tools). :func:`full_name` gives the
+absolute name a bag records. The README's interface table is generated from :data:`TOPICS`
+(``python -m aedist_ros.ros.topics``).
 """
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass
 
-NAMESPACE = "/aedist"
+#: the graph's name prefix, relative to the node namespace
+NAMESPACE = "aedist"
 
 
 @dataclass(frozen=True)
@@ -38,6 +44,7 @@ ACTION = f"{NAMESPACE}/action"
 TRANSITION = f"{NAMESPACE}/transition"
 REWARD = f"{NAMESPACE}/reward"
 CLOCK = "/clock"
+DIAGNOSTICS = "/diagnostics"
 SIM_STATUS = f"{NAMESPACE}/sim/status"
 SCORES = f"{NAMESPACE}/scores"
 SCORE_PREFIX = f"{NAMESPACE}/score"
@@ -71,12 +78,15 @@ TOPICS: tuple[TopicSpec, ...] = (
               "sim counters: steps, episodes, lockstep timeouts, dropped messages"),
     TopicSpec(SCORES, DIAG_ARRAY, "reliable_latched", "every score period and on request",
               "one status per target task: AEDist value, samples, source, metric"),
-    TopicSpec(SCORE_PREFIX + "/<task>", F64, "reliable_latched", "with /aedist/scores",
+    TopicSpec(SCORE_PREFIX + "/<task>", F64, "reliable_latched", "with aedist/scores",
               "the distance of one target task as a plain number (for plotting tools)"),
     TopicSpec(POLICY_EVENTS, STRING, "reliable_latched", "on adaptation events",
               "JSON: adaptation started/done/reset per task"),
     TopicSpec(EPISODE_RETURN, F64_ARRAY, "reliable_deep", "per finished episode",
               "episode return (label: task, episode, policy tag)"),
+    TopicSpec(DIAGNOSTICS, DIAG_ARRAY, "reliable_deep", "1 Hz",
+              "diagnostic_msgs convention: one status per node and task named 'node: task' "
+              "(sim_node, aedist_node), for rqt_robot_monitor and the diagnostic aggregator"),
 )
 
 _TASK_ID = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,62}$")
@@ -90,9 +100,54 @@ def check_task_id(task_id: str) -> str:
     return task_id
 
 
+_NS_TOKEN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+#: longest namespace rmw accepts (RMW_NAMESPACE_MAX_LENGTH)
+NAMESPACE_MAX_LENGTH = 245
+
+
+def check_namespace(namespace: str) -> str:
+    """An absolute ROS namespace (``/robot1``; a relative ``robot1`` gets its leading '/'), or
+    ValueError naming what is wrong and what is allowed (rmw's rules: '/'-separated tokens of
+    letters, digits and '_' not starting with a digit, no trailing or repeated '/')."""
+    if not isinstance(namespace, str):
+        raise ValueError(f"invalid namespace {namespace!r}: it must be a string")
+    ns = namespace if namespace.startswith("/") else "/" + namespace
+    allowed = ("a namespace is '/' or '/name[/name...]', each name of letters, digits and "
+               "'_', not starting with a digit")
+    if ns != "/":
+        why = None
+        if ns.endswith("/"):
+            why = "it ends with '/'"
+        elif len(ns) > NAMESPACE_MAX_LENGTH:
+            why = f"it is longer than {NAMESPACE_MAX_LENGTH} characters"
+        else:
+            for token in ns[1:].split("/"):
+                if not token:
+                    why = "it contains '//'"
+                elif token[0].isdigit():
+                    why = f"its name {token!r} starts with a digit"
+                elif not _NS_TOKEN.match(token):
+                    why = f"its name {token!r} has characters other than letters, digits, '_'"
+                if why:
+                    break
+        if why:
+            raise ValueError(f"invalid namespace {namespace!r} ({why}); {allowed}")
+    return ns
+
+
 def score_topic(task_id: str) -> str:
-    """The plain numeric score topic of one task."""
+    """The plain numeric score topic of one task (relative, like every graph name)."""
     return f"{SCORE_PREFIX}/{check_task_id(task_id)}"
+
+
+def full_name(name: str, namespace: str = "/") -> str:
+    """The absolute name of graph name ``name`` in ``namespace`` (what a bag records):
+    ``full_name(TRANSITION)`` is ``/aedist/transition``, ``full_name(TRANSITION, '/robot1')``
+    ``/robot1/aedist/transition``; absolute names (``/clock``) stay as they are."""
+    if name.startswith("/"):
+        return name
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    return f"{ns}/{name}"
 
 
 def markdown_table() -> str:

@@ -1,9 +1,10 @@
 """score_bag: score a recorded bag offline, without a running graph.
 
     score_bag BAG [--params params/graph_tensegrity.yaml] [--source TASK|meta] [--metric ae]
-              [--out DIR] [--no-matrix]
+              [--namespace /robot1] [--out DIR] [--no-matrix]
 
-Reads ``/aedist/transition`` from a bag directory or a bare ``.mcap`` (a truncated or corrupt
+Reads ``<namespace>/aedist/transition`` (the one transition topic the bag holds, or the one of
+``--namespace``) from a bag directory or a bare ``.mcap`` (a truncated or corrupt
 bag is read as far as possible and the report says what was skipped), trains the metric on the
 source exactly as ``aedist_node`` does (:func:`aedist_ros.scoring.score_tasks`, settings from
 the ``aedist_node`` section of the params file) and writes the per-task table and the
@@ -22,14 +23,31 @@ from aedist_ros.ros import codec, params as P, topics as T
 from aedist_ros.scoring import DimensionMismatch, TaskBuffers, _to_set, score_tasks
 
 
-def read_transitions(bag_path: str, max_per_task: int):
-    """Decode every transition of a bag into :class:`TaskBuffers`; returns (buffers, report)."""
+def transition_topic(bag, namespace=None) -> str:
+    """The bag's transition topic: that of ``namespace`` if given, else the one topic named
+    ``.../aedist/transition`` (ValueError naming them when the bag holds several graphs')."""
+    if namespace is not None:
+        return T.full_name(T.TRANSITION, namespace)
+    root = T.full_name(T.TRANSITION)
+    found = sorted(t["name"] for t in bag.info()["topics"]
+                   if t["name"] == root or t["name"].endswith(root))
+    if len(found) > 1:
+        raise ValueError(f"the bag holds transitions of several graphs ({', '.join(found)}); "
+                         "pick one with --namespace (e.g. --namespace "
+                         f"{found[-1][:-len(root)] or '/'})")
+    return found[0] if found else root
+
+
+def read_transitions(bag_path: str, max_per_task: int, namespace=None):
+    """Decode every transition of a bag into :class:`TaskBuffers`; returns (buffers, report).
+    ``namespace``: the graph's namespace (None: the bag's one transition topic)."""
     from aedist_ros.bag import open_bag
 
     bag = open_bag(bag_path)
+    topic = transition_topic(bag, namespace)
     buffers = TaskBuffers(max_per_task)
     malformed = 0
-    for m in bag.decoded_messages([T.TRANSITION]):
+    for m in bag.decoded_messages([topic]):
         try:
             buffers.add(codec.decode_transition(m.message))
         except (codec.CodecError, DimensionMismatch):
@@ -37,7 +55,7 @@ def read_transitions(bag_path: str, max_per_task: int):
     rep = bag.report
     report = {"messages_read": rep.messages_read, "messages_skipped": rep.messages_skipped,
               "truncated": rep.truncated, "malformed_transitions": malformed,
-              "errors": list(rep.errors)}
+              "errors": list(rep.errors), "topic": topic}
     return buffers, report
 
 
@@ -50,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--metric", default=None, choices=["ae", "vae", "recurrent", "rbm"])
     p.add_argument("--metric-config", default=None, help="JSON object of metric settings")
     p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--namespace", default=None,
+                   help="namespace of the graph whose transitions to score (default: the "
+                   "bag's one transition topic)")
     p.add_argument("--out", default=None, help="output directory (default: <bag>_scores)")
     p.add_argument("--no-matrix", action="store_true", help="skip the source x target matrix")
     return p
@@ -64,12 +85,15 @@ def main(argv=None) -> int:
                          ("metric_config", args.metric_config), ("seed", args.seed)):
             if val is not None:
                 cfg[key] = P.validate({s.name: s for s in P.AEDIST}[key], val)
-        buffers, report = read_transitions(args.bag, int(cfg["max_samples_per_task"]))
+        if args.namespace is not None:
+            args.namespace = T.check_namespace(args.namespace)
+        buffers, report = read_transitions(args.bag, int(cfg["max_samples_per_task"]),
+                                           args.namespace)
     except (FileNotFoundError, ValueError) as exc:
         print(f"score_bag: {exc}", file=sys.stderr)
         return 2
     if buffers.total() == 0:
-        print(f"score_bag: no readable transitions on {T.TRANSITION} in {args.bag} "
+        print(f"score_bag: no readable transitions on {report['topic']} in {args.bag} "
               f"(read report: {json.dumps(report)})", file=sys.stderr)
         return 2
     mconf = json.loads(cfg["metric_config"])
