@@ -388,3 +388,50 @@ def test_flush_interval_puts_chunks_on_disk(tmp_path):
     size = Path(writer.file_paths[0]).stat().st_size
     assert size > 200  # header + at least one chunk, before close
     writer.close()
+
+
+def test_bag_files_get_rosbag2s_mode_0644(tmp_path):
+    import os
+    import stat
+    old = os.umask(0o022)
+    try:
+        with BagWriter(tmp_path / "b") as w:
+            w.add_topic("/x", "std_msgs/msg/String")
+    finally:
+        os.umask(old)
+    for name in ("metadata.yaml", "b_0.mcap"):
+        mode = stat.S_IMODE(os.stat(tmp_path / "b" / name).st_mode)
+        assert mode == 0o644, (name, oct(mode))
+    assert sorted(os.listdir(tmp_path / "b")) == ["b_0.mcap", "metadata.yaml"]
+
+
+def test_reindexed_metadata_gets_mode_0644(tmp_path):
+    import os
+    import stat
+    from aedist_ros.bag.recover import reindex
+    with BagWriter(tmp_path / "b") as w:
+        w.add_topic("/x", "std_msgs/msg/String")
+    os.unlink(tmp_path / "b" / "metadata.yaml")
+    old = os.umask(0o022)
+    try:
+        reindex(tmp_path / "b")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(os.stat(tmp_path / "b" / "metadata.yaml").st_mode) == 0o644
+
+
+def test_refuses_links_to_files_and_dangling_links(tmp_path):
+    import os
+    (tmp_path / "file").write_text("keep")
+    os.symlink(tmp_path / "file", tmp_path / "to_file")
+    with pytest.raises(BagExistsError, match="not a directory"):
+        BagWriter(tmp_path / "to_file")
+    os.symlink(tmp_path / "nowhere", tmp_path / "dangling")
+    with pytest.raises(BagExistsError, match="link to nothing"):
+        BagWriter(tmp_path / "dangling")
+    assert not (tmp_path / "nowhere").exists()
+    assert (tmp_path / "file").read_text() == "keep"
+    (tmp_path / "empty").mkdir()
+    os.symlink(tmp_path / "empty", tmp_path / "to_empty")
+    BagWriter(tmp_path / "to_empty").close()       # an empty directory, through a link
+    assert (tmp_path / "empty" / "empty_0.mcap").is_file()

@@ -242,6 +242,7 @@ def test_recorder_sigkill_leaves_a_recoverable_bag(tmp_path):
 
 @pytest.mark.parametrize("param, why", [
     ("output:={existing}", "not empty"),
+    ("output:={existing}/keep.txt", "not a directory"),
     ("topics:=['bad topic!']", "not a valid topic name"),
     ("discovery_period_s:=-1.0", "discovery_period_s"),
 ])
@@ -255,7 +256,9 @@ def test_recorder_invalid_params_exit_2_before_recording(tmp_path, param, why):
     assert out.returncode == 2, out.stdout + out.stderr
     text = out.stdout + out.stderr
     assert "invalid configuration" in text and why in text, text
+    assert "Traceback" not in text, text
     assert sorted(os.listdir(existing)) == ["keep.txt"]
+    assert (existing / "keep.txt").read_text() == "x"
     if "existing" not in param:
         assert not fresh.exists()
 

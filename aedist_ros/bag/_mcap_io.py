@@ -111,7 +111,9 @@ class FileSink:
     """
 
     def __init__(self, path: Path) -> None:
-        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        from .metadata import FILE_MODE
+        # O_EXCL: never overwrites a file; FILE_MODE under the umask, as rosbag2's files
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, FILE_MODE)
         self._pos = 0
 
     def write(self, data: bytes | memoryview) -> int:

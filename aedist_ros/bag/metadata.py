@@ -140,13 +140,38 @@ def serialized_metadata_text(metadata: dict) -> str:
     return dump_yaml(metadata)
 
 
+#: mode of the files of a bag (before the umask), as rosbag2 writes them: rw-r--r--
+FILE_MODE = 0o644
+
+
+def current_umask() -> int:
+    """The process umask (read from /proc where it can be, else set and restored)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def file_mode() -> int:
+    """:data:`FILE_MODE` under the umask (0644 with the usual umask 022)."""
+    return FILE_MODE & ~current_umask()
+
+
 def write_metadata_file(bag_dir: str | os.PathLike, metadata: dict) -> Path:
-    """Write ``<bag_dir>/metadata.yaml`` atomically (temporary file, fsync, rename)."""
+    """Write ``<bag_dir>/metadata.yaml`` atomically (temporary file, fsync, rename) with the
+    mode rosbag2 gives it (:func:`file_mode`, not mkstemp's 0600)."""
     bag_dir = Path(bag_dir)
     target = bag_dir / METADATA_FILENAME
     text = metadata_yaml_text(metadata)
     fd, tmp_name = tempfile.mkstemp(prefix=".metadata.", suffix=".yaml.tmp", dir=bag_dir)
     try:
+        os.fchmod(fd, file_mode())
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(text)
             handle.flush()

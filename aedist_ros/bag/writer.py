@@ -155,6 +155,11 @@ def _check_time(value: object, what: str) -> int:
 
 
 def _prepare_dir(bag_dir: Path) -> None:
+    """Use ``bag_dir`` only if it is an empty directory or absent (then it is created):
+    anything else (a file, a non-empty directory, a dangling link) is refused."""
+    if bag_dir.is_symlink() and not bag_dir.exists():
+        raise BagExistsError(f"bag path {str(bag_dir)!r} is a link to nothing; pass a new "
+                             "directory path (it will be created)")
     if bag_dir.exists():
         if not bag_dir.is_dir():
             raise BagExistsError(f"bag path {str(bag_dir)!r} exists and is not a directory; "
@@ -163,7 +168,12 @@ def _prepare_dir(bag_dir: Path) -> None:
             raise BagExistsError(f"bag directory {str(bag_dir)!r} already exists and is not "
                                  "empty; refusing to overwrite. Pass a new (or empty) "
                                  "directory, or remove the old bag first")
-    bag_dir.mkdir(parents=True, exist_ok=True)
+        return
+    try:
+        bag_dir.mkdir(parents=True)
+    except FileExistsError:   # created by someone else since the check above
+        raise BagExistsError(f"bag path {str(bag_dir)!r} appeared while the bag was being "
+                             "created; refusing to use it") from None
 
 
 class BagWriter:
@@ -200,8 +210,8 @@ class BagWriter:
         self._max_bag_size = self._check_split(max_bag_size)
         self._flush_interval = self._check_interval(flush_interval_s)
         self._custom_data = self._check_custom_data(custom_data)
+        _prepare_dir(Path(bag_dir).absolute())
         self._dir = Path(bag_dir).resolve()
-        _prepare_dir(self._dir)
         self._lock = threading.Lock()
         self._topics: dict[str, _Topic] = {}
         self._routes: dict[str, tuple[int, _Topic]] = {}  # topic -> (channel id, topic)
