@@ -2,11 +2,11 @@
 
 Transitions go through :class:`aedist_ros.scoring.Intake` (the ingestion score_bag uses too):
 malformed, mis-shaped and out-of-range ones are dropped and counted; those of task ids no sim
-announced on ``/aedist/sim/tasks`` are held and not scored unless ``score_unannounced``. Each
+announced on ``aedist/sim/tasks`` are held and not scored unless ``score_unannounced``. Each
 round (every ``score_period_s`` and on the ``score_now`` service) scores one snapshot of the
 buffers with :func:`aedist_ros.scoring.score_configured`, the function ``score_bag`` uses
-offline, and publishes one DiagnosticStatus per task on ``/aedist/scores`` and the plain number
-on ``/aedist/score/<task>``; the counts in a reply or status are those of the snapshot scored.
+offline, and publishes one DiagnosticStatus per task on ``aedist/scores`` and the plain number
+on ``aedist/score/<task>``; the counts in a reply or status are those of the snapshot scored.
 
 ``score_now`` (std_srvs/Trigger) with ``expect_received`` = N > 0 waits until N transitions
 were received and scores exactly that snapshot (taken under the intake's lock); after
@@ -22,16 +22,16 @@ from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from aedist_ros.nodes.common import (declare_and_read, hot_subscription, qos, run_nodes,
-                                     status_array)
-from aedist_ros.ros import codec, params as P, topics as T
+from aedist_ros.nodes.common import (SimTimeCheck, declare_and_read, hot_subscription, qos,
+                                     run_nodes, status_array, steady_timer)
+from aedist_ros.ros import codec, diagnostics as D, params as P, topics as T
 from aedist_ros.scoring import Intake, score_configured
 
 _LEVEL = {"ok": DiagnosticStatus.OK, "insufficient_data": DiagnosticStatus.WARN}
 
 
 class AEDistNode(Node):
-    """Subscribes to ``/aedist/transition``; publishes ``/aedist/scores`` and per-task scores."""
+    """Subscribes to ``aedist/transition``; publishes ``aedist/scores`` and per-task scores."""
 
     node_name = "aedist_node"
 
@@ -56,7 +56,12 @@ class AEDistNode(Node):
         self._work_group = work
         self._score_timer = None
         self._set_score_timer()
-        self.create_timer(1.0, self._publish_status)
+        steady_timer(self, 1.0, self._publish_status)
+        # /diagnostics about once a second (wall time, as diagnostic tools expect)
+        self.pub_diag = self.create_publisher(DiagnosticArray, T.DIAGNOSTICS,
+                                              qos("reliable_deep"))
+        steady_timer(self, 1.0, self.publish_diagnostics)
+        self.sim_time_check = SimTimeCheck(self, [T.TRANSITION])
 
     def _set_score_timer(self) -> None:
         if self._score_timer is not None:
@@ -135,6 +140,12 @@ class AEDistNode(Node):
         self.pub_status.publish(status_array(
             self, "aedist_node", counts, warn=bool(counts["dropped"] or counts["sequence_gaps"]),
             message=f"{len(self.intake.announced)} announced tasks"))
+
+    def publish_diagnostics(self) -> None:
+        """One status per scored task and a summary (:mod:`aedist_ros.ros.diagnostics`)."""
+        statuses = D.score_statuses(self.get_namespace(), self.get_name(), self.last_table,
+                                    self.received, self.dropped)
+        self.pub_diag.publish(D.to_msg(statuses, self.get_clock().now().to_msg()))
 
     def _on_score_now(self, request, response):
         expect = int(self.get_parameter("expect_received").value)

@@ -2,7 +2,8 @@
 
     bringup --params params/graph_tensegrity.yaml --checkpoint runs/x/best.safetensors \\
             [--bag bags/run1] [--until-finished] [--timeout 300] \\
-            [--scores-json out.json [--force]] [--ros-args ...]
+            [--scores-json out.json [--force]] [--namespace /robot1] [--use-sim-time] \\
+            [--ros-args ...]
 
 Without ``--bag`` nothing is recorded. With ``--until-finished`` it stops once every task
 has run ``max_episodes`` and the aedist_node has received every transition, scores once
@@ -10,7 +11,9 @@ more, prints the per-task table and finalises the bag. Without it, it runs until
 ``--timeout``). Every node reads the params file (and ``--ros-args``) with rcl's section
 rules; everything is validated before any node starts (one error line, exit 2), including
 ``--scores-json``, which must go into an existing directory and does not replace a file
-unless ``--force`` is given.
+unless ``--force`` is given. ``--namespace`` moves every node and topic (``-r __ns:=...``
+for all nodes); ``--use-sim-time`` sets ``use_sim_time`` on every node (the sim steps on the
+steady clock and publishes /clock, everyone else follows it).
 """
 from __future__ import annotations
 
@@ -24,7 +27,8 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 
-from aedist_ros.nodes.common import STARTUP_ERRORS, preflight, startup_failure
+from aedist_ros.nodes.common import (STARTUP_ERRORS, StartupError, check_namespace,
+                                     check_namespace_args, preflight, startup_failure)
 from aedist_ros.resources import params_path
 from aedist_ros.ros import params as P
 
@@ -42,6 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scores-json", default=None, help="write the final score table here")
     p.add_argument("--force", action="store_true",
                    help="let --scores-json replace an existing file")
+    p.add_argument("--namespace", default=None,
+                   help="namespace of every node and topic, e.g. /robot1 (default: root)")
+    p.add_argument("--use-sim-time", action="store_true",
+                   help="use_sim_time:=true on every node (they follow the sim's /clock)")
     return p
 
 
@@ -123,11 +131,18 @@ def run(argv=None) -> int:
     try:
         _check_outputs(args)
         params_file = params_path(args.params)
-        rcl_argv = ["bringup", "--ros-args", "--params-file", params_file, *ros_args[1:]]
+        extra = []
+        if args.namespace is not None:
+            extra += ["-r", f"__ns:={check_namespace(args.namespace)}"]
+        check_namespace_args(ros_args)
+        if args.use_sim_time:
+            extra += ["-p", "use_sim_time:=true"]
+        rcl_argv = ["bringup", "--ros-args", "--params-file", params_file, *extra,
+                    *ros_args[1:]]
         env_kwargs = _checkpoint_env_kwargs(args.checkpoint, params_file, ros_args)
-    except (P.ParamError, FileNotFoundError) as exc:
+    except (P.ParamError, FileNotFoundError, StartupError) as exc:
         return startup_failure("bringup", exc)
-    subs = 2 if args.bag else 1   # aedist_node (+ recorder) on /aedist/transition
+    subs = 2 if args.bag else 1   # aedist_node (+ recorder) on aedist/transition
     policy_over = {"checkpoint": os.path.abspath(args.checkpoint)}
     sim_over = {"min_subscribers": subs, "start_delay_s": 1.0}
     if env_kwargs is not None:

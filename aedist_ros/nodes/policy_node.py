@@ -25,7 +25,7 @@ from aedist_ros.ros import codec, params as P, topics as T
 
 
 class PolicyNode(Node):
-    """Answers ``/aedist/observation`` with ``/aedist/action``; publishes adaptation events."""
+    """Answers ``aedist/observation`` with ``aedist/action``; publishes adaptation events."""
 
     node_name = "policy_node"
 

@@ -1,9 +1,10 @@
 """score_bag: score a recorded bag offline, without a running graph.
 
     score_bag BAG [--params params/graph_tensegrity.yaml] [--source TASK|meta] [--metric ae]
-              [--out DIR [--force]] [--no-matrix]
+              [--namespace /robot1] [--out DIR [--force]] [--no-matrix]
 
-Reads ``/aedist/transition`` from a bag directory or a bare ``.mcap`` (a truncated or corrupt
+Reads ``<namespace>/aedist/transition`` (the one transition topic the bag holds, or the one of
+``--namespace``) from a bag directory or a bare ``.mcap`` (a truncated or corrupt
 bag is read as far as possible and the report says what was skipped), trains the metric on the
 source exactly as ``aedist_node`` does (:func:`aedist_ros.scoring.score_tasks`, settings from
 the ``aedist_node`` section of the params file) and writes the per-task table and the
@@ -30,17 +31,36 @@ from aedist_ros.ros import codec, params as P, topics as T
 from aedist_ros.scoring import Intake, _to_set, score_configured
 
 
-def read_transitions(bag_path: str, max_per_task: int, score_unannounced: bool = False):
+def transition_topic(bag, namespace=None) -> str:
+    """The bag's transition topic: that of ``namespace`` if given, else the one topic named
+    ``.../aedist/transition`` (ValueError naming them when the bag holds several graphs')."""
+    if namespace is not None:
+        return T.full_name(T.TRANSITION, namespace)
+    root = T.full_name(T.TRANSITION)
+    found = sorted(t["name"] for t in bag.info()["topics"]
+                   if t["name"] == root or t["name"].endswith(root))
+    if len(found) > 1:
+        raise ValueError(f"the bag holds transitions of several graphs ({', '.join(found)}); "
+                         "pick one with --namespace (e.g. --namespace "
+                         f"{found[-1][:-len(root)] or '/'})")
+    return found[0] if found else root
+
+
+def read_transitions(bag_path: str, max_per_task: int, score_unannounced: bool = False,
+                     namespace=None):
     """Decode every transition of a bag through :class:`aedist_ros.scoring.Intake` (the
-    ingestion aedist_node uses, with the bag's recorded task lists on ``/aedist/sim/tasks``;
-    a bag without one is scored whole); returns (buffers, report)."""
+    ingestion aedist_node uses, with the bag's recorded task lists on ``aedist/sim/tasks``;
+    a bag without one is scored whole); returns (buffers, report). ``namespace``: the
+    graph's namespace (None: the bag's one transition topic)."""
     from aedist_ros.bag import open_bag
 
     bag = open_bag(bag_path)
+    topic = transition_topic(bag, namespace)
+    tasks_topic = topic[:-len(T.full_name(T.TRANSITION))] + T.full_name(T.SIM_TASKS)
     intake = Intake(max_per_task, score_unannounced)
     bad_lists = 0
-    for m in bag.decoded_messages([T.TRANSITION, T.SIM_TASKS]):
-        if m.topic == T.SIM_TASKS:
+    for m in bag.decoded_messages([topic, tasks_topic]):
+        if m.topic == tasks_topic:
             try:
                 intake.announce(codec.decode_task_list(m.message))
             except codec.CodecError:
@@ -56,7 +76,7 @@ def read_transitions(bag_path: str, max_per_task: int, score_unannounced: bool =
               "truncated": rep.truncated,
               "malformed_transitions": counts["malformed"] + counts["dimension_mismatch"],
               "task_list": task_list, "malformed_task_lists": bad_lists, "intake": counts,
-              "errors": list(rep.errors)}
+              "errors": list(rep.errors), "topic": topic}
     return buffers, report
 
 
@@ -69,6 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--metric", default=None, choices=["ae", "vae", "recurrent", "rbm"])
     p.add_argument("--metric-config", default=None, help="JSON object of metric settings")
     p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--namespace", default=None,
+                   help="namespace of the graph whose transitions to score (default: the "
+                   "bag's one transition topic)")
     p.add_argument("--out", default=None, help="output directory to create (default: "
                    "<bag>_scores)")
     p.add_argument("--force", action="store_true",
@@ -89,13 +112,15 @@ def main(argv=None) -> int:
                 cfg[key] = P.validate({s.name: s for s in P.AEDIST}[key], val)
         P.check_config("aedist_node", cfg)
         check_out(out, args.force)
+        if args.namespace is not None:
+            args.namespace = T.check_namespace(args.namespace)
         buffers, report = read_transitions(args.bag, int(cfg["max_samples_per_task"]),
-                                           bool(cfg["score_unannounced"]))
+                                           bool(cfg["score_unannounced"]), args.namespace)
     except (FileNotFoundError, ValueError, OSError) as exc:
         print(f"score_bag: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     if buffers.total() == 0:
-        print(f"score_bag: no readable transitions on {T.TRANSITION} in {args.bag} "
+        print(f"score_bag: no readable transitions on {report['topic']} in {args.bag} "
               f"(read report: {json.dumps(report)})", file=sys.stderr)
         return 2
     if cfg["source"] != "meta" and cfg["source"] not in buffers.tasks:
