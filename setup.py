@@ -33,6 +33,7 @@ CONSOLE_SCRIPTS = [
     "train_maml = aedist_ros.learn.train:main",
     "adapt_maml = aedist_ros.learn.adapt:main",
     "train_experts = aedist_ros.learn.experts:main",
+    "evaluate_policy = aedist_ros.learn.evaluate:main",
     "aedist_score = aedist_ros.metric.cli:main",
     "aedist_sanity = aedist_ros.experiments.sanity:main",
     "reproduce = aedist_ros.experiments.reproduce:main",

@@ -95,7 +95,8 @@ class Checkpoint:
     def make_policy(self) -> GaussianMLPPolicy:
         """A new policy built from ``policy_spec`` with the saved parameters."""
         try:
-            policy = GaussianMLPPolicy(**self.policy_spec)
+            from aedist_ros.learn.gait_policy import policy_from_spec
+            policy = policy_from_spec(self.policy_spec)
         except (TypeError, ValueError) as exc:
             raise CheckpointError(f"checkpoint {self._where()}has an invalid policy_spec "
                                   f"{self.policy_spec!r}: {exc}") from None

@@ -101,6 +101,9 @@ class MAMLConfig:
     """Hidden activation: 'relu' or 'tanh'."""
     init_std: float = 1.0
     """Initial action standard deviation (learned, state-independent log-std)."""
+    policy_class: str = "gaussian_mlp"
+    """Policy class (aedist_ros.learn.gait_policy.POLICY_CLASSES): gaussian_mlp or
+    gait_residual (mean starts at 0: a residual on the tensegrity's scripted gait)."""
 
     # -- reproducibility and resources ------------------------------------------------------
     seed: int = 0
@@ -139,6 +142,8 @@ class MAMLConfig:
         _choice("family", self.family, tuple(sorted(FAMILIES)))
         _choice("activation", self.activation, ACTIVATION_NAMES)
         _choice("hvp_method", self.hvp_method, HVP_METHOD_NAMES)
+        from aedist_ros.learn.gait_policy import POLICY_CLASSES
+        _choice("policy_class", self.policy_class, tuple(POLICY_CLASSES))
         if any(not isinstance(k, str) for k in self.env_kwargs):
             raise ConfigTypeError(f"env_kwargs keys must be strings, got {list(self.env_kwargs)}")
         _at_least("meta_batch_size", self.meta_batch_size, 1,
@@ -208,7 +213,7 @@ _OPT_INT = {"max_envs"}
 _FLOAT = {"fast_lr", "gamma", "gae_lambda", "baseline_reg", "max_kl", "cg_damping",
           "ls_backtrack_ratio", "init_std"}
 _BOOL = {"first_order", "normalize_advantages"}
-_STR = {"preset", "description", "algo", "family", "activation", "hvp_method"}
+_STR = {"preset", "description", "algo", "family", "activation", "hvp_method", "policy_class"}
 _DICT = {"env_kwargs"}
 _INT_TUPLE = {"hidden_sizes"}
 _FLOAT_TUPLE = {"eval_step_sizes"}

@@ -79,6 +79,7 @@ from aedist_ros.graph_tasks import split_top_level
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from aedist_ros.learn.config import ConfigError, parse_overrides
 from aedist_ros.learn.maml import MAMLTRPO
+from aedist_ros.learn.gait_policy import POLICY_CLASSES, make_policy
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch
 from aedist_ros.seeding import make_rng
@@ -153,6 +154,11 @@ class ExpertConfig:
     """Hidden activation: 'relu' or 'tanh'."""
     init_std: float = 1.0
     """Initial action standard deviation."""
+    policy_class: str = "gaussian_mlp"
+    """Policy class (aedist_ros.learn.gait_policy.POLICY_CLASSES; hashed when not default)."""
+    init_checkpoint: str = ""
+    """Warm start (incline curriculum): a checkpoint whose parameters every expert starts from
+    ('' = from scratch; hashed when set)."""
     seed: int = 0
     """Master seed; each expert's seed is derived from it and the task name."""
     keep_best: bool = True
@@ -191,7 +197,8 @@ class ExpertConfig:
             raise ExpertConfigError(f"unknown task family {self.family!r}; allowed: "
                                     f"{', '.join(sorted(FAMILIES))}")
         for name, allowed in (("lookup", LOOKUPS), ("activation", ("relu", "tanh")),
-                              ("hvp_method", ("fisher", "autograd"))):
+                              ("hvp_method", ("fisher", "autograd")),
+                              ("policy_class", tuple(POLICY_CLASSES))):
             if getattr(self, name) not in allowed:
                 raise ExpertConfigError(f"unknown {name} {getattr(self, name)!r}; allowed: "
                                         f"{', '.join(allowed)}")
@@ -253,7 +260,9 @@ class ExpertConfig:
     def hash(self) -> str:
         """12-hex-digit digest of the settings that change training (:data:`HASHED_FIELDS`)."""
         d = self.to_dict()
-        blob = json.dumps({k: d[k] for k in HASHED_FIELDS}, sort_keys=True)
+        optional = (("policy_class", "gaussian_mlp"), ("init_checkpoint", ""))
+        keys = HASHED_FIELDS + tuple(k for k, v in optional if d[k] != v)
+        blob = json.dumps({k: d[k] for k in keys}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
@@ -268,7 +277,8 @@ _INT = {"iterations", "trajs_per_task", "horizon", "cg_iters", "ls_max_steps", "
 _FLOAT = {"gamma", "gae_lambda", "baseline_reg", "max_kl", "cg_damping", "ls_backtrack_ratio",
           "init_std"}
 _BOOL = {"normalize_advantages", "keep_best"}
-_STR = {"family", "description", "hvp_method", "activation", "lookup"}
+_STR = {"family", "description", "hvp_method", "activation", "lookup", "policy_class",
+        "init_checkpoint"}
 _DICT = {"env_kwargs", "grid"}
 
 
@@ -616,8 +626,11 @@ def train_expert(task: Task, config: ExpertConfig, sampler: Optional[BatchSample
     try:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            policy = GaussianMLPPolicy(sampler.obs_dim, sampler.act_dim, config.hidden_sizes,
-                                       config.activation, config.init_std)
+            policy = make_policy(config.policy_class, sampler.obs_dim, sampler.act_dim,
+                                 config.hidden_sizes, config.activation, config.init_std,
+                                 config.env_kwargs)
+            if config.init_checkpoint:
+                load_checkpoint(config.init_checkpoint, policy)
         trpo = MAMLTRPO(policy, num_inner_steps=0, max_kl=config.max_kl,
                         cg_iters=config.cg_iters, cg_damping=config.cg_damping,
                         ls_backtrack_ratio=config.ls_backtrack_ratio,

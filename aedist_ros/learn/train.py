@@ -40,7 +40,7 @@ from aedist_ros.learn.checkpoint import (CheckpointError, load_checkpoint, resto
 from aedist_ros.learn.config import (ConfigError, MAMLConfig, load_preset, parse_overrides)
 from aedist_ros.learn.hooks import MetaHook, combine_task_weights
 from aedist_ros.learn.maml import MAMLTRPO, evaluate_adaptation
-from aedist_ros.learn.policy import GaussianMLPPolicy
+from aedist_ros.learn.gait_policy import make_policy
 from aedist_ros.learn.sampler import BatchSampler, total_steps
 from aedist_ros.seeding import make_rng, seed_everything, spawn_seeds
 
@@ -106,9 +106,9 @@ class Trainer:
             gamma=config.gamma, gae_lambda=config.gae_lambda, baseline_reg=config.baseline_reg,
             normalize_advantages=config.normalize_advantages, max_envs=config.max_envs,
             rng=make_rng(s_sample))
-        self.policy = GaussianMLPPolicy(self.sampler.obs_dim, self.sampler.act_dim,
-                                        config.hidden_sizes, config.activation,
-                                        config.init_std)
+        self.policy = make_policy(config.policy_class, self.sampler.obs_dim,
+                                  self.sampler.act_dim, config.hidden_sizes, config.activation,
+                                  config.init_std, config.env_kwargs)
         self.num_inner_steps = 0 if config.algo == "pretrain" else config.num_inner_steps
         self.maml = MAMLTRPO(self.policy, config.fast_lr, self.num_inner_steps,
                              config.first_order, config.max_kl, config.cg_iters,

@@ -19,12 +19,14 @@ FAMILIES: dict[str, str] = {
     "ant_direction": "aedist_ros.sim.ant:AntEnv",
     "ant_velocity": "aedist_ros.sim.ant:AntEnv",
     "ant_goal": "aedist_ros.sim.ant:AntEnv",
-    "tensegrity_incline": "aedist_ros.sim.tensegrity:TensegrityEnv",
+    "tensegrity_incline": "aedist_ros.sim.tensegrity_locomotion:TensegrityLocomotionEnv",
 }
 
 #: Gymnasium id -> entry point
 GYM_IDS: dict[str, str] = {
     "aedist_ros/Tensegrity-v0": "aedist_ros.sim.tensegrity:TensegrityEnv",
+    "aedist_ros/TensegrityLocomotion-v0":
+        "aedist_ros.sim.tensegrity_locomotion:TensegrityLocomotionEnv",
     "aedist_ros/Ant-v0": "aedist_ros.sim.ant:AntEnv",
     "aedist_ros/PointGoal-v0": "aedist_ros.sim.point:PointEnv",
 }

@@ -1,0 +1,301 @@
+"""``evaluate_policy``: run any checkpoint this package writes on any registered env and task.
+
+::
+
+    evaluate_policy --checkpoint CKPT --env ENV_ID [--task SPEC] [--env-kwargs k=v ...]
+                    [--adapt-steps K] --episodes N [--seed S] [--json]
+
+* ``CKPT``: a policy checkpoint (meta-policy, expert, adapted; :mod:`aedist_ros.learn.checkpoint`;
+  the ``policy_spec`` names the policy class, :mod:`aedist_ros.learn.gait_policy`).
+* ``ENV_ID``: a Gymnasium id registered by :mod:`aedist_ros.sim` (``aedist_ros/Tensegrity-v0``,
+  ``aedist_ros/TensegrityLocomotion-v0``, ...) or a task family name (its host env).
+* ``SPEC``: the graph's task grammar (:func:`aedist_ros.graph_tasks.parse_task_spec`), e.g.
+  ``tensegrity_incline:incline=12.5``; any value in the family's range. Default: the env's
+  default task.
+* ``--env-kwargs k=v``: constructor arguments (values parsed as YAML), e.g. ``control=landing``.
+* ``--adapt-steps K``: first adapt the policy with K VPG steps on the task (sampled rollouts;
+  step sizes and batch from the checkpoint's config: ``eval_step_sizes`` or ``fast_lr``,
+  ``trajs_per_task``), as MAML's evaluation does; 0 (default) evaluates the checkpoint as is.
+
+Every episode runs the deterministic mean action; the same number of episodes with sampled
+actions is reported beside them (``sampled``). Distance is the centre of mass's displacement
+along the task's heading (uphill for a positive incline) where the env measures it
+(``com_forward``), else null. Speeds divide by the simulated seconds. A diverged simulation ends
+its episode with ``"nan": true`` (distance up to the last finite state).
+
+JSON (``--json``)::
+
+    {"env": ..., "env_kwargs": {...}, "task": ..., "checkpoint": ..., "policy_class": ...,
+     "adapt_steps": K, "episodes": [{"return": r, "distance_m": d, "speed_m_s": v,
+     "speed_bar_lengths_s": v, "nan": false, "seconds": s}, ...], "mean": {same keys},
+     "sampled": {"episodes": [...], "mean": {...}}}
+
+Bad input (unknown env, task outside the family's range, a checkpoint that cannot be read or
+whose action space does not match the env, unknown env kwargs) is one line on stderr, exit 2.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import sys
+from typing import Any, Optional, Sequence
+
+import numpy as np
+import torch
+import yaml
+
+PROG = "evaluate_policy"
+#: Episode keys (the ``mean`` row averages them; ``nan`` becomes the fraction of NaN episodes).
+KEYS = ("return", "distance_m", "speed_m_s", "speed_bar_lengths_s", "nan", "seconds")
+#: Upper bound on steps per episode (envs truncate far earlier; guards a misconfigured env).
+MAX_STEPS = 10 ** 6
+
+
+class UsageError(ValueError):
+    """Bad command-line input (one line, exit 2)."""
+
+
+def env_factory(env_id: str):
+    """The environment class of a registered Gymnasium id or a task family name."""
+    from aedist_ros.sim import FAMILIES, GYM_IDS, env_class
+    if env_id in GYM_IDS:
+        module, cls = GYM_IDS[env_id].split(":")
+        return getattr(importlib.import_module(module), cls)
+    if env_id in FAMILIES:
+        return env_class(env_id)
+    raise UsageError(f"unknown --env {env_id!r}; allowed: Gymnasium ids "
+                     f"{', '.join(GYM_IDS)} or task families {', '.join(sorted(FAMILIES))}")
+
+
+def parse_env_kwargs(items: Sequence[str]) -> dict[str, Any]:
+    """``['control=landing', 'episode_seconds=30']`` -> dict (values parsed as YAML)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise UsageError(f"--env-kwargs entry {item!r} is not key=value")
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise UsageError(f"--env-kwargs {key.strip()}: value {value!r} is not valid "
+                             "YAML") from None
+    return out
+
+
+def _init_params(cls) -> tuple[list[str], bool]:
+    """Constructor keywords of ``cls``, following ``**kwargs`` up the class hierarchy."""
+    import inspect
+    names: list[str] = []
+    for klass in cls.__mro__:
+        if "__init__" not in vars(klass):
+            continue
+        params = inspect.signature(klass.__init__).parameters.values()
+        names += [p.name for p in params if p.kind is p.POSITIONAL_OR_KEYWORD
+                  or p.kind is p.KEYWORD_ONLY]
+        if not any(p.kind is p.VAR_KEYWORD for p in params):
+            return list(dict.fromkeys(names)), False
+    return list(dict.fromkeys(names)), True
+
+
+def make_env(env_id: str, env_kwargs: dict[str, Any], task_spec: Optional[str], seed: int):
+    """Build the env and set the task; UsageError for bad kwargs or a task it cannot host."""
+    cls = env_factory(env_id)
+    params, accepts_any = _init_params(cls)
+    bad = sorted(k for k in env_kwargs if k not in params and not accepts_any)
+    if bad or "task" in env_kwargs or "family" in env_kwargs:
+        allowed = [p for p in params if p not in ("self", "task", "family")]
+        raise UsageError(f"--env-kwargs {bad or ['task/family']} not accepted by {env_id}; "
+                         f"allowed: {', '.join(allowed)}")
+    task = None
+    if task_spec is not None:
+        from aedist_ros.graph_tasks import parse_task_spec
+        try:
+            task = parse_task_spec(task_spec)
+        except ValueError as exc:
+            raise UsageError(f"--task: {exc}") from None
+        families = getattr(cls, "families", ())
+        if task.family not in families:
+            raise UsageError(f"--task {task_spec!r}: family {task.family!r} is not hosted by "
+                             f"{env_id} (hosts: {', '.join(families)})")
+    kwargs = dict(env_kwargs)
+    kwargs.setdefault("seed", seed)
+    try:
+        env = cls(family=task.family if task else None, **kwargs) if "family" in params \
+            else cls(**kwargs)
+        if task is not None:
+            env.set_task(task)
+    except (TypeError, ValueError) as exc:
+        raise UsageError(f"{env_id} with --env-kwargs {env_kwargs} and --task "
+                         f"{task_spec!r}: {exc}") from None
+    return env
+
+
+def load_policy(path: str, env):
+    """Read the checkpoint and check its action space against ``env``; -> (policy, ckpt)."""
+    from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
+    from aedist_ros.learn.gait_policy import check_policy_env
+    try:
+        ckpt = load_checkpoint(path)
+        policy = ckpt.make_policy()
+    except (CheckpointError, FileNotFoundError, OSError) as exc:
+        raise UsageError(f"--checkpoint {path!r}: {exc}") from None
+    try:
+        check_policy_env(policy, env, where=f"checkpoint {path!r}")
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    return policy, ckpt
+
+
+def adapt_params(policy, ckpt, env, steps: int, seed: int):
+    """``steps`` first-order VPG steps on the env's task (MAML's evaluation protocol)."""
+    from aedist_ros.learn.maml import adapt
+    from aedist_ros.learn.policy import detach_params
+    from aedist_ros.learn.sampler import BatchSampler
+    params = detach_params(policy.params())
+    if steps == 0:
+        return params
+    cfg = ckpt.config or {}
+    sizes = cfg.get("eval_step_sizes") or [cfg.get("fast_lr", 0.1)]
+    task = env.task
+    kwargs = {k: getattr(env, k) for k in ("control", "episode_seconds") if hasattr(env, k)}
+    kwargs = {**dict(cfg.get("env_kwargs") or {}), **kwargs}
+    horizon = int(getattr(env, "horizon", cfg.get("horizon", 200)))
+    sampler = BatchSampler(task.family, int(cfg.get("trajs_per_task", 10)), horizon, kwargs,
+                           gamma=float(cfg.get("gamma", 0.99)), seed=seed)
+    try:
+        for k in range(steps):
+            eps = sampler.sample(policy, [task], params=params)[0]
+            lr = float(sizes[min(k, len(sizes) - 1)])
+            params = detach_params(adapt(policy, params, eps, lr, first_order=True))
+    finally:
+        sampler.close()
+    return params
+
+
+def run_episode(env, policy, params, deterministic: bool, seed: int,
+                rng: np.random.Generator) -> dict[str, Any]:
+    """One episode; returns the :data:`KEYS` of it."""
+    obs, _ = env.reset(seed=seed)
+    fwd = getattr(env, "com_forward", None)
+    x0 = fwd() if fwd else None
+    x_last = x0
+    total, steps, nan = 0.0, 0, False
+    for _ in range(MAX_STEPS):
+        if not np.isfinite(obs).all():
+            nan = True
+            break
+        a = policy.act(obs, params, deterministic=deterministic, generator=rng)
+        obs, r, term, trunc, info = env.step(a)
+        steps += 1
+        if info.get("nan") or info.get("sim_diverged") or not math.isfinite(r):
+            nan = True
+            break
+        total += float(r)
+        if fwd:
+            x_last = fwd()
+        if term or trunc:
+            break
+    seconds = env.sim_time() if hasattr(env, "sim_time") else steps * float(env.dt)
+    dist = None if x0 is None else float(x_last - x0)
+    speed = None if dist is None or seconds <= 0 else dist / seconds
+    bar = getattr(env, "bar_length", None)
+    return {"return": total, "distance_m": dist, "speed_m_s": speed,
+            "speed_bar_lengths_s": None if speed is None or not bar else speed / bar,
+            "nan": nan, "seconds": float(seconds)}
+
+
+def mean_row(rows: Sequence[dict]) -> dict[str, Any]:
+    """Mean of every key (None where any episode has None; ``nan``: any episode diverged)."""
+    out: dict[str, Any] = {}
+    for k in KEYS:
+        vals = [r[k] for r in rows]
+        if k == "nan":
+            out[k] = bool(any(vals))
+        elif any(v is None for v in vals):
+            out[k] = None
+        else:
+            out[k] = float(np.mean(vals))
+    return out
+
+
+def evaluate(checkpoint: str, env_id: str, task: Optional[str] = None,
+             env_kwargs: Optional[dict] = None, adapt_steps: int = 0, episodes: int = 1,
+             seed: int = 0, sampled: bool = True) -> dict[str, Any]:
+    """The JSON object of ``evaluate_policy`` (raises UsageError for bad input)."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise UsageError(f"--episodes must be an integer >= 1, got {episodes!r}")
+    if isinstance(adapt_steps, bool) or not isinstance(adapt_steps, int) or adapt_steps < 0:
+        raise UsageError(f"--adapt-steps must be an integer >= 0, got {adapt_steps!r}")
+    env_kwargs = dict(env_kwargs or {})
+    env = make_env(env_id, env_kwargs, task, seed)
+    try:
+        policy, ckpt = load_policy(checkpoint, env)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            params = adapt_params(policy, ckpt, env, adapt_steps, seed)
+        rows = [run_episode(env, policy, params, True, seed + i, np.random.default_rng(0))
+                for i in range(episodes)]
+        out = {"env": env_id, "env_kwargs": env_kwargs,
+               "task": getattr(getattr(env, "task", None), "name", None),
+               "checkpoint": str(checkpoint),
+               "policy_class": ckpt.policy_spec.get("policy_class", "gaussian_mlp"),
+               "adapt_steps": adapt_steps, "seed": seed, "deterministic": True,
+               "episodes": rows, "mean": mean_row(rows)}
+        if sampled:
+            rng = np.random.default_rng(seed)
+            srows = [run_episode(env, policy, params, False, seed + i, rng)
+                     for i in range(episodes)]
+            out["sampled"] = {"episodes": srows, "mean": mean_row(srows)}
+        return out
+    finally:
+        env.close()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=PROG, description="Run a policy checkpoint deterministically (mean action) on a "
+                               "registered env and task; print returns, distance and speed.")
+    p.add_argument("--checkpoint", required=True, help="policy checkpoint (.safetensors)")
+    p.add_argument("--env", required=True, help="Gymnasium id (aedist_ros/...) or task family")
+    p.add_argument("--task", help="task in the graph's grammar, e.g. "
+                                  "tensegrity_incline:incline=12.5 (default: the env's)")
+    p.add_argument("--env-kwargs", nargs="*", default=[], metavar="K=V",
+                   help="env constructor arguments, values as YAML (e.g. control=landing)")
+    p.add_argument("--adapt-steps", type=int, default=0,
+                   help="VPG adaptation steps on the task before evaluating (default 0)")
+    p.add_argument("--episodes", type=int, required=True, help="episodes (>= 1)")
+    p.add_argument("--seed", type=int, default=0, help="reset / noise seed (default 0)")
+    p.add_argument("--no-sampled", action="store_true",
+                   help="skip the episodes with sampled actions")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    return p
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.seed < 0:
+            raise UsageError(f"--seed must be >= 0, got {args.seed}")
+        out = evaluate(args.checkpoint, args.env, args.task, parse_env_kwargs(args.env_kwargs),
+                       args.adapt_steps, args.episodes, args.seed, not args.no_sampled)
+    except UsageError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"{out['env']} {out['task']} ({out['policy_class']}, adapt_steps "
+          f"{out['adapt_steps']})")
+    for i, r in enumerate(out["episodes"] + [out["mean"]]):
+        name = "mean" if i == len(out["episodes"]) else f"ep {i}"
+        print(f"{name:>6} return {r['return']:9.3f} distance {r['distance_m']} m "
+              f"speed {r['speed_m_s']} m/s nan {r['nan']}")
+    if "sampled" in out:
+        print(f"sampled-action mean return {out['sampled']['mean']['return']:.3f}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
