@@ -44,11 +44,11 @@ def test_unknown_control_is_a_clear_error():
 def test_landing_zero_action_rolls_forward_and_episode_is_timed():
     env = landing_env(episode_seconds=8.0)
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (45,) and env.action_space.shape == (26,)
-    assert len(env.obs_names) == 45 and len(env.action_names) == 26
+    assert obs.shape == (45,) and env.action_space.shape == (50,)
+    assert len(env.obs_names) == 45 and len(env.action_names) == 50
     x0, total, n = env.com_forward(), 0.0, 0
     while True:
-        obs, r, term, trunc, info = env.step(np.zeros(26))
+        obs, r, term, trunc, info = env.step(np.zeros(env.action_space.shape))
         n += 1
         assert math.isclose(r, sum(info["reward_terms"].values()))
         total += info["reward_progress"]
@@ -62,7 +62,7 @@ def test_landing_zero_action_rolls_forward_and_episode_is_timed():
 
 
 def test_landing_seeded_determinism():
-    a = np.linspace(-0.5, 0.5, 26)
+    a = np.linspace(-0.5, 0.5, 50)
     runs = []
     for _ in range(2):
         env = landing_env()
@@ -78,7 +78,7 @@ def test_landing_nan_state_ends_episode_with_flag():
     env = landing_env()
     env.reset(seed=0)
     env._data.qvel[:] = np.nan
-    obs, r, term, trunc, info = env.step(np.zeros(26))
+    obs, r, term, trunc, info = env.step(np.zeros(env.action_space.shape))
     assert term and not trunc and info["nan"] is True
     assert np.isfinite(obs).all() and math.isfinite(r)
 
@@ -86,13 +86,13 @@ def test_landing_nan_state_ends_episode_with_flag():
 def test_landing_bad_action_shape():
     env = landing_env()
     env.reset(seed=0)
-    with pytest.raises(ValueError, match=r"shape \(26,\)"):
+    with pytest.raises(ValueError, match=r"shape \(50,\)"):
         env.step(np.zeros(24))
 
 
 def test_gait_residual_policy_starts_at_zero_mean_and_round_trips(tmp_path):
     torch.manual_seed(0)
-    pol = make_policy("gait_residual", 45, 26, (8,), "tanh", 0.3, SHORT)
+    pol = make_policy("gait_residual", 45, 50, (8,), "tanh", 0.3, SHORT)
     assert isinstance(pol, GaitResidualPolicy) and pol.control == "landing"
     assert np.allclose(pol.act(np.ones(45), deterministic=True), 0.0)
     path = save_checkpoint(tmp_path / "p.safetensors", pol)
@@ -154,7 +154,7 @@ def test_expert_trainer_smoke_with_gait_residual():
 @pytest.fixture(scope="module")
 def ckpt(tmp_path_factory):
     torch.manual_seed(0)
-    pol = make_policy("gait_residual", 45, 26, (8,), "tanh", 0.3, SHORT)
+    pol = make_policy("gait_residual", 45, 50, (8,), "tanh", 0.3, SHORT)
     return str(save_checkpoint(tmp_path_factory.mktemp("c") / "g.safetensors", pol,
                                {"env_kwargs": SHORT, "trajs_per_task": 2}))
 

@@ -21,14 +21,18 @@ the plain :class:`~aedist_ros.sim.tensegrity.TensegrityEnv` plus a ``control`` s
       nearly along the heading (uphill for a positive incline): the *support-face frame*. The
       direction one flip travels is measured once per model file (one flip of the scripted
       gait's phase-0 pattern from rest on level ground).
-    * The action (26 values in [-1, 1], support-face frame) is a residual on the project's
+    * The action (50 values in [-1, 1], support-face frame) is a residual on the project's
       scripted gait: cable ``j`` is driven to ``clip(PHASE0[j] + residual_scale * a[j], -1, 1)``
       (``PHASE0`` = :data:`aedist_ros.sim.gait.PHASE0`, the tuned phase-0 pattern) for
-      ``contract_s = 1.25 * exp(timing_scale * a[24])`` seconds, then every cable goes neutral
-      for ``release_s = 0.75 * exp(timing_scale * a[25])`` seconds while the robot lands. The
-      zero action is therefore the scripted gait with closed-loop face tracking (a flip that
-      fails is retried from wherever the robot is, the phase never drifts), and symmetry
-      reduction makes every flip the same decision.
+      ``contract_s = 1.25 * exp(timing_scale * a[48])`` seconds, then to
+      ``clip(residual_scale * a[24 + j], -1, 1)`` (the *release pattern*, neutral at 0) for
+      ``release_s = 0.75 * exp(timing_scale * a[49])`` seconds while the robot lands. The zero
+      action is therefore the scripted gait with closed-loop face tracking (a flip that fails
+      is retried from wherever the robot is, the phase never drifts), and symmetry reduction
+      makes every flip the same decision. The release pattern is what lets it hold on steep
+      slopes: from 20 degrees the neutral robot rolls back down (18-33 m in 10 s, measured),
+      while all cables reeled in (-1) or paid out (+0.5) hold it within 0.2-0.9 m in 10 s at 20
+      and 24 degrees. ``release="neutral"`` drops those 24 actions (26 in all).
     * Observation (45 values, support-face frame, ``obs_names``): the heading direction
       (``head_*``), the ground normal (``normal_*``), the centre-of-mass velocity (``vel_*``,
       m/s) and the 12 end caps relative to the centre of mass in the roles of the canonical ends
@@ -36,9 +40,13 @@ the plain :class:`~aedist_ros.sim.tensegrity.TensegrityEnv` plus a ``control`` s
       dynamics only (what MAML adapts to).
     * Reward terms (in ``info``, summing to the reward): ``progress``: metres the centre of mass
       moved along the heading during the flip (so the return is the distance travelled, uphill
-      for inclines); ``ctrl_cost``: ``-ctrl_cost_weight * sum(a^2)`` over the 26 actions as given
-      (weight 0.005: about 0.01 per flip at exploration std 0.3, against about 0.7 m of progress
-      per flip, so it does not swamp the signal).
+      for inclines); ``ctrl_cost``: ``-ctrl_cost_weight * sum(a^2)`` over the actions as given
+      (weight 0.005: about 0.02 per flip at exploration std 0.3, against about 0.7 m of progress
+      per flip, so it does not swamp the signal); ``time_cost``: ``-time_cost_speed * seconds``
+      of the flip (``time_cost_speed`` 0.4 m/s, the scripted gait's flat speed). Episodes have a
+      fixed length in time, so this shifts every return by the same ``-0.4 * 30`` and leaves the
+      optimum alone, but it credits each flip with its own time: without it, a discounted return
+      rewards long slow flips (more metres now) over quick ones (more flips later).
     * Episodes last ``episode_seconds`` of simulated time (default 30 s, room for fifteen or
       more flips; the last flip is cut at the limit) or ``horizon`` decisions, whichever comes
       first. A diverged simulation or a non-finite state ends the episode (terminated) with
@@ -62,6 +70,8 @@ from aedist_ros.sim.tensegrity import ENDS, FAMILY, TensegrityEnv, _check_weight
 CONTROLS = {"cable": "24 cable rest lengths per 50 ms step (plain per-step policy)",
             "landing": "one flip per action: residual on the scripted gait, support-face frame, "
                        "plus contraction and release times"}
+#: Release phase of landing mode: a learned pattern (24 more actions) or every cable neutral.
+RELEASES = ("pattern", "neutral")
 #: Default simulated seconds per episode in landing mode.
 EPISODE_SECONDS = 30.0
 #: Default cap on decisions per episode in landing mode (30 s at the shortest flip is ~34).
@@ -70,7 +80,9 @@ LANDING_HORIZON = 60
 BASE_CONTRACT_S, BASE_RELEASE_S = 1.25, 0.75
 #: Default scale of the pattern residual and of the log-timing actions.
 RESIDUAL_SCALE, TIMING_SCALE = 0.5, 0.8
-#: Default control-cost weight of landing mode (on the 26 actions as given).
+#: Default time-cost speed of landing mode (m/s; the scripted gait's flat-ground speed).
+TIME_COST_SPEED = 0.4
+#: Default control-cost weight of landing mode (on the 50 actions as given).
 LANDING_CTRL_COST_WEIGHT = 0.5e-2
 #: Resting face of the canonical robot (the face phase 0 of the scripted gait starts on).
 REST_FACE = ("x0m", "y0m", "z0m")
@@ -122,9 +134,13 @@ class TensegrityLocomotionEnv(TensegrityEnv):
         mode.
     residual_scale, timing_scale:
         Landing mode: scale of the pattern residual (0.5) and of the log-timing actions (0.8).
+    time_cost_speed:
+        Landing mode: metres charged per second of a flip (0.4; see ``time_cost``).
+    release:
+        Landing mode: ``"pattern"`` (default, a learned release pattern) or ``"neutral"``.
     ctrl_cost_weight:
         Cable mode: as :class:`TensegrityEnv` (0.005 on 24 actions per 50 ms step); landing
-        mode: weight on the 26 actions of one flip (default 0.005).
+        mode: weight on the actions of one flip (default 0.005).
     horizon:
         Cable mode: steps per episode; landing mode: at most this many decisions (60).
     """
@@ -132,6 +148,7 @@ class TensegrityLocomotionEnv(TensegrityEnv):
     def __init__(self, family: Optional[str] = FAMILY, task=None, control: str = "cable",
                  episode_seconds: Optional[float] = None,
                  residual_scale: float = RESIDUAL_SCALE, timing_scale: float = TIMING_SCALE,
+                 time_cost_speed: float = TIME_COST_SPEED, release: str = "pattern",
                  **kwargs: Any) -> None:
         if control not in CONTROLS:
             raise ValueError(f"unknown tensegrity control {control!r}; allowed: "
@@ -141,9 +158,13 @@ class TensegrityLocomotionEnv(TensegrityEnv):
                 and episode_seconds > 0):
             raise ValueError(f"episode_seconds must be a positive number or None, "
                              f"got {episode_seconds!r}")
+        if release not in RELEASES:
+            raise ValueError(f"unknown release {release!r}; allowed: {', '.join(RELEASES)}")
         self.control = control
+        self.release = release
         self.residual_scale = _check_weight("residual_scale", residual_scale)
         self.timing_scale = _check_weight("timing_scale", timing_scale)
+        self.time_cost_speed = _check_weight("time_cost_speed", time_cost_speed)
         if control == "landing":
             kwargs.setdefault("ctrl_cost_weight", LANDING_CTRL_COST_WEIGHT)
             kwargs.setdefault("horizon", LANDING_HORIZON)
@@ -168,9 +189,12 @@ class TensegrityLocomotionEnv(TensegrityEnv):
         cab = [f"pos_{e}_{a}" for e in ENDS for a in "xyz"]
         self.obs_names = tuple([f"head_{a}" for a in "xyz"] + [f"normal_{a}" for a in "xyz"]
                                + [f"vel_{a}" for a in "xyz"] + cab)
-        self.action_names = tuple([f"residual_{c}" for c in self.layout.cables]
-                                  + ["log_contract", "log_release"])
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(26,), dtype=np.float32)
+        names = [f"residual_{c}" for c in self.layout.cables]
+        if release == "pattern":
+            names += [f"release_{c}" for c in self.layout.cables]
+        self.action_names = tuple(names + ["log_contract", "log_release"])
+        self._na = len(self.action_names)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self._na,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(45,), dtype=np.float64)
         self._neutral = np.zeros(24)
         self._sym = 0
@@ -241,16 +265,21 @@ class TensegrityLocomotionEnv(TensegrityEnv):
         if self._t < 0:
             raise RuntimeError("TensegrityEnv.step() called before reset(); call reset() first")
         a = np.asarray(action, dtype=np.float64)
-        if a.shape != (26,):
-            raise ValueError(f"action must have shape (26,) in landing control, got {a.shape}")
+        if a.shape != (self._na,):
+            raise ValueError(f"action must have shape ({self._na},) in landing control with "
+                             f"release={self.release!r}, got {a.shape}")
         self.check_action(a)
         cost = self.ctrl_cost_weight * float(np.dot(a, a))
         ac = np.clip(a, -1.0, 1.0)
-        pattern = np.clip(self._phase0 + self.residual_scale * ac[:24], -1.0, 1.0)
+        perm = self._perm[self._sym]
         act = np.empty(24)
-        act[self._perm[self._sym]] = pattern
-        contract = BASE_CONTRACT_S * math.exp(self.timing_scale * ac[24])
-        release = BASE_RELEASE_S * math.exp(self.timing_scale * ac[25])
+        act[perm] = np.clip(self._phase0 + self.residual_scale * ac[:24], -1.0, 1.0)
+        hold = self._neutral
+        if self.release == "pattern":
+            hold = np.empty(24)
+            hold[perm] = np.clip(self.residual_scale * ac[24:48], -1.0, 1.0)
+        contract = BASE_CONTRACT_S * math.exp(self.timing_scale * ac[-2])
+        release = BASE_RELEASE_S * math.exp(self.timing_scale * ac[-1])
         n_c = max(1, int(round(contract / self.dt)))
         n_r = int(round(release / self.dt))
         left = int(round((self.episode_seconds - self._sim_t) / self.dt))
@@ -258,7 +287,7 @@ class TensegrityLocomotionEnv(TensegrityEnv):
         nan = False
         ticks = 0
         for t in range(min(n_c + n_r, max(1, left))):
-            _, _, div, _, _ = super().step(act if t < n_c else self._neutral)
+            _, _, div, _, _ = super().step(act if t < n_c else hold)
             ticks += 1
             if div:
                 nan = True
@@ -273,7 +302,8 @@ class TensegrityLocomotionEnv(TensegrityEnv):
             obs = self._landing_obs()
             if not np.isfinite(obs).all():
                 nan, obs = True, np.zeros(45)
-        reward, info = reward_info({"progress": progress, "ctrl_cost": -cost})
+        reward, info = reward_info({"progress": progress, "ctrl_cost": -cost,
+                                    "time_cost": -self.time_cost_speed * ticks * self.dt})
         info.update(nan=nan, sim_time=self._sim_t, contract_s=contract, release_s=release)
         if nan:
             info["sim_diverged"] = True

@@ -1,0 +1,138 @@
+"""Regenerate results/tensegrity_locomotion/ (table JSON/Markdown, learning curves) from checkpoints.
+
+Every learned row is :func:`aedist_ros.learn.evaluate.evaluate` -- the code of the
+``evaluate_policy`` console script -- on the committed checkpoints, deterministic mean action,
+30 s episodes, reset seeds 0..N-1; the scripted gait rows are
+:func:`aedist_ros.sim.gait.gait_speed` (open loop, the same seeds). Usage (from the repository
+root)::
+
+    python scripts/tensegrity_locomotion_table.py [--out results/tensegrity_locomotion]
+        [--episodes 3] [--inclines 0 5 10 15 20 24 25 30]
+
+Rows: ``scripted`` (the open-loop tuned gait of ``tensegrity_demo``), ``landing_zero`` (the
+gait-residual policy at initialisation: the scripted pattern and timing under landing control,
+i.e. with support-face tracking), ``expert`` (the cached expert of the nearest trained incline,
+``experts/``), and, where ``meta/`` holds a meta-policy, ``meta_0`` ... ``meta_3`` (before and
+after 1-3 adaptation steps).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from aedist_ros.learn.checkpoint import load_checkpoint
+from aedist_ros.learn.evaluate import evaluate
+from aedist_ros.sim.gait import gait_speed
+
+ENV = "aedist_ros/TensegrityLocomotion-v0"
+KWARGS = {"control": "landing", "episode_seconds": 30.0}
+BAR = 1.5
+#: The issue's figures: incline -> minimum uphill speed (bar lengths/s) of a learned expert.
+TARGETS = {0.0: 0.40, 10.0: 0.25, 20.0: 0.10, 24.0: 0.0}
+
+
+def experts(root: Path) -> dict[float, Path]:
+    """incline -> expert checkpoint, from an ExpertLibrary cache under ``root``."""
+    out = {}
+    for path in sorted(root.glob("*/*/*.safetensors")):
+        st = load_checkpoint(path).state
+        out[float(st["task"]["params"]["incline"])] = path
+    return out
+
+
+def speed_row(res: dict) -> dict:
+    m = res["mean"]
+    return {"speed_bar_lengths_s": m["speed_bar_lengths_s"], "speed_m_s": m["speed_m_s"],
+            "distance_m": m["distance_m"], "return": m["return"], "nan": m["nan"],
+            "sampled_return": res.get("sampled", {}).get("mean", {}).get("return"),
+            "sampled_speed_bar_lengths_s":
+                res.get("sampled", {}).get("mean", {}).get("speed_bar_lengths_s")}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="results/tensegrity_locomotion")
+    p.add_argument("--episodes", type=int, default=3)
+    p.add_argument("--inclines", type=float, nargs="+",
+                   default=[0.0, 5.0, 10.0, 15.0, 20.0, 24.0, 25.0, 30.0])
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    ex = experts(out / "experts")
+    init = out / "checkpoints" / "init_gait_residual.safetensors"
+    metas = sorted((out / "meta").glob("*.safetensors")) if (out / "meta").is_dir() else []
+    rows = []
+    for inc in args.inclines:
+        task = f"tensegrity_incline:incline={inc:g}"
+        sc = [gait_speed(inc, 30.0, s)["bar_lengths_per_s"] for s in range(args.episodes)]
+        row = {"incline_deg": inc, "scripted_bar_lengths_s": float(np.mean(sc))}
+        if init.is_file():
+            row["landing_zero"] = speed_row(evaluate(str(init), ENV, task, KWARGS, 0,
+                                                     args.episodes))
+        if ex:
+            src = min(ex, key=lambda k: (abs(k - inc), -k))
+            res = evaluate(str(ex[src]), ENV, task, KWARGS, 0, args.episodes)
+            row["expert"] = {"trained_incline_deg": src, **speed_row(res),
+                             "checkpoint": str(ex[src].relative_to(out))}
+            if inc in TARGETS:
+                v = row["expert"]["speed_bar_lengths_s"]
+                row["target_bar_lengths_s"] = TARGETS[inc]
+                row["target_met"] = bool(v >= TARGETS[inc] if inc != 24.0 else v > 0)
+        for meta in metas:
+            row[f"meta:{meta.stem}"] = {
+                str(k): speed_row(evaluate(str(meta), ENV, task, KWARGS, k, args.episodes))
+                for k in range(4)}
+        rows.append(row)
+        print(json.dumps(row), file=sys.stderr, flush=True)
+    table = {"env": ENV, "env_kwargs": KWARGS, "episodes": args.episodes,
+             "episode_seconds": 30.0, "bar_length_m": BAR, "rows": rows}
+    (out / "table.json").write_text(json.dumps(table, indent=2) + "\n")
+    write_markdown(out, table)
+    plot_curves(out, ex)
+    return 0
+
+
+def write_markdown(out: Path, table: dict) -> None:
+    lines = ["| incline (deg) | scripted gait | landing, zero residual | expert (trained at) | "
+             "expert sampled | target | met |", "|---|---|---|---|---|---|---|"]
+    for r in table["rows"]:
+        lz = r.get("landing_zero", {}).get("speed_bar_lengths_s")
+        e = r.get("expert", {})
+
+        def f(v):
+            return "-" if v is None else f"{v:.3f}"
+        lines.append(f"| {r['incline_deg']:g} | {f(r['scripted_bar_lengths_s'])} | {f(lz)} | "
+                     f"{f(e.get('speed_bar_lengths_s'))} ({e.get('trained_incline_deg', '-')}) "
+                     f"| {f(e.get('sampled_speed_bar_lengths_s'))} | "
+                     f"{f(r.get('target_bar_lengths_s'))} | {r.get('target_met', '-')} |")
+    (out / "table.md").write_text("Uphill speed in bar lengths/s (1.5 m bars), mean over "
+                                  f"{table['episodes']} episodes of 30 s, deterministic mean "
+                                  "action unless marked sampled.\n\n" + "\n".join(lines) + "\n")
+
+
+def plot_curves(out: Path, ex: dict) -> None:
+    if not ex:
+        return
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 4))
+    curves = {}
+    for inc, path in sorted(ex.items()):
+        st = load_checkpoint(path).state
+        curves[inc] = {"env_steps": st["env_steps"], "return": st["curve"]}
+        ax.plot(st["env_steps"], st["curve"], label=f"{inc:g} deg")
+    ax.set_xlabel("env steps (decisions = flips)")
+    ax.set_ylabel("sampled return (m uphill in 30 s)")
+    ax.set_title("tensegrity experts: TRPO, landing control, gait residual")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "learning_curves.png", dpi=100)
+    (out / "learning_curves.json").write_text(json.dumps(curves) + "\n")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
