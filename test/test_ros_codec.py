@@ -142,3 +142,54 @@ def test_topic_table_lists_every_topic():
     table = T.markdown_table()
     for t in T.TOPICS:
         assert f"`{t.name}`" in table
+
+
+def test_task_list_round_trip_and_bad_ones():
+    from types import SimpleNamespace
+
+    tl = codec.TaskList(["incline_00", "incline_10"], [(100, 24), (100, 24)])
+    got = codec.decode_task_list(codec.to_msg(*codec.encode_task_list(tl)))
+    assert got == tl
+    with pytest.raises(ValueError, match="one \\(s, a\\) pair per id"):
+        codec.encode_task_list(codec.TaskList(["a", "a"], [(1, 1), (1, 1)]))
+
+    def msg(label, data):
+        dim = SimpleNamespace(label=label, size=len(data))
+        return SimpleNamespace(layout=SimpleNamespace(dim=[dim]), data=data)
+    for label, data, why in (("aedist/tasks/1;ids=", [], "non-empty"),
+                             ("aedist/tasks/1;ids=a,a", [1, 1, 1, 1], "unique"),
+                             ("aedist/tasks/1;ids=9x", [1, 1], "invalid"),
+                             ("aedist/tasks/1;ids=a", [1, 1, 1], "data length"),
+                             ("aedist/tasks/1;ids=a", [1.5, 1], "non-negative integers")):
+        with pytest.raises(codec.CodecError, match=why):
+            codec.decode_task_list(msg(label, data))
+
+
+def test_type_names_resolve_only_from_the_interface_allow_list():
+    assert T.check_type_name("std_msgs/msg/Float64MultiArray") == ("std_msgs",
+                                                                   "Float64MultiArray")
+    for bad, why in (("unittest/__main__/Evil", "not of the form"),
+                     ("os/msg/System", "not an interface package"),
+                     ("std_msgs/msg/__class__", "not of the form"),
+                     ("std_msgs/srv/Trigger", "not of the form"),
+                     ("std_msgs/msg/String/x", "not of the form"), (None, "not of the form")):
+        with pytest.raises(ValueError, match=why):
+            T.check_type_name(bad)
+
+
+def test_interface_allow_list_is_the_interface_dependencies_of_package_xml():
+    import xml.etree.ElementTree as ET
+    root = ET.parse(os.path.join(os.path.dirname(__file__), "..", "package.xml")).getroot()
+    deps = {e.text.strip() for e in root if e.tag.endswith("depend") and e.text}
+    interfaces = {d for d in deps if d.endswith(("_msgs", "_srvs", "_interfaces"))}
+    assert set(T.INTERFACE_PACKAGES) == interfaces
+
+
+def test_subscribers_of_per_step_topics_keep_all():
+    from rclpy.qos import HistoryPolicy
+    from aedist_ros.nodes.common import qos
+
+    assert qos("reliable_deep", subscriber=True).history == HistoryPolicy.KEEP_ALL
+    assert qos("reliable_deep").history == HistoryPolicy.KEEP_LAST
+    assert qos("reliable_deep").depth == 1000
+    assert "subscribers keep_all" in T.markdown_table()
