@@ -137,3 +137,48 @@ def test_score_bag_reports_what_it_read_and_skipped_on_a_truncated_bag(tmp_path)
     assert "truncated: True" in res.stdout
     res = run_exe("score_bag", str(tmp_path / "missing"), timeout=60)
     assert res.returncode == 2 and "no bag" in res.stderr
+
+
+def test_aedist_node_scores_only_announced_tasks_and_survives_1e300_transitions():
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import Float64MultiArray
+    from aedist_ros.nodes.aedist_node import AEDistNode
+    from aedist_ros.nodes.common import qos
+    from aedist_ros.ros import codec, topics as T
+
+    with ros_graph() as g:
+        ae = g.add(AEDistNode(context=g.context, parameter_overrides=[
+            Parameter("source", value="a"), Parameter("min_source_samples", value=30),
+            Parameter("min_target_samples", value=10), Parameter("score_on_timer", value=False),
+            Parameter("metric_config", value=json.dumps({"epochs": 5}))]))
+        feeder = g.node("feeder")
+        status = {}
+        feeder.create_subscription(DiagnosticArray, T.METRIC_STATUS,
+                                   lambda m: status.update(m=m), qos("reliable_latched"))
+        tasks = feeder.create_publisher(Float64MultiArray, T.SIM_TASKS, qos("task_list"))
+        tasks.publish(codec.to_msg(*codec.encode_task_list(codec.TaskList(["a", "b"],
+                                                                          [(3, 2)] * 2))))
+        pub = feeder.create_publisher(Float64MultiArray, T.TRANSITION, qos("reliable_deep"))
+        wait_for(lambda: pub.get_subscription_count() >= 1 and ae.intake.announced, 10,
+                 what="aedist subscription and the task list")
+        rng = np.random.default_rng(0)
+        for task, n in (("a", 80), ("b", 40), ("forged", 20)):
+            for i in range(n):
+                ep, k = divmod(i, 20)
+                s = np.full(3, 1e300) if task == "b" and i < 5 else rng.normal(size=3)
+                t = codec.Transition(task, ep, k, 0.05 * k, 0.0, k == 19, s,
+                                     rng.normal(size=2), rng.normal(size=3), "meta")
+                pub.publish(codec.to_msg(*codec.encode_transition(t)))
+        c = ae.intake.counts
+        wait_for(lambda: c["received"] + c["dropped"] + c["unannounced"] >= 140, 20,
+                 what="all transitions handled")
+        assert (c["received"], c["out_of_range"], c["unannounced"]) == (115, 5, 20)
+        table = ae.score_round()
+        assert [s.task for s in table.scores] == ["a", "b"]
+        assert all(s.status == "ok" for s in table.scores), table.to_dict()
+
+        def counted():
+            m = status.get("m")
+            kv = {v.key: v.value for v in m.status[0].values} if m else {}
+            return kv.get("out_of_range") == "5" and kv.get("unannounced") == "20"
+        wait_for(counted, 10, what="the counts on /aedist/metric/status")

@@ -451,3 +451,34 @@ def test_graph_utils_domain_is_isolated():
     assert env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp"
     lock = Path(G._LOCK_DIR) / f"{G.DOMAIN_ID}.lock"
     assert lock.is_file()
+
+
+def test_replay_and_recorder_resolve_message_types_only_from_the_allow_list(tmp_path):
+    """A crafted bag naming ``unittest/__main__/Evil`` is skipped with a warning (nothing
+    imported, unittest's main never runs); the allowed topic is still played."""
+    from mcap.writer import Writer
+    from aedist_ros.nodes.recorder_node import message_class
+
+    path = tmp_path / "evil.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2", library="test")
+        for k, (topic, type_name) in enumerate((("/evil", "unittest/__main__/Evil"),
+                                                ("/ok", "std_msgs/msg/String"),
+                                                ("/os", "os/msg/System"))):
+            sid = w.register_schema(type_name, "ros2msg", b"string data")
+            cid = w.register_channel(topic, "cdr", sid)
+            w.add_message(cid, log_time=1000 + k, publish_time=1000 + k, sequence=0,
+                          data=serialize_message(String(data=f"hello {k}")))
+        w.finish()
+    proc = G.spawn("replay_bag", str(path), "--fast", log_dir=str(tmp_path))
+    rc = proc.wait(60)
+    out = proc.output()
+    assert rc == 0, out
+    assert "not replaying /evil: type 'unittest/__main__/Evil'" in out
+    assert "not of the form '<pkg>/msg/<Name>'" in out
+    assert "not replaying /os" in out and "not an interface package" in out
+    assert "/ok: 1" in out and "Ran 0 tests" not in out
+    with pytest.raises(ValueError, match="not an interface package"):
+        message_class("rcl_interfaces/msg/Log")
+    assert message_class("std_msgs/msg/String") is String
