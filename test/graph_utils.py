@@ -9,6 +9,8 @@
 * :func:`wait_for`: poll a condition until a deadline.
 * :class:`InProcessGraph` / :func:`ros_graph`: a fresh rclpy ``Context`` with its own executor
   spinning in a background thread, for test-side publishers and subscribers.
+* :func:`write_transition_bag`: a synthetic bag of transitions (and a sim task list) of any
+  size, for replay tests and the replay-loss evidence run.
 """
 from __future__ import annotations
 
@@ -276,3 +278,45 @@ def wait_for_publishers(node, topic: str, count: int, timeout: float) -> None:
     """Wait until ``topic`` has at least ``count`` publishers in the graph ``node`` sees."""
     wait_for(lambda: node.count_publishers(topic) >= count, timeout,
              what=f"{count} publisher(s) on {topic}")
+
+
+#: the tasks of :func:`write_transition_bag` and the slope of each one's dynamics
+TRANSITION_TASKS = ("src", "near", "far")
+_SLOPE = {"src": 0.1, "near": 0.15, "far": 1.0}
+
+
+def write_transition_bag(path, total: int, steps: int = 100, seed: int = 0,
+                         task_list: bool = True, spacing_ns: int = 1_000_000):
+    """A bag of ``total`` transitions (s 3, a 2) over :data:`TRANSITION_TASKS` in turn, as a
+    sim publishes them (episodes of ``steps``), ``spacing_ns`` apart, after the sim's task list
+    on ``/aedist/sim/tasks`` (latched) when ``task_list``."""
+    import numpy as np
+    from rclpy.serialization import serialize_message
+    from aedist_ros.bag import BagWriter
+    from aedist_ros.bag.qos import QosProfile
+    from aedist_ros.ros import codec, topics as T
+
+    rng = np.random.default_rng(seed)
+    tasks = TRANSITION_TASKS
+    state = {t: rng.normal(size=3) for t in tasks}
+    with BagWriter(str(path)) as w:
+        w.add_topic(T.TRANSITION, T.F64_ARRAY, [QosProfile(reliability="reliable")])
+        t_ns = 1_000_000_000
+        if task_list:
+            w.add_topic(T.SIM_TASKS, T.F64_ARRAY,
+                        [QosProfile(reliability="reliable", durability="transient_local")])
+            msg = codec.to_msg(*codec.encode_task_list(codec.TaskList(
+                list(tasks), [(3, 2)] * len(tasks))))
+            w.write(T.SIM_TASKS, serialize_message(msg), t_ns)
+        for i in range(total):
+            task = tasks[i % len(tasks)]
+            ep, k = divmod(i // len(tasks), steps)
+            s = state[task]
+            a = rng.normal(size=2)
+            s2 = 0.9 * s + _SLOPE[task] * np.concatenate([a, a])[:3] + 0.01 * rng.normal(size=3)
+            tr = codec.Transition(task, ep, k, 0.05 * k, 0.0, k == steps - 1, s, a, s2, "meta")
+            t_ns += spacing_ns
+            w.write(T.TRANSITION, serialize_message(codec.to_msg(*codec.encode_transition(tr))),
+                    t_ns)
+            state[task] = rng.normal(size=3) if k == steps - 1 else s2
+    return path

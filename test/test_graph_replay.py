@@ -3,47 +3,8 @@
 scores equal score_bag's exactly."""
 import json
 
-import numpy as np
-
-from graph_utils import ros_graph, run_exe, spawn, wait_for
-
-TASKS = ("src", "near", "far")
-SLOPE = {"src": 0.1, "near": 0.15, "far": 1.0}
-
-
-def write_bag(path, per_task, steps=100, seed=0, task_list=True):
-    """A bag of ``per_task`` transitions for each of :data:`TASKS` (episodes of ``steps``),
-    interleaved as a sim publishes them, 1 ms apart, with the sim's task list first."""
-    from rclpy.serialization import serialize_message
-    from aedist_ros.bag import BagWriter
-    from aedist_ros.bag.qos import QosProfile
-    from aedist_ros.ros import codec, topics as T
-
-    rng = np.random.default_rng(seed)
-    state = {t: rng.normal(size=3) for t in TASKS}
-    with BagWriter(str(path)) as w:
-        w.add_topic(T.TRANSITION, T.F64_ARRAY, [QosProfile(reliability="reliable")])
-        t_ns = 1_000_000_000
-        if task_list:
-            w.add_topic(T.SIM_TASKS, T.F64_ARRAY,
-                        [QosProfile(reliability="reliable", durability="transient_local")])
-            msg = codec.to_msg(*codec.encode_task_list(codec.TaskList(list(TASKS),
-                                                                      [(3, 2)] * 3)))
-            w.write(T.SIM_TASKS, serialize_message(msg), t_ns)
-        for i in range(per_task):
-            ep, k = divmod(i, steps)
-            for task in TASKS:
-                s = state[task]
-                a = rng.normal(size=2)
-                s2 = 0.9 * s + SLOPE[task] * np.concatenate([a, a])[:3] \
-                    + 0.01 * rng.normal(size=3)
-                tr = codec.Transition(task, ep, k, 0.05 * k, 0.0, k == steps - 1, s, a, s2,
-                                      "meta")
-                t_ns += 1_000_000
-                w.write(T.TRANSITION, serialize_message(codec.to_msg(
-                    *codec.encode_transition(tr))), t_ns)
-                state[task] = rng.normal(size=3) if k == steps - 1 else s2
-    return path
+from graph_utils import TRANSITION_TASKS as TASKS, ros_graph, run_exe, spawn, wait_for
+from graph_utils import write_transition_bag
 
 
 def params_file(path, **extra):
@@ -72,9 +33,8 @@ def score_now(timeout=300):
 def test_fast_replay_of_21000_transitions_loses_nothing_and_scores_like_score_bag(tmp_path):
     from aedist_ros.ros import topics as T
 
-    per_task = 7000
-    total = per_task * len(TASKS)
-    bag = write_bag(tmp_path / "big", per_task)
+    total = 21000
+    bag = write_transition_bag(tmp_path / "big", total)
     params = params_file(tmp_path / "p.yaml")
     res = run_exe("score_bag", str(bag), "--params", str(params), "--out",
                   str(tmp_path / "offline"), "--no-matrix", timeout=300)

@@ -46,7 +46,7 @@ MAX_DEPTH = 100_000
 #: (at most the history depth, so nothing unacknowledged is overwritten)
 ACK_CHUNK = HISTORY_DEPTH // 2
 #: longest wait (s) for a reliable topic's acknowledgements before going on (reported)
-ACK_TIMEOUT_S = 30.0
+ACK_TIMEOUT_S = 60.0
 
 
 class ReplayError(RuntimeError):
