@@ -1233,6 +1233,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.error(f"--seed must be a non-negative integer, got {args.seed}")
     if args.threads < 1:
         parser.error(f"--threads must be >= 1, got {args.threads}")
+    from aedist_ros.outputs import output_dir_error
+    if output_dir_error(args.out):
+        parser.error(output_dir_error(args.out))
     torch.set_num_threads(args.threads)
     budget = SanityBudget.quick() if args.quick else SanityBudget()
     report = run_sanity(budget, seed=args.seed, ant_experts=args.ant_experts,

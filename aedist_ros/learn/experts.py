@@ -1024,6 +1024,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``train_experts``; returns the exit status (0 ok, 2 bad input)."""
     args = build_parser().parse_args(argv)
+    from aedist_ros.outputs import output_dir_error
+    if output_dir_error(args.cache, "--cache"):
+        print(f"train_experts: error: {output_dir_error(args.cache, '--cache')}",
+              file=sys.stderr)
+        return 2
     try:
         if args.family not in FAMILIES:
             raise ValueError(f"unknown task family {args.family!r}; allowed: "

@@ -443,6 +443,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``train_maml``; returns the exit status (0 ok, 2 bad input)."""
     args = build_parser().parse_args(argv)
     out = Path(args.out)
+    from aedist_ros.outputs import output_dir_error
+    if output_dir_error(out):
+        print(f"train_maml: error: {output_dir_error(out)}", file=sys.stderr)
+        return 2
     try:
         overrides = parse_overrides(args.overrides)
         if args.iterations is not None:

@@ -222,7 +222,11 @@ def main(argv: Optional[list] = None) -> int:
     from rclpy.executors import SingleThreadedExecutor
 
     context = Context()
-    rclpy.init(args=["replay_bag", *ros_args], context=context)
+    try:
+        rclpy.init(args=["replay_bag", *ros_args], context=context)
+    except RuntimeError as exc:   # rcl's RCLError: ROS arguments it cannot parse
+        log(f"replay_bag: error: invalid ROS arguments: {' '.join(str(exc).split())}")
+        return 2
     node = rclpy.create_node("replay_bag", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)

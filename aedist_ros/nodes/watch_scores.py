@@ -163,7 +163,12 @@ def main(argv: Optional[list] = None) -> int:
     from aedist_ros.nodes.common import qos
 
     context = Context()
-    rclpy.init(args=["watch_scores", *ros_args], context=context)
+    try:
+        rclpy.init(args=["watch_scores", *ros_args], context=context)
+    except RuntimeError as exc:   # rcl's RCLError: ROS arguments it cannot parse
+        print(f"watch_scores: error: invalid ROS arguments: {' '.join(str(exc).split())}",
+              file=sys.stderr)
+        return 2
     node = rclpy.create_node("watch_scores", context=context)
     entries: dict = {}
     fresh = []

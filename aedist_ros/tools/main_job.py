@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import subprocess
@@ -34,8 +35,16 @@ def main(argv=None) -> int:
     p.add_argument("--params", default="graph_tensegrity", help="graph params file")
     p.add_argument("--preset", default="main_job", help="MAML preset of the meta-policy")
     p.add_argument("--retrain", action="store_true", help="train the meta-policy again")
+    p.add_argument("--summary", default=None,
+                   help="also write the run's summary JSON here (the README's figures come "
+                        "from results/main_job.json, written by scripts/main_job_evidence.sh)")
     args = p.parse_args(argv)
+    from aedist_ros.outputs import output_dir_error
+    if output_dir_error(args.out):
+        p.error(output_dir_error(args.out))
     t0 = time.monotonic()
+    load_before = os.getloadavg()
+    trained = False
     run_dir = os.path.join(args.out, "policy")
     ckpt = os.path.join(run_dir, "checkpoints", "last.safetensors")
     try:
@@ -44,6 +53,7 @@ def main(argv=None) -> int:
         if not os.path.exists(ckpt):
             _run([_exe("train_maml"), "--preset", args.preset, "--out", run_dir,
                   "--no-progress"])
+            trained = True
         t_train = time.monotonic() - t0
         bag = os.path.join(args.out, time.strftime("bag_%Y_%m_%d-%H_%M_%S"))
         _run([_exe("bringup"), "--params", args.params, "--checkpoint", ckpt, "--bag", bag,
@@ -60,7 +70,34 @@ def main(argv=None) -> int:
     print(f"\nmain_job: done in {total:.1f} s (training {t_train:.1f} s, graph "
           f"{t_graph:.1f} s, offline scoring {total - t_train - t_graph:.1f} s); outputs "
           f"in {args.out}")
+    summary = _summary(args, trained, load_before, total, t_train, t_graph)
+    for path in filter(None, (os.path.join(args.out, "summary.json"), args.summary)):
+        with open(path, "w", encoding="utf-8") as f:
+            json.dump(summary, f, indent=2)
+            f.write("\n")
     return 0
+
+
+def _summary(args, trained, load_before, total, t_train, t_graph) -> dict:
+    """Timings, load and both score tables of one run (the README quotes this)."""
+    def rows(table):
+        return [{k: r.get(k) for k in ("task", "distance", "n_samples", "status")}
+                for r in table["scores"]]
+
+    with open(os.path.join(args.out, "live_scores.json"), encoding="utf-8") as f:
+        live = json.load(f)
+    with open(os.path.join(args.out, "offline_scores", "scores.json"), encoding="utf-8") as f:
+        offline = json.load(f)["table"]
+    return {"command": f"main_job --out {args.out}" + (" --retrain" if args.retrain else ""),
+            "params": args.params, "preset": args.preset, "trained_this_run": trained,
+            "seconds": {"total": round(total, 1), "training": round(t_train, 1),
+                        "graph": round(t_graph, 1),
+                        "offline_scoring": round(total - t_train - t_graph, 1)},
+            "load_avg_1min": {"before": round(load_before[0], 2),
+                              "after": round(os.getloadavg()[0], 2)},
+            "cpus": os.cpu_count(), "source": live.get("source"),
+            "live": rows(live), "offline": rows(offline),
+            "live_equals_offline": rows(live) == rows(offline)}
 
 
 if __name__ == "__main__":

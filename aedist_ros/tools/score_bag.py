@@ -148,18 +148,11 @@ def _write_outputs(out, args, cfg, mconf, buffers, report, table):
 
 def check_out(out: str, force: bool) -> None:
     """``--out`` must be a directory this run creates (or, with ``force``, an existing
-    directory) whose parent is writable; ValueError naming the problem."""
-    parent = os.path.dirname(os.path.abspath(out))
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise ValueError(f"--out {out!r} is a file; give a directory to create")
-    if os.path.isdir(out) and not force:
-        raise ValueError(f"--out {out!r} exists; score_bag writes a new directory (pass "
-                         "--force to replace its score files)")
-    if not os.path.isdir(parent):
-        raise ValueError(f"--out {out!r}: parent directory {parent!r} does not exist")
-    target = out if os.path.isdir(out) else parent
-    if not os.access(target, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {out!r}: {target!r} is not writable")
+    one) in a writable place; ValueError naming the problem."""
+    from aedist_ros.outputs import output_dir_error
+    err = output_dir_error(out, existing_ok=force)
+    if err:
+        raise ValueError(err)
 
 
 def _move_into_place(tmp: str, final: str) -> None:
