@@ -353,6 +353,8 @@ def _qos_list(text: str | None) -> list[dict[str, Any]]:
 
 def _info(bag: Bag) -> dict[str, Any]:
     files, topics, report = [], {}, ReadReport()
+    for error in bag.report.errors:   # e.g. an unreadable metadata.yaml
+        report.add_error(error)
     for path in bag.files:
         entry, scan, summary = _file_summary(path)
         files.append(entry)

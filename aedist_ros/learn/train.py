@@ -484,7 +484,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                           progress=not args.no_progress)
         trainer.train()
     except (ConfigError, CheckpointError, FileNotFoundError) as exc:
-        print(f"train_maml: error: {exc}", file=sys.stderr)
+        print(f"train_maml: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     last_row = trainer.history[-1] if trainer.history else {}
     summary = {"out": str(out), "iterations": trainer.iteration,

@@ -79,6 +79,10 @@ def _check_outputs(args) -> None:
     if not (math.isfinite(args.timeout) and args.timeout >= 0):
         raise P.ParamError(f"--timeout {args.timeout:g}: must be a number of seconds >= 0 "
                            "(0 = no limit)")
+    if args.bag and (os.path.isfile(args.bag) or os.path.isdir(args.bag)
+                     and os.listdir(args.bag)):
+        raise P.ParamError(f"--bag {args.bag!r} exists and is not an empty directory; "
+                           "refusing to overwrite (give a new directory)")
     if args.scores_json:
         path = os.path.abspath(args.scores_json)
         folder = os.path.dirname(path)

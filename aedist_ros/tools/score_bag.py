@@ -101,6 +101,7 @@ def main(argv=None) -> int:
         print(f"score_bag: {exc}", file=sys.stderr)
         return 2
     final = out
+    os.makedirs(os.path.dirname(os.path.abspath(final)), exist_ok=True)
     out = tempfile.mkdtemp(prefix=".score_bag_", dir=os.path.dirname(os.path.abspath(final)))
     try:
         result, md = _write_outputs(out, args, cfg, mconf, buffers, report, table)
