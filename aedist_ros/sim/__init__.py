@@ -1,16 +1,16 @@
 """Simulated worlds and task families (ROS-free).
 
 ``make_env(family)`` builds the environment that hosts a task family, ``make_vector_env`` a
-batch of them. Importing this package registers the Gymnasium ids ``aedist_ros/Tensegrity-v0``,
-``aedist_ros/Ant-v0`` and ``aedist_ros/PointGoal-v0``.
+batch of them. The Gymnasium ids ``aedist_ros/Tensegrity-v0``,
+``aedist_ros/Ant-v0`` and ``aedist_ros/PointGoal-v0`` are registered by ``import aedist_ros``
+(:mod:`aedist_ros.gym_ids`).
 """
 from __future__ import annotations
 
 import importlib
 from typing import Any
 
-import gymnasium as gym
-
+from aedist_ros.gym_ids import GYM_IDS, register_envs
 from aedist_ros.sim.base import Task, TaskEnv, VectorTaskEnv
 
 #: task family -> "module:Class" of the environment that hosts it
@@ -20,13 +20,6 @@ FAMILIES: dict[str, str] = {
     "ant_velocity": "aedist_ros.sim.ant:AntEnv",
     "ant_goal": "aedist_ros.sim.ant:AntEnv",
     "tensegrity_incline": "aedist_ros.sim.tensegrity:TensegrityEnv",
-}
-
-#: Gymnasium id -> entry point
-GYM_IDS: dict[str, str] = {
-    "aedist_ros/Tensegrity-v0": "aedist_ros.sim.tensegrity:TensegrityEnv",
-    "aedist_ros/Ant-v0": "aedist_ros.sim.ant:AntEnv",
-    "aedist_ros/PointGoal-v0": "aedist_ros.sim.point:PointEnv",
 }
 
 
@@ -47,13 +40,6 @@ def make_vector_env(family: str, num_envs: int, **kwargs: Any) -> VectorTaskEnv:
     """A :class:`VectorTaskEnv` of ``num_envs`` environments for ``family``."""
     cls = env_class(family)
     return VectorTaskEnv(lambda: cls(family=family, **kwargs), num_envs)
-
-
-def register_envs() -> None:
-    """Register the Gymnasium ids (idempotent)."""
-    for env_id, entry in GYM_IDS.items():
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=entry)
 
 
 register_envs()
