@@ -5,6 +5,23 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "aedist_ros"
+HERE = os.path.dirname(os.path.abspath(__file__))
+#: the line of requirements.txt after which only test and tooling requirements follow
+TEST_TOOLS_MARKER = "# tests and tooling"
+
+
+def runtime_requirements(path=os.path.join(HERE, "requirements.txt")):
+    """The runtime requirements: requirements.txt up to its test/tooling section (one source:
+    ``pip install -r requirements.txt`` and ``pip install .`` get the same runtime set)."""
+    out = []
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            line = line.strip()
+            if line.startswith(TEST_TOOLS_MARKER):
+                break
+            if line and not line.startswith("#"):
+                out.append(line)
+    return out
 
 
 def tree(top):
@@ -52,7 +69,7 @@ setup(
         *tree("params"),
         *tree("launch"),
     ],
-    install_requires=["setuptools"],
+    install_requires=["setuptools", *runtime_requirements()],
     zip_safe=True,
     maintainer="aedist_ros maintainers",
     maintainer_email="maintainers@aedist-ros.invalid",
