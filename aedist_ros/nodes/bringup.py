@@ -71,6 +71,27 @@ def _checkpoint_env_kwargs(checkpoint: str, params_file: str):
     return None
 
 
+#: seconds the sim waits once its subscribers are there (the recorder subscribes to the rest)
+START_DELAY_S = 1.0
+
+
+def graph_plan(checkpoint: str, params_file: str, bag=None) -> list:
+    """The nodes of the graph in start order with their parameter overrides (on top of the
+    params file): ``[(executable, {name: value}), ...]``. bringup builds exactly these, and
+    ``launch/aedist_graph.launch.py`` declares them. The sim starts stepping only once
+    aedist_node (and the recorder) subscribe to its transitions and the policy to its
+    observations (``min_subscribers``), then ``START_DELAY_S`` more."""
+    plan = [("policy_node", {"checkpoint": os.path.abspath(checkpoint)}), ("aedist_node", {})]
+    if bag:
+        plan.append(("recorder_node", {"output": os.path.abspath(bag)}))
+    sim = {"min_subscribers": 2 if bag else 1, "start_delay_s": START_DELAY_S}
+    env_kwargs = _checkpoint_env_kwargs(checkpoint, params_file)
+    if env_kwargs is not None:
+        sim["env_kwargs"] = env_kwargs
+    plan.append(("sim_node", sim))
+    return plan
+
+
 def run(argv=None) -> int:
     """Parse arguments, build the graph, spin; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -102,22 +123,16 @@ def run(argv=None) -> int:
                      *ros_args[1:]])
     nodes = []
     try:
-        subs = 2 if args.bag else 1   # aedist_node (+ recorder) on aedist/transition
-        nodes.append(PolicyNode(parameter_overrides=[
-            Parameter("checkpoint", value=os.path.abspath(args.checkpoint))]))
-        ae = AEDistNode()
-        nodes.append(ae)
+        classes = {"policy_node": PolicyNode, "aedist_node": AEDistNode, "sim_node": SimNode}
         if args.bag:
             from aedist_ros.nodes.recorder_node import RecorderNode
-            nodes.append(RecorderNode(parameter_overrides=[
-                Parameter("output", value=os.path.abspath(args.bag))]))
-        sim_over = [Parameter("min_subscribers", value=subs),
-                    Parameter("start_delay_s", value=1.0)]
-        env_kwargs = _checkpoint_env_kwargs(args.checkpoint, params_file)
-        if env_kwargs is not None:
-            sim_over.append(Parameter("env_kwargs", value=env_kwargs))
-        sim = SimNode(parameter_overrides=sim_over)
-        nodes.append(sim)
+            classes["recorder_node"] = RecorderNode
+        built = {}
+        for executable, overrides in graph_plan(args.checkpoint, params_file, args.bag):
+            built[executable] = classes[executable](parameter_overrides=[
+                Parameter(k, value=v) for k, v in overrides.items()])
+            nodes.append(built[executable])
+        ae, sim = built["aedist_node"], built["sim_node"]
     except (StartupError, ValueError, FileNotFoundError) as exc:
         rclpy.logging.get_logger("bringup").error(f"invalid configuration: {exc}")
         for n in nodes:
