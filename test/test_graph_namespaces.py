@@ -210,6 +210,7 @@ def test_diagnostics_one_status_per_node_and_task():
     ("sim_node", "--ros-args", "-r", "__ns:=/robot/"),
     ("aedist_node", "--ros-args", "-r", "__ns:=robot1"),
     ("score_bag", "nobag", "--namespace", "/a b"),
+    ("watch_scores", "--once", "--ros-args", "-r", "__ns:=/a.b"),
 ])
 def test_invalid_namespace_is_one_line_and_exit_2(argv):
     res = run_exe(*argv, timeout=60)

@@ -160,11 +160,17 @@ def main(argv: Optional[list] = None) -> int:
 
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from aedist_ros.nodes.common import qos
+    from aedist_ros.nodes.common import StartupError, check_namespace_args, qos
 
+    try:
+        check_namespace_args(ros_args)
+    except StartupError as exc:
+        print(f"watch_scores: {exc}", file=sys.stderr)
+        return 2
     context = Context()
     rclpy.init(args=["watch_scores", *ros_args], context=context)
     node = rclpy.create_node("watch_scores", context=context)
+    args.topic = node.resolve_topic_name(args.topic)   # shown resolved (relative by default)
     entries: dict = {}
     fresh = []
 
