@@ -124,6 +124,28 @@ def _write_atomic(path: str, text: str) -> None:
     os.replace(tmp, path)
 
 
+#: seconds the sim waits once its subscribers are there (the recorder subscribes to the rest)
+START_DELAY_S = 1.0
+
+
+def graph_plan(checkpoint: str, params_file: str, bag=None, ros_args=()) -> list:
+    """The nodes of the graph in start order with their parameter overrides (on top of the
+    params file): ``[(executable, {name: value}), ...]``. bringup builds exactly these, and
+    ``launch/aedist_graph.launch.py`` declares them. The sim starts stepping only once
+    aedist_node (and the recorder) subscribe to its transitions and the policy to its
+    observations (``min_subscribers``), then ``START_DELAY_S`` more. ``ros_args``: the
+    command line's ROS arguments (they can set the sim's env_kwargs)."""
+    plan = [("policy_node", {"checkpoint": os.path.abspath(checkpoint)}), ("aedist_node", {})]
+    if bag:
+        plan.append(("recorder_node", {"output": os.path.abspath(bag)}))
+    sim = {"min_subscribers": 2 if bag else 1, "start_delay_s": START_DELAY_S}
+    env_kwargs = _checkpoint_env_kwargs(checkpoint, params_file, ros_args)
+    if env_kwargs is not None:
+        sim["env_kwargs"] = env_kwargs
+    plan.append(("sim_node", sim))
+    return plan
+
+
 def run(argv=None) -> int:
     """Parse arguments, validate, build the graph, spin; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -143,19 +165,11 @@ def run(argv=None) -> int:
             extra += ["-p", "use_sim_time:=true"]
         rcl_argv = ["bringup", "--ros-args", "--params-file", params_file, *extra,
                     *ros_args[1:]]
-        env_kwargs = _checkpoint_env_kwargs(args.checkpoint, params_file, ros_args)
+        plan = graph_plan(args.checkpoint, params_file, args.bag, ros_args)
     except (P.ParamError, FileNotFoundError, StartupError) as exc:
         return startup_failure("bringup", exc)
-    subs = 2 if args.bag else 1   # aedist_node (+ recorder) on aedist/transition
-    policy_over = {"checkpoint": os.path.abspath(args.checkpoint)}
-    sim_over = {"min_subscribers": subs, "start_delay_s": 1.0}
-    if env_kwargs is not None:
-        sim_over["env_kwargs"] = env_kwargs
-    overrides = {"policy_node": policy_over, "sim_node": sim_over}
-    names = ["policy_node", "aedist_node", "sim_node"]
-    if args.bag:
-        overrides["recorder_node"] = {"output": os.path.abspath(args.bag)}
-        names.insert(2, "recorder_node")
+    overrides = dict(plan)
+    names = [executable for executable, _ in plan]
     code = preflight("bringup", rcl_argv, names, overrides, _check_graph)
     if code is not None:
         return code
@@ -168,14 +182,15 @@ def run(argv=None) -> int:
 
     nodes = []
     try:
-        nodes.append(PolicyNode(parameter_overrides=over("policy_node")))
-        ae = AEDistNode()
-        nodes.append(ae)
+        classes = {"policy_node": PolicyNode, "aedist_node": AEDistNode, "sim_node": SimNode}
         if args.bag:
             from aedist_ros.nodes.recorder_node import RecorderNode
-            nodes.append(RecorderNode(parameter_overrides=over("recorder_node")))
-        sim = SimNode(parameter_overrides=over("sim_node"))
-        nodes.append(sim)
+            classes["recorder_node"] = RecorderNode
+        built = {}
+        for executable, _ in plan:
+            built[executable] = classes[executable](parameter_overrides=over(executable))
+            nodes.append(built[executable])
+        ae, sim = built["aedist_node"], built["sim_node"]
     except STARTUP_ERRORS as exc:
         for n in nodes:
             getattr(n, "close", lambda: None)()
