@@ -205,10 +205,12 @@ class OpenLoopGait:
 
 
 def gait_speed(incline_deg: float = 0.0, seconds: float = 10.0, seed: int = 0,
-               gait: str = "tuned", contract_s: float = 1.25, release_s: float = 0.75) -> dict:
+               gait: str = "tuned", contract_s: float = 1.25, release_s: float = 0.75,
+               env_kwargs: Optional[dict] = None) -> dict:
     """Run the open-loop gait on ``incline_deg`` (uphill along heading 0) for ``seconds``.
 
-    ``gait`` names the phase-0 pattern (:data:`GAITS`: ``"tuned"`` or ``"primary"``). Returns
+    ``gait`` names the phase-0 pattern (:data:`GAITS`: ``"tuned"`` or ``"primary"``);
+    ``env_kwargs`` go to :class:`TensegrityEnv` (e.g. another ``model_path``). Returns
     ``incline_deg``, ``seconds``, ``seed``, ``gait``, ``distance_m`` (centre of mass along the
     heading; negative = rolled back downhill), ``lateral_m``, ``speed_mps``,
     ``bar_lengths_per_s`` and ``bar_length_m``.
@@ -217,7 +219,8 @@ def gait_speed(incline_deg: float = 0.0, seconds: float = 10.0, seed: int = 0,
         raise ValueError(f"seconds must be > 0, got {seconds!r}")
     if gait not in GAITS:
         raise ValueError(f"unknown gait {gait!r}; allowed: {', '.join(GAITS)}")
-    env = TensegrityEnv(task=make_task(incline_deg, 0.0), seed=seed, horizon=10 ** 9)
+    env = TensegrityEnv(task=make_task(incline_deg, 0.0), seed=seed, horizon=10 ** 9,
+                        **dict(env_kwargs or {}))
     try:
         env.reset(seed=seed)
         player = OpenLoopGait(env.layout.cables, env.dt, contract_s=contract_s,

@@ -117,17 +117,22 @@ class _Slice:
                 o, r, te, tr, _ = env.step(act[i])
             except Exception as exc:  # noqa: BLE001 - reported with the env and its seed
                 raise _EnvFailure(k, t, f"{type(exc).__name__}: {exc}") from None
-            o = np.asarray(o, dtype=np.float64)
-            if not (np.isfinite(o).all() and np.isfinite(r)):
-                raise _EnvFailure(k, t, "returned a non-finite observation or reward "
-                                        f"(reward {r!r}, {int((~np.isfinite(o)).sum())} "
-                                        "non-finite observation entries)")
             obs[i] = o
             rew[i] = r
             term[i] = bool(te)
             trunc[i] = bool(tr)
             if te or tr:
                 active[i] = 0
+        # one vectorised finiteness check per step; the culprit is looked up only on failure
+        idx = self.index
+        if not (np.isfinite(obs[idx]).all() and np.isfinite(rew[idx]).all()):
+            bad = ~(np.isfinite(obs[idx]).all(axis=1) & np.isfinite(rew[idx]))
+            k = int(np.flatnonzero(bad)[0])
+            i = int(idx[k])
+            raise _EnvFailure(k, t, "returned a non-finite observation or reward "
+                                    f"(reward {rew[i]!r}, "
+                                    f"{int((~np.isfinite(obs[i])).sum())} non-finite "
+                                    "observation entries)")
 
     def describe(self, k: int) -> str:
         env = self.envs[k]

@@ -1,0 +1,177 @@
+"""Shared parts of the parallel-sampling benchmarks (imported by bench_sim_*.py, bench_learn.py).
+
+Three ways to step the same environments, measured alternately round by round in one process:
+
+* ``old``: :class:`~aedist_ros.sim.base.VectorTaskEnv` (one process, the path before workers);
+* ``workers_W``: :class:`~aedist_ros.sim.parallel.ParallelVectorEnv` with W workers;
+* ``gym_async_2``: Gymnasium's own ``gymnasium.vector.AsyncVectorEnv`` with 2 sub-environment
+  processes (what a user would pick instead), over the same environment class and kwargs.
+
+:func:`bench_env_stepping` steps them with random actions (no policy); :func:`bench_sampling`
+collects the same trajectories (same tasks, trajectories per task, horizon and policy: a
+100x100 Gaussian MLP, one forward per step over every environment of the batch) with
+``BatchSampler`` at each worker count and with AsyncVectorEnv (2 environments at a time, the
+two of a round on the same task). Rates are valid environment steps per wall second, medians
+over rounds; the machine's load average is recorded with each result.
+"""
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from typing import Any, Optional, Sequence
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from aedist_ros.learn.policy import GaussianMLPPolicy
+from aedist_ros.learn.sampler import BatchSampler, total_steps
+from aedist_ros.sim import FAMILIES, VectorTaskEnv, env_class
+from aedist_ros.sim.parallel import ParallelVectorEnv, available_cores
+
+
+def load() -> float:
+    """1-minute load average."""
+    return round(os.getloadavg()[0], 2)
+
+
+def worker_counts() -> list[int]:
+    """1 and 2 workers (only 1 on a one-core machine)."""
+    return [1, 2] if available_cores() >= 2 else [1]
+
+
+def _make(family: str, env_kwargs: dict):
+    cls = env_class(family)
+    return lambda: cls(family=family, **env_kwargs)
+
+
+def _gym_async(family: str, env_kwargs: dict, n: int = 2):
+    return gym.vector.AsyncVectorEnv([_make(family, env_kwargs)] * n, shared_memory=True)
+
+
+def _round_async(venv, tasks: Sequence[Any], trajs: int, horizon: int, seed: int,
+                 act_fn) -> int:
+    """Roll ``trajs`` trajectories of each task through a 2-env AsyncVectorEnv."""
+    steps = 0
+    n = venv.num_envs
+    k = 0
+    for task in tasks:
+        for _ in range(0, trajs, n):
+            obs, _ = venv.reset(seed=[seed + k + j for j in range(n)],
+                                options={"task": task.to_dict()})
+            k += n
+            alive = np.ones(n, dtype=bool)
+            for _t in range(horizon):
+                obs, _, term, trunc, _ = venv.step(act_fn(obs))
+                steps += int(alive.sum())
+                alive &= ~(term | trunc)
+                if not alive.any():
+                    break
+    return steps
+
+
+def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
+                       rounds: int, seed: int = 0) -> dict:
+    """Random-action env steps/s: old VectorTaskEnv, ParallelVectorEnv 1/2, AsyncVectorEnv 2."""
+    make = _make(family, env_kwargs)
+    probe = make()
+    tasks = probe.sample_tasks(num_envs, np.random.default_rng(seed))
+    a_dim = int(np.prod(probe.action_space.shape))
+    probe.close()
+    envs: dict[str, Any] = {"old": VectorTaskEnv(make, num_envs)}
+    for w in worker_counts():
+        envs[f"workers_{w}"] = ParallelVectorEnv(FAMILIES[family], family, env_kwargs,
+                                                 num_envs, w)
+    for v in envs.values():
+        v.set_tasks(tasks)
+    gym_env = _gym_async(family, env_kwargs)
+    rng = np.random.default_rng(seed)
+    rates: dict[str, list[float]] = {k: [] for k in list(envs) + ["gym_async_2"]}
+    loads = [load()]
+    for r in range(rounds):
+        acts = rng.uniform(-1, 1, size=(steps, num_envs, a_dim))
+        for name, v in envs.items():
+            t0 = time.perf_counter()
+            v.reset(seed=seed + 1000 * r)
+            count = 0
+            for a in acts:
+                active = int(v.active.sum())
+                if active == 0:
+                    break
+                v.step(a)
+                count += active
+            rates[name].append(count / (time.perf_counter() - t0))
+        # the same number of env steps through gymnasium's AsyncVectorEnv, 2 at a time
+        it = iter(rng.uniform(-1, 1, size=(steps * num_envs, 2, a_dim)))
+        t0 = time.perf_counter()
+        count = _round_async(gym_env, tasks[: max(1, num_envs // 2)], 2, steps, seed,
+                             lambda obs: next(it))
+        rates["gym_async_2"].append(count / (time.perf_counter() - t0))
+        loads.append(load())
+    for v in envs.values():
+        v.close()
+    gym_env.close()
+    return _summary({"family": family, "env_kwargs": env_kwargs, "num_envs": num_envs,
+                     "steps_per_round": steps, "rounds": rounds}, rates, loads)
+
+
+def _summary(head: dict, rates: dict, loads: list) -> dict:
+    med = {k: round(statistics.median(v)) for k, v in rates.items()}
+    out = dict(head, steps_per_s=med, per_round=rates and {k: [round(x) for x in v]
+                                                          for k, v in rates.items()},
+               load_average=loads)
+    if "workers_2" in med:
+        out["speedup_2_vs_1_workers"] = round(med["workers_2"] / med["workers_1"], 3)
+        out["speedup_2_workers_vs_gym_async_2"] = round(med["workers_2"] / med["gym_async_2"],
+                                                        3)
+    return out
+
+
+def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, horizon: int,
+                   rounds: int, seed: int = 0, hidden=(100, 100)) -> dict:
+    """Trajectory collection with the same policy: BatchSampler (1, 2 workers) vs Async."""
+    samplers = {f"workers_{w}": BatchSampler(family, trajs, horizon, env_kwargs, seed=seed,
+                                             num_workers=w) for w in worker_counts()}
+    first = next(iter(samplers.values()))
+    torch.manual_seed(seed)
+    policy = GaussianMLPPolicy(first.obs_dim, first.act_dim, hidden)
+    tasks = first.sample_tasks(num_tasks, np.random.default_rng(seed))
+    for s in samplers.values():
+        s.sample(policy, tasks)                        # warm-up: builds the envs and workers
+    kw = dict(first.env_kwargs)
+    gym_env = _gym_async(family, kw)
+    std = np.exp(policy.log_std.detach().double().numpy())
+    noise = np.random.default_rng(seed + 1)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            mean = policy.mean_log_std(torch.as_tensor(obs, dtype=policy.dtype))[0]
+            mean = mean.double().numpy()
+        return mean + std * noise.standard_normal(mean.shape)
+    rates: dict[str, list[float]] = {k: [] for k in list(samplers) + ["gym_async_2"]}
+    loads = [load()]
+    same: Optional[bool] = True
+    for _ in range(rounds):
+        results = {}
+        for name, s in samplers.items():
+            t0 = time.perf_counter()
+            eps = s.sample(policy, tasks)
+            rates[name].append(total_steps(eps) / (time.perf_counter() - t0))
+            results[name] = eps
+        if len(results) == 2:
+            a, b = results.values()
+            same = same and all(torch.equal(x.obs, y.obs) and torch.equal(x.actions, y.actions)
+                                for x, y in zip(a, b))
+        t0 = time.perf_counter()
+        count = _round_async(gym_env, tasks, trajs, horizon, seed, act)
+        rates["gym_async_2"].append(count / (time.perf_counter() - t0))
+        loads.append(load())
+    for s in samplers.values():
+        s.close()
+    gym_env.close()
+    out = _summary({"family": family, "env_kwargs": kw, "num_tasks": num_tasks,
+                    "trajs_per_task": trajs, "horizon": horizon, "rounds": rounds,
+                    "policy": f"GaussianMLP {list(hidden)}"}, rates, loads)
+    out["bitwise_equal_1_vs_2_workers"] = same if len(samplers) == 2 else None
+    return out
