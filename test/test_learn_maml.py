@@ -158,6 +158,9 @@ def test_conjugate_gradient_solves_spd_system():
     assert torch.allclose(x, torch.linalg.solve(a, b), atol=1e-8)
     with pytest.raises(ValueError, match="iters"):
         conjugate_gradient(lambda v: a @ v, b, iters=0)
+    for iters in (1, 3, 10):       # A x from the residual equals the explicit product
+        x, ax = conjugate_gradient(lambda v: a @ v, b, iters=iters, return_product=True)
+        assert torch.allclose(ax, a @ x, atol=1e-10)
 
 
 @pytest.mark.parametrize("first_order", [False, True])

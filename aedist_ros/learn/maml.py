@@ -309,7 +309,7 @@ class MAMLTRPO:
 
     # -- curvature ---------------------------------------------------------------------------
     def kl_hvp(self, adapted, valid_episodes, params: Sequence[torch.Tensor],
-               method: Optional[str] = None):
+               method: Optional[str] = None, post: Optional[tuple] = None):
         """Hessian-vector product ``v -> (H + damping I) v`` of the mean KL at the current
         parameters, through the inner step (``adapted`` must carry its graph to ``params``).
 
@@ -317,7 +317,8 @@ class MAMLTRPO:
         exactly ``J^T F J`` (``J``: Jacobian of the per-step Gaussian mean and log-std wrt
         ``params`` through the adaptation, ``F``: the Gaussian Fisher metric); ``Jv`` comes
         from a double vector-Jacobian product. ``method='autograd'`` differentiates the KL
-        gradient again (same values, about twice the cost).
+        gradient again (same values, about twice the cost). ``post``: the ``(mean, log_std)``
+        of ``adapted`` on the validation observations, when the caller has them (with graph).
         """
         method = method or self.hvp_method
         valid = _as_stacked(valid_episodes, self.policy.dtype)
@@ -332,7 +333,8 @@ class MAMLTRPO:
         if method != "fisher":
             raise ValueError(f"unknown hvp method {method!r}; allowed: fisher, autograd")
         m = valid.num_tasks
-        mean, log_std = self.policy.mean_log_std_stacked(valid.obs, adapted)
+        mean, log_std = post if post is not None else \
+            self.policy.mean_log_std_stacked(valid.obs, adapted)
         w_mean = (valid.mask / valid.count[:, None] / m)[..., None] \
             * torch.exp(-2.0 * log_std.detach())
         w_ls = (2.0 / m) * (valid.mask.sum(1) / valid.count)[:, None, None] \
@@ -370,13 +372,13 @@ class MAMLTRPO:
         weights = self._weights(task_weights, m)
         if adapted is None:
             adapted = self.adapt_tasks(train_episodes, None, None, m)
-        loss, _, _, old, _ = self._objective(adapted, valid, None, weights)
+        loss, _, _, old, post = self._objective(adapted, valid, None, weights)
         loss_before = float(loss.detach())
         g = flat_grad(loss, params, retain_graph=True)
-        hvp = self.kl_hvp(adapted, valid, params)
+        hvp = self.kl_hvp(adapted, valid, params, post=post)
         stats = {"loss_before": loss_before, "grad_norm": float(g.norm())}
         step, expected = natural_step(g, hvp, self.max_kl, self.cg_iters)
-        del hvp, loss, adapted
+        del hvp, loss, adapted, post
         if step is None:
             stats.update(loss_after=loss_before, surrogate_improvement=0.0, kl=0.0,
                          accepted=False, ls_steps=0, step_fraction=0.0,

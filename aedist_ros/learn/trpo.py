@@ -45,11 +45,14 @@ def set_flat_params(params: Sequence[torch.Tensor], vector: torch.Tensor) -> Non
 
 
 def conjugate_gradient(avp: Callable[[torch.Tensor], torch.Tensor], b: torch.Tensor,
-                       iters: int = 10, residual_tol: float = 1e-10) -> torch.Tensor:
+                       iters: int = 10, residual_tol: float = 1e-10,
+                       return_product: bool = False):
     """Approximately solve ``A x = b`` for symmetric positive definite ``A`` given ``v -> A v``.
 
     At most ``iters`` iterations; stops early when the squared residual norm falls below
-    ``residual_tol``.
+    ``residual_tol``. With ``return_product`` returns ``(x, A x)``, ``A x`` taken as
+    ``b - r`` from the final residual ``r`` (exact in exact arithmetic: CG updates ``x`` and
+    ``r`` with the same products), which saves the product a caller would otherwise spend.
     """
     if iters < 1:
         raise ValueError(f"iters must be a positive integer, got {iters!r}")
@@ -70,16 +73,16 @@ def conjugate_gradient(avp: Callable[[torch.Tensor], torch.Tensor], b: torch.Ten
         new_rdotr = torch.dot(r, r)
         p = r + (new_rdotr / rdotr) * p
         rdotr = new_rdotr
-    return x
+    return (x, b - r) if return_product else x
 
 
 def natural_step(g: torch.Tensor, hvp: Callable[[torch.Tensor], torch.Tensor], max_kl: float,
                  cg_iters: int = 10):
     """Full TRPO step ``s * sqrt(2 max_kl / s^T H s)`` for gradient ``g`` (descent direction
-    is ``-step``). Returns ``(step, expected_improvement)``; ``step`` is None when the
+    is ``-step``; ``H s`` comes from conjugate gradient's residual, no extra product). Returns ``(step, expected_improvement)``; ``step`` is None when the
     quadratic model is degenerate (zero gradient or non-positive curvature)."""
-    s = conjugate_gradient(hvp, g, cg_iters)
-    shs = float(torch.dot(s, hvp(s)))
+    s, hs = conjugate_gradient(hvp, g, cg_iters, return_product=True)
+    shs = float(torch.dot(s, hs))
     if not (shs > 0.0 and math.isfinite(shs)):
         return None, 0.0
     scale = math.sqrt(2.0 * max_kl / shs)
