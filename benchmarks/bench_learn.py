@@ -13,7 +13,14 @@
    40, 40 trajectories per task, horizon 200) and on point_goal's reference preset. With
    ``--quick`` the Ant iteration uses a reduced meta-batch (labelled in the output).
 
-Usage: ``.venv/bin/python benchmarks/bench_learn.py [--rounds 3] [--quick]``
+3. Parallel sampling (``parallel_sampler``): ``BatchSampler`` on 1 and 2 workers against
+   Gymnasium's ``AsyncVectorEnv`` with 2 workers over the same environments and policy
+   (``benchmarks/parallel_bench.py``), on ant_direction (10 tasks x 40 trajectories x 200
+   steps, the presets' torque actions) and tensegrity_incline (10 x 10 x 100), wall-clock.
+   The ant_direction reference meta-iteration is timed twice in the same run: on 1 worker
+   with 1 torch thread (the path before the parallel sampler) and on every core.
+
+Usage: ``.venv/bin/python benchmarks/bench_learn.py [--rounds 3] [--quick] [--out FILE]``
 """
 from __future__ import annotations
 
@@ -27,6 +34,7 @@ import statistics
 import time
 
 import numpy as np
+import parallel_bench
 import torch
 
 from aedist_ros.learn.config import load_preset
@@ -119,16 +127,22 @@ def bench_sampler(family: str, num_tasks: int, trajs: int, horizon: int, rounds:
             "sampler_steps_per_round": int(med("smp_steps"))}
 
 
-def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 1) -> dict:
+def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 1,
+                    outer_threads: int | None = None) -> dict:
     """Wall-time split of meta-iterations (after building the vector envs)."""
     cfg = load_preset(preset, dict(overrides, eval_interval=0, checkpoint_interval=0))
     trainer = Trainer(cfg)
+    if outer_threads is not None:
+        trainer.outer_threads = outer_threads
     trainer.sampler.vector_env(cfg.meta_batch_size)    # build the envs outside the timing
     rows = [trainer.run_iteration() for _ in range(iterations)]
     row = rows[-1]
     total = row["time_sample"] + row["time_inner"] + row["time_outer"]
     steps = rows[-1]["env_steps"] - (rows[-2]["env_steps"] if len(rows) > 1 else 0)
+    trainer.sampler.close()
     return {"label": label, "preset": preset, "family": cfg.family,
+            "num_workers": trainer.num_workers, "outer_torch_threads": trainer.outer_threads,
+            "load_average": parallel_bench.load(),
             "meta_batch_size": cfg.meta_batch_size, "trajs_per_task": cfg.trajs_per_task,
             "horizon": cfg.horizon, "first_order": cfg.first_order,
             "env_steps": steps, "time_sample_s": row["time_sample"],
@@ -146,6 +160,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3, help="alternating sampler/raw rounds")
     ap.add_argument("--quick", action="store_true",
                     help="reduced Ant meta-iteration (meta-batch 10, labelled)")
+    ap.add_argument("--out", default=None, help="also write the JSON object to this file")
     args = ap.parse_args()
     torch.set_num_threads(1)
     have_ant = importlib.util.find_spec("aedist_ros.sim.ant") is not None
@@ -163,15 +178,25 @@ def main() -> None:
     out["meta_iteration"].append(bench_iteration(
         "point_goal", {"first_order": True}, "point_goal reference preset, first-order", 2))
     if have_ant:
-        if args.quick:
+        mb, what = ({"meta_batch_size": 10}, "ant_direction REDUCED meta-batch 10 (reference "
+                    "40), 40 trajs x 200 steps") if args.quick else \
+            ({}, "ant_direction reference preset (40 tasks x 40 trajs x 200 steps)")
+        for w in parallel_bench.worker_counts():      # 1: the path before the workers
             out["meta_iteration"].append(bench_iteration(
-                "ant_direction", {"meta_batch_size": 10},
-                "ant_direction REDUCED meta-batch 10 (reference 40), 40 trajs x 200 steps"))
-        else:
-            out["meta_iteration"].append(bench_iteration(
-                "ant_direction", {}, "ant_direction reference preset (40 tasks x 40 trajs x "
-                "200 steps)"))
-    print(json.dumps(out))
+                "ant_direction", dict(mb, num_workers=w),
+                f"{what}, {w} worker(s), outer step on {w} torch thread(s)", outer_threads=w))
+    rounds = max(1, args.rounds)
+    out["parallel_sampler"] = [
+        parallel_bench.bench_sampling("ant_direction", load_preset("ant_direction").env_kwargs,
+                                      4 if args.quick else 10, 40, 200, rounds),
+        parallel_bench.bench_sampling("tensegrity_incline", {}, 4 if args.quick else 10, 10,
+                                      100, rounds)]
+    out["load_average_end"] = parallel_bench.load()
+    text = json.dumps(out)
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write(text + "\n")
+    print(text)
 
 
 if __name__ == "__main__":

@@ -14,8 +14,10 @@ Measured in one process:
 * ``gym``: Gymnasium's ``Ant-v5`` against our env, both through ``gymnasium.make`` (v5 adds its
   TimeLimit wrapper), random actions, stepped in lockstep, per-step medians; plus raw
   ``mj_step`` x frame_skip on each model.
+* ``parallel``: the old ``VectorTaskEnv`` against ``ParallelVectorEnv`` on 1 and 2 workers and
+  Gymnasium's ``AsyncVectorEnv`` with 2 workers on the same envs (``parallel_bench.py``).
 
-Usage: ``python benchmarks/bench_sim_ant.py [--steps N] [--quick]``.
+Usage: ``python benchmarks/bench_sim_ant.py [--steps N] [--quick] [--out FILE]``.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ import types
 
 import mujoco
 import numpy as np
+import parallel_bench
 
 from aedist_ros.sim import Task, make_vector_env
 from aedist_ros.sim.ant import AntEnv
@@ -240,6 +243,7 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20000, help="single-env steps to time")
     ap.add_argument("--quick", action="store_true", help="tiny run (smoke test)")
+    ap.add_argument("--out", default=None, help="also write the JSON object to this file")
     args = ap.parse_args(argv)
     steps = 400 if args.quick else args.steps
     rounds = 1 if args.quick else 3
@@ -255,7 +259,15 @@ def main(argv=None) -> dict:
         "single_rk4": bench_single(max(200, steps // 4), integrator="RK4"),
         "vector": [bench_vector(n, rounds) for n in (8, 40)],
         "gym": bench_gym(max(600, steps // 2)),
+        # the old VectorTaskEnv, ParallelVectorEnv on 1 and 2 workers and gymnasium's
+        # AsyncVectorEnv (2 workers) on the same envs, random actions (preset torque actions)
+        "parallel": parallel_bench.bench_env_stepping(
+            "ant_direction", {"action_scale": 150.0, "frame_skip": 2}, 8 if args.quick else 40,
+            50 if args.quick else 200, rounds),
     }
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))
     return result
 

@@ -12,7 +12,10 @@ Prints one JSON object:
 * ``env_steps_per_s`` (single environment) and ``vector_steps_per_s`` for VectorTaskEnv with 8
   and 40 environments (environment steps per second summed over the batch).
 
-Usage: ``python benchmarks/bench_sim_tensegrity.py [--steps N] [--rounds R]``.
+* ``parallel``: the old ``VectorTaskEnv`` against ``ParallelVectorEnv`` on 1 and 2 workers and
+  Gymnasium's ``AsyncVectorEnv`` with 2 workers on the same envs (``parallel_bench.py``).
+
+Usage: ``python benchmarks/bench_sim_tensegrity.py [--steps N] [--rounds R] [--out FILE]``.
 """
 from __future__ import annotations
 
@@ -24,6 +27,7 @@ import time
 
 import mujoco
 import numpy as np
+import parallel_bench
 
 from aedist_ros.sim.base import VectorTaskEnv
 from aedist_ros.sim.tensegrity import TensegrityEnv, make_task
@@ -70,6 +74,9 @@ def main(argv=None) -> dict:
     p.add_argument("--rounds", type=int, default=7, help="alternating env/raw rounds")
     p.add_argument("--vector-steps", type=int, default=25,
                    help="batched steps per VectorTaskEnv size")
+    p.add_argument("--parallel-envs", type=int, default=20,
+                   help="environments of the parallel-stepping comparison")
+    p.add_argument("--out", default=None, help="also write the JSON object to this file")
     args = p.parse_args(argv)
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, size=(args.steps, 24))
@@ -110,7 +117,15 @@ def main(argv=None) -> dict:
         "per_task": per_task,
         "vector_steps_per_s": {str(n): round(_time_vector(n, args.vector_steps, rng), 1)
                                for n in (8, 40)},
+        # the old VectorTaskEnv, ParallelVectorEnv on 1 and 2 workers and gymnasium's
+        # AsyncVectorEnv (2 workers) on the same envs, random actions
+        "parallel": parallel_bench.bench_env_stepping("tensegrity_incline", {}, args.parallel_envs,
+                                                      args.vector_steps, 3),
+        "load_average": parallel_bench.load(),
     }
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write(json.dumps(result) + "\n")
     print(json.dumps(result))
     return result
 

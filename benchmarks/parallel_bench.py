@@ -118,9 +118,8 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
 
 def _summary(head: dict, rates: dict, loads: list) -> dict:
     med = {k: round(statistics.median(v)) for k, v in rates.items()}
-    out = dict(head, steps_per_s=med, per_round=rates and {k: [round(x) for x in v]
-                                                          for k, v in rates.items()},
-               load_average=loads)
+    per_round = {k: [round(x) for x in v] for k, v in rates.items()}
+    out = dict(head, steps_per_s=med, per_round=per_round, load_average=loads)
     if "workers_2" in med:
         out["speedup_2_vs_1_workers"] = round(med["workers_2"] / med["workers_1"], 3)
         out["speedup_2_workers_vs_gym_async_2"] = round(med["workers_2"] / med["gym_async_2"],

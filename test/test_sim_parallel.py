@@ -32,8 +32,8 @@ def _policy(sampler):
 
 
 @pytest.mark.parametrize("family,kwargs,tasks,trajs,horizon", CASES)
-def test_sampler_results_are_bitwise_equal_for_every_worker_count(family, kwargs, tasks,
-                                                                   trajs, horizon):
+def test_sampler_results_are_bitwise_equal_for_every_worker_count(
+        family, kwargs, tasks, trajs, horizon):
     out = []
     for w in COUNTS:
         s = BatchSampler(family, trajs, horizon, kwargs, seed=3, num_workers=w)
@@ -49,6 +49,24 @@ def test_sampler_results_are_bitwise_equal_for_every_worker_count(family, kwargs
                 for name in ("obs", "actions", "rewards", "mask", "next_obs", "terminated",
                              "advantages"):
                     assert torch.equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_training_is_bitwise_the_same_for_every_worker_count():
+    from aedist_ros.learn.train import Trainer
+    from aedist_ros.learn.trpo import get_flat_params
+    runs = []
+    for w in COUNTS:
+        cfg = load_preset("ant_direction", {
+            "meta_batch_size": 2, "trajs_per_task": 2, "horizon": 10, "hidden_sizes": [16],
+            "num_workers": w, "eval_interval": 0, "checkpoint_interval": 0})
+        tr = Trainer(cfg)
+        rows = [tr.run_iteration() for _ in range(2)]
+        tr.sampler.close()
+        runs.append((get_flat_params(list(tr.policy.parameters())),
+                     [{k: v for k, v in r.items() if not k.startswith(("time", "wall"))}
+                      for r in rows]))
+    for params, rows in runs[1:]:
+        assert torch.equal(params, runs[0][0]) and rows == runs[0][1]
 
 
 def test_parallel_env_matches_vector_task_env_step_by_step():

@@ -43,7 +43,7 @@ from aedist_ros.learn.maml import MAMLTRPO, evaluate_adaptation
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, total_steps
 from aedist_ros.seeding import make_rng, seed_everything, spawn_seeds
-from aedist_ros.sim.parallel import resolve_num_workers
+from aedist_ros.sim.parallel import available_cores, resolve_num_workers
 
 #: columns of the learning curve (curve.csv / curve.json), in order
 CURVE_COLUMNS = ("iteration", "env_steps", "wall_time", "pre_return", "post_return", "kl",
@@ -99,6 +99,8 @@ class Trainer:
         self.progress = bool(progress)
         torch.set_num_threads(config.torch_threads)
         self.num_workers = resolve_num_workers(config.num_workers)
+        #: torch threads of the TRPO outer step (default: every core this process may use)
+        self.outer_threads = available_cores()
         seed_everything(config.seed)
         s_task, s_sample, s_eval_tasks, s_eval = spawn_seeds(config.seed, 4)
         self.task_rng = make_rng(s_task)
@@ -170,8 +172,9 @@ class Trainer:
         train = inner_eps[0] if inner_eps else valid
         weights = combine_task_weights(self.hooks, tasks, train, valid)
         t0 = time.perf_counter()
-        # the sampler's workers idle during the outer step: torch may use their cores
-        torch.set_num_threads(max(cfg.torch_threads, self.num_workers))
+        # the sampler's workers idle during the outer step: torch may use every core; the
+        # count does not follow num_workers, so results do not depend on num_workers either
+        torch.set_num_threads(max(cfg.torch_threads, self.outer_threads))
         try:
             stats = self.maml.step(inner_eps, valid, task_weights=weights, adapted=adapted)
         finally:

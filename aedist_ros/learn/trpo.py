@@ -79,8 +79,9 @@ def conjugate_gradient(avp: Callable[[torch.Tensor], torch.Tensor], b: torch.Ten
 def natural_step(g: torch.Tensor, hvp: Callable[[torch.Tensor], torch.Tensor], max_kl: float,
                  cg_iters: int = 10):
     """Full TRPO step ``s * sqrt(2 max_kl / s^T H s)`` for gradient ``g`` (descent direction
-    is ``-step``; ``H s`` comes from conjugate gradient's residual, no extra product). Returns ``(step, expected_improvement)``; ``step`` is None when the
-    quadratic model is degenerate (zero gradient or non-positive curvature)."""
+    is ``-step``; ``H s`` comes from conjugate gradient's residual, no extra product).
+    Returns ``(step, expected_improvement)``; ``step`` is None when the quadratic model is
+    degenerate (zero gradient or non-positive curvature)."""
     s, hs = conjugate_gradient(hvp, g, cg_iters, return_product=True)
     shs = float(torch.dot(s, hs))
     if not (shs > 0.0 and math.isfinite(shs)):
