@@ -215,3 +215,26 @@ def test_evaluate_policy_missing_checkpoint(tmp_path, capsys):
                         "tensegrity_incline", "--episodes", "1"])
     err = capsys.readouterr().err
     assert rc == 2 and "--checkpoint" in err and len(err.strip().splitlines()) == 1
+
+
+def test_gait_search_writes_a_warm_start_checkpoint(tmp_path, capsys):
+    from aedist_ros.learn.gait_search import main as search_main
+    out = tmp_path / "g.safetensors"
+    assert search_main(["--incline", "5", "--out", str(out), "--generations", "1",
+                        "--popsize", "2", "--elite", "1", "--seeds", "1"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    ck = load_checkpoint(out)
+    pol = ck.make_policy()
+    assert isinstance(pol, GaitResidualPolicy) and ck.state["kind"] == "gait_search"
+    mu = ck.params["mu.bias"].double().numpy()
+    assert np.allclose(pol.act(np.zeros(45), deterministic=True), mu)
+    assert len(ck.state["curve"]) == 2 and res["best"] == max(ck.state["curve"])
+    # a warm start for the expert trainer
+    cfg = ExpertConfig(family="tensegrity_incline", env_kwargs=SHORT,
+                       policy_class="gait_residual", iterations=1, trajs_per_task=2, horizon=2,
+                       hidden_sizes=(64, 64), activation="tanh", init_std=0.1,
+                       init_checkpoint=str(out))
+    assert cfg.hash() != cfg.replace(init_checkpoint="").hash()
+    warm, _ = train_expert(make_task(5.0), cfg)
+    assert warm.act(np.zeros(45), deterministic=True).shape == (50,)
+    assert search_main(["--incline", "45", "--out", str(tmp_path / "x")]) == 2
