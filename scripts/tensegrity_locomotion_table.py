@@ -1,4 +1,4 @@
-"""Regenerate results/tensegrity_locomotion/ (table JSON/Markdown, learning curves) from checkpoints.
+"""Regenerate results/tensegrity_locomotion/ (table JSON/Markdown, curves) from checkpoints.
 
 Every learned row is :func:`aedist_ros.learn.evaluate.evaluate` -- the code of the
 ``evaluate_policy`` console script -- on the committed checkpoints, deterministic mean action,
@@ -11,8 +11,10 @@ root)::
 
 Rows: ``scripted`` (the open-loop tuned gait of ``tensegrity_demo``), ``landing_zero`` (the
 gait-residual policy at initialisation: the scripted pattern and timing under landing control,
-i.e. with support-face tracking), ``expert`` (the cached expert of the nearest trained incline,
-``experts/``), and, where ``meta/`` holds a meta-policy, ``meta_0`` ... ``meta_3`` (before and
+i.e. with support-face tracking), ``search`` (the gait-search result of the nearest searched
+incline, ``search/``), ``expert`` (the cached TRPO expert of the nearest trained incline,
+``experts/``, warm-started from the search), and, where ``meta/`` holds a meta-policy,
+``meta_0`` ... ``meta_3`` (before and
 after 1-3 adaptation steps).
 """
 from __future__ import annotations
@@ -35,10 +37,10 @@ BAR = 1.5
 TARGETS = {0.0: 0.40, 10.0: 0.25, 20.0: 0.10, 24.0: 0.0}
 
 
-def experts(root: Path) -> dict[float, Path]:
-    """incline -> expert checkpoint, from an ExpertLibrary cache under ``root``."""
+def by_incline(root: Path, pattern: str) -> dict[float, Path]:
+    """incline -> checkpoint, for the checkpoints matching ``pattern`` under ``root``."""
     out = {}
-    for path in sorted(root.glob("*/*/*.safetensors")):
+    for path in sorted(root.glob(pattern)):
         st = load_checkpoint(path).state
         out[float(st["task"]["params"]["incline"])] = path
     return out
@@ -61,7 +63,8 @@ def main(argv=None) -> int:
                    default=[0.0, 5.0, 10.0, 15.0, 20.0, 24.0, 25.0, 30.0])
     args = p.parse_args(argv)
     out = Path(args.out)
-    ex = experts(out / "experts")
+    ex = by_incline(out / "experts", "*/*/*.safetensors")
+    found = by_incline(out / "search", "*.safetensors")
     init = out / "checkpoints" / "init_gait_residual.safetensors"
     metas = sorted((out / "meta").glob("*.safetensors")) if (out / "meta").is_dir() else []
     rows = []
@@ -72,6 +75,11 @@ def main(argv=None) -> int:
         if init.is_file():
             row["landing_zero"] = speed_row(evaluate(str(init), ENV, task, KWARGS, 0,
                                                      args.episodes))
+        if found:
+            src = min(found, key=lambda k: (abs(k - inc), -k))
+            res = evaluate(str(found[src]), ENV, task, KWARGS, 0, args.episodes)
+            row["search"] = {"trained_incline_deg": src, **speed_row(res),
+                             "checkpoint": str(found[src].relative_to(out))}
         if ex:
             src = min(ex, key=lambda k: (abs(k - inc), -k))
             res = evaluate(str(ex[src]), ENV, task, KWARGS, 0, args.episodes)
@@ -91,20 +99,23 @@ def main(argv=None) -> int:
              "episode_seconds": 30.0, "bar_length_m": BAR, "rows": rows}
     (out / "table.json").write_text(json.dumps(table, indent=2) + "\n")
     write_markdown(out, table)
-    plot_curves(out, ex)
+    plot_curves(out, ex, found)
     return 0
 
 
 def write_markdown(out: Path, table: dict) -> None:
-    lines = ["| incline (deg) | scripted gait | landing, zero residual | expert (trained at) | "
-             "expert sampled | target | met |", "|---|---|---|---|---|---|---|"]
+    lines = ["| incline (deg) | scripted gait | landing, zero residual | gait search (at) | "
+             "expert (trained at) | expert sampled | target | met |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in table["rows"]:
         lz = r.get("landing_zero", {}).get("speed_bar_lengths_s")
         e = r.get("expert", {})
+        g = r.get("search", {})
 
         def f(v):
             return "-" if v is None else f"{v:.3f}"
         lines.append(f"| {r['incline_deg']:g} | {f(r['scripted_bar_lengths_s'])} | {f(lz)} | "
+                     f"{f(g.get('speed_bar_lengths_s'))} ({g.get('trained_incline_deg', '-')}) | "
                      f"{f(e.get('speed_bar_lengths_s'))} ({e.get('trained_incline_deg', '-')}) "
                      f"| {f(e.get('sampled_speed_bar_lengths_s'))} | "
                      f"{f(r.get('target_bar_lengths_s'))} | {r.get('target_met', '-')} |")
@@ -113,22 +124,30 @@ def write_markdown(out: Path, table: dict) -> None:
                                   "action unless marked sampled.\n\n" + "\n".join(lines) + "\n")
 
 
-def plot_curves(out: Path, ex: dict) -> None:
-    if not ex:
+def plot_curves(out: Path, ex: dict, found: dict) -> None:
+    """learning_curves.png/json: gait-search objective and TRPO sampled return vs env steps."""
+    if not ex and not found:
         return
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(7, 4))
-    curves = {}
-    for inc, path in sorted(ex.items()):
-        st = load_checkpoint(path).state
-        curves[inc] = {"env_steps": st["env_steps"], "return": st["curve"]}
-        ax.plot(st["env_steps"], st["curve"], label=f"{inc:g} deg")
-    ax.set_xlabel("env steps (decisions = flips)")
-    ax.set_ylabel("sampled return (m uphill in 30 s)")
-    ax.set_title("tensegrity experts: TRPO, landing control, gait residual")
-    ax.legend()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    curves: dict = {"search": {}, "expert": {}}
+    for key, ax, group, ylabel in (
+            ("search", axes[0], found, "objective of the mean (m: mean + 0.5 worst of 2 seeds)"),
+            ("expert", axes[1], ex, "TRPO sampled return (m - 0.4 m/s x 30 s)")):
+        for inc, path in sorted(group.items()):
+            st = load_checkpoint(path).state
+            curves[key][f"{inc:g}"] = {"env_steps": st["env_steps"], "value": st["curve"]}
+            offset = 0
+            if key == "expert" and f"{inc:g}" in curves["search"]:
+                offset = curves["search"][f"{inc:g}"]["env_steps"][-1]
+            ax.plot([x + offset for x in st["env_steps"]], st["curve"], label=f"{inc:g} deg")
+        suffix = ", after the search" if key == "expert" else ""
+        ax.set_xlabel("env steps (decisions = flips)" + suffix)
+        ax.set_ylabel(ylabel, fontsize=8)
+        ax.set_title(f"{key}: landing control, gait residual", fontsize=9)
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "learning_curves.png", dpi=100)
     (out / "learning_curves.json").write_text(json.dumps(curves) + "\n")

@@ -238,3 +238,17 @@ def test_gait_search_writes_a_warm_start_checkpoint(tmp_path, capsys):
     warm, _ = train_expert(make_task(5.0), cfg)
     assert warm.act(np.zeros(45), deterministic=True).shape == (50,)
     assert search_main(["--incline", "45", "--out", str(tmp_path / "x")]) == 2
+
+
+def test_maml_locomotion_preset_trains_and_checkpoints_its_policy_class(tmp_path):
+    from aedist_ros.learn.config import load_preset
+    from aedist_ros.learn.train import Trainer
+    cfg = load_preset("tensegrity_locomotion").replace(**{
+        "meta_batch_size": 2, "trajs_per_task": 2, "horizon": 2, "num_iterations": 1,
+        "eval_interval": 0, "hidden_sizes": [8], "env_kwargs.episode_seconds": 4.0})
+    assert cfg.policy_class == "gait_residual" and cfg.env_kwargs["control"] == "landing"
+    tr = Trainer(cfg, tmp_path / "m")
+    tr.train()
+    assert isinstance(tr.policy, GaitResidualPolicy)
+    ck = load_checkpoint(tmp_path / "m" / "checkpoints" / "last.safetensors")
+    assert type(ck.make_policy()) is GaitResidualPolicy

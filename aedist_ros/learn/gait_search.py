@@ -24,7 +24,7 @@ and the env steps (decisions) and simulated seconds spent.
 Command line::
 
     python -m aedist_ros.learn.gait_search --incline DEG --out CKPT [--init CKPT]
-        [--generations 12] [--popsize 16] [--elite 4] [--seeds 2] [--seed 0]
+        [--start zero|hold] [--generations 12] [--popsize 16] [--elite 4] [--seeds 2] [--seed 0]
 """
 from __future__ import annotations
 
@@ -47,6 +47,20 @@ KIND = "gait_search"
 #: command-line settings recorded in the checkpoint
 SETTINGS = ("generations", "popsize", "elite", "seeds", "seed", "std")
 ENV_KWARGS = {"control": "landing", "episode_seconds": 30.0}
+
+
+def hold_start() -> np.ndarray:
+    """The ``--start hold`` mean: contraction residual +1, release pattern +1 (every cable
+    paid out: the robot settles low and wide), release time x2.2. On 20 degrees it stays
+    within about 1 m in 20 s (measured) where the zero action rolls 50 m back down: a start
+    from which the search looks for uphill progress instead of for a way to stop falling."""
+    a = np.ones(50)
+    a[48] = 0.0
+    return a
+
+
+#: named starting means of the search (``--start``)
+STARTS = {"zero": lambda: np.zeros(50), "hold": hold_start}
 
 
 def episode_distance(env: TensegrityLocomotionEnv, action: np.ndarray, seed: int
@@ -122,6 +136,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--incline", type=float, required=True)
     p.add_argument("--out", required=True, help="checkpoint to write (.safetensors)")
     p.add_argument("--init", help="start from this gait-residual checkpoint's mean")
+    p.add_argument("--start", choices=sorted(STARTS), default="zero",
+                   help="named starting mean when --init is not given (default zero: the "
+                        "scripted gait; hold: see hold_start)")
     p.add_argument("--generations", type=int, default=12)
     p.add_argument("--popsize", type=int, default=16)
     p.add_argument("--elite", type=int, default=4)
@@ -131,7 +148,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = p.parse_args(argv)
     try:
         make_task(args.incline)
-        init = None
+        init = STARTS[args.start]()
         if args.init:
             init = load_checkpoint(args.init).params["mu.bias"].double().numpy()
     except (ValueError, OSError) as exc:
@@ -142,7 +159,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     pol = to_policy(res["mu"], args.std, args.seed)
     state = {"kind": KIND, "task": make_task(args.incline).to_dict(),
              "curve": res["curve"], "env_steps": res["env_steps"], "best": res["best"],
-             "init": args.init or "", "seconds": round(res["seconds"], 1),
+             "init": args.init or args.start, "seconds": round(res["seconds"], 1),
              "settings": {k: getattr(args, k) for k in SETTINGS}}
     save_checkpoint(args.out, pol, {"env_kwargs": ENV_KWARGS, "family": "tensegrity_incline",
                                     "policy_class": "gait_residual"}, state)
