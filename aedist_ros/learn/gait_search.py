@@ -24,7 +24,8 @@ and the env steps (decisions) and simulated seconds spent.
 Command line::
 
     python -m aedist_ros.learn.gait_search --incline DEG --out CKPT [--init CKPT]
-        [--start zero|hold] [--generations 12] [--popsize 16] [--elite 4] [--seeds 2] [--seed 0]
+        [--start zero|hold|quick] [--init-sd 0.4] [--generations 12] [--popsize 16]
+        [--elite 4] [--seeds 2] [--seed 0] [--std 0.1]
 """
 from __future__ import annotations
 
@@ -45,7 +46,7 @@ from aedist_ros.sim.tensegrity_locomotion import TensegrityLocomotionEnv
 
 KIND = "gait_search"
 #: command-line settings recorded in the checkpoint
-SETTINGS = ("generations", "popsize", "elite", "seeds", "seed", "std")
+SETTINGS = ("generations", "popsize", "elite", "seeds", "seed", "std", "init_sd", "start")
 ENV_KWARGS = {"control": "landing", "episode_seconds": 30.0}
 
 
@@ -59,8 +60,17 @@ def hold_start() -> np.ndarray:
     return a
 
 
+def quick_start() -> np.ndarray:
+    """The ``--start quick`` mean: the scripted pattern with quicker timing (contraction x0.62,
+    release x0.53: timing actions -0.6, -0.8), the best of a hand-run handful of timings on 0
+    and 10 degrees (0.70 and 0.53 m/s over 30 s, seed 0)."""
+    a = np.zeros(50)
+    a[48], a[49] = -0.6, -0.8
+    return a
+
+
 #: named starting means of the search (``--start``)
-STARTS = {"zero": lambda: np.zeros(50), "hold": hold_start}
+STARTS = {"zero": lambda: np.zeros(50), "hold": hold_start, "quick": quick_start}
 
 
 def episode_distance(env: TensegrityLocomotionEnv, action: np.ndarray, seed: int
@@ -145,6 +155,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--std", type=float, default=0.1, help="std written into the policy")
+    p.add_argument("--init-sd", type=float, default=0.4, help="initial search std (0.4)")
     args = p.parse_args(argv)
     try:
         make_task(args.incline)
@@ -155,7 +166,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"gait_search: error: {exc}", file=sys.stderr)
         return 2
     res = search(args.incline, init, args.generations, args.popsize, args.elite, args.seeds,
-                 args.seed, progress=True)
+                 args.seed, init_sd=args.init_sd, progress=True)
     pol = to_policy(res["mu"], args.std, args.seed)
     state = {"kind": KIND, "task": make_task(args.incline).to_dict(),
              "curve": res["curve"], "env_steps": res["env_steps"], "best": res["best"],
