@@ -7,10 +7,15 @@ from __future__ import annotations
 
 from aedist_ros.sim import FAMILIES
 from aedist_ros.sim.base import Task
+from aedist_ros.sim.conventions import with_convention
 
 
 def parse_task_spec(spec: str) -> Task:
-    """``'tensegrity_incline:incline=10,heading=0'`` -> Task; ValueError naming what is wrong."""
+    """``'tensegrity_incline:incline=10,heading=0'`` -> Task; ValueError naming what is wrong.
+
+    An Ant spec may name its convention (:mod:`aedist_ros.sim.conventions`):
+    ``ant_direction:direction=1,convention=rllab`` is ``ant_direction_rllab:direction=1``.
+    """
     if not isinstance(spec, str) or not spec:
         raise ValueError(f"task spec must be 'family:key=value,...', got {spec!r}")
     family, _, rest = spec.partition(":")
@@ -24,6 +29,12 @@ def parse_task_spec(spec: str) -> Task:
         if not sep:
             raise ValueError(f"task spec {spec!r}: {item!r} is not key=value")
         value = value.strip()
+        if key.strip() == "convention":
+            try:
+                family = with_convention(family, value)
+            except ValueError as exc:
+                raise ValueError(f"task spec {spec!r}: {exc}") from None
+            continue
         try:
             if value.startswith("(") and value.endswith(")"):
                 params[key.strip()] = tuple(float(v) for v in value[1:-1].split(","))

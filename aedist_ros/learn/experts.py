@@ -407,6 +407,8 @@ DEFAULT_GRIDS: dict[str, dict[str, Any]] = {
     "tensegrity_incline": {"incline": [-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0],
                            "heading": [0.0]},
 }
+DEFAULT_GRIDS.update({f + "_rllab": DEFAULT_GRIDS[f]  # rllab's Ant: the same task spaces
+                      for f in ("ant_direction", "ant_velocity", "ant_goal")})
 
 
 def _grid_values(name: str, spec: Any) -> list:
@@ -595,13 +597,19 @@ def _make_sampler(config: ExpertConfig, trajs: int, horizon: int,
 
 
 def train_expert(task: Task, config: ExpertConfig, sampler: Optional[BatchSampler] = None,
-                 progress: bool = False) -> tuple[GaussianMLPPolicy, dict]:
+                 progress: bool = False, partial: Optional[Union[str, os.PathLike]] = None,
+                 save_every: int = 10) -> tuple[GaussianMLPPolicy, dict]:
     """Train one expert on ``task`` from scratch with single-task TRPO.
 
     Returns ``(policy, info)``; ``info`` holds ``curve`` (mean sampled return per iteration),
     ``env_steps`` (cumulative), ``best_iteration``, ``best_return``, ``final_return``,
     ``train_seconds`` and ``seed``. ``sampler`` (its trajectories per task and horizon must
     match the config) is reused when given; its random stream is reseeded.
+
+    ``partial``: a checkpoint path for the unfinished run, written every ``save_every``
+    iterations (policy, best parameters, sampler RNG, curve, iteration; see
+    :class:`_PartialRun`). When it exists and belongs to the same task and config hash,
+    training resumes from it and continues exactly as an uninterrupted run would.
     """
     if task.family != config.family:
         raise ValueError(f"task {task.name} is not of the config's family {config.family!r}")
@@ -626,10 +634,17 @@ def train_expert(task: Task, config: ExpertConfig, sampler: Optional[BatchSample
         steps: list[int] = []
         total = 0
         best, best_it, best_params = -math.inf, -1, None
+        run = _PartialRun(partial, task, config) if partial is not None else None
+        start = 0
+        if run is not None and run.exists():
+            start, curve, steps, best, best_it, best_params = run.load(policy, sampler)
+            total = steps[-1] if steps else 0
         from tqdm import tqdm
-        bar = tqdm(range(config.iterations), file=sys.stderr, disable=not progress,
+        bar = tqdm(range(start, config.iterations), file=sys.stderr, disable=not progress,
                    desc=task.name, unit="it", dynamic_ncols=True, leave=False)
         for it in bar:
+            if run is not None and it > start and it % save_every == 0:
+                run.save(it, policy, sampler, curve, steps, best, best_it, best_params)
             eps = sampler.sample(policy, [task])
             ret = eps[0].mean_return()
             total += eps[0].num_steps
@@ -653,7 +668,63 @@ def train_expert(task: Task, config: ExpertConfig, sampler: Optional[BatchSample
     info = {"curve": curve, "env_steps": steps, "best_iteration": best_it,
             "best_return": float(best), "final_return": float(final),
             "train_seconds": round(time.perf_counter() - t0, 3), "seed": seed}
+    if run is not None:
+        run.remove()
     return policy, info
+
+
+class _PartialRun:
+    """The resumable state of an unfinished :func:`train_expert` run: ``<path>`` holds the
+    policy, the sampler's RNG and (JSON) the iteration, curve and best return; ``<path>`` with
+    ``.best`` before the suffix holds the best parameters so far; ``.json`` beside it the
+    curve (for progress reports). Tens of KB."""
+
+    KIND = "aedist_ros.expert_partial"
+
+    def __init__(self, path: Union[str, os.PathLike], task: Task, config: ExpertConfig):
+        self.path = Path(path)
+        self.best_path = self.path.with_name(self.path.stem + ".best.safetensors")
+        self.json_path = self.path.with_suffix(".json")
+        self.task, self.config_hash = task, config.hash()
+
+    def exists(self) -> bool:
+        return self.path.is_file()
+
+    def save(self, it, policy, sampler, curve, steps, best, best_it, best_params) -> None:
+        state = {"kind": self.KIND, "task_name": self.task.name,
+                 "config_hash": self.config_hash, "iteration": it, "curve": curve,
+                 "env_steps": steps, "best_return": best, "best_iteration": best_it}
+        if best_params is not None:
+            holder = GaussianMLPPolicy(**policy.spec()).to(best_params[0].dtype)
+            with torch.no_grad():
+                for p, v in zip(holder.parameters(), best_params):
+                    p.copy_(v)
+            save_checkpoint(self.best_path, holder, {}, {"kind": self.KIND})
+        save_checkpoint(self.path, policy, {}, state, {"sampler": sampler.rng})
+        _atomic_write(self.json_path, json.dumps(state))
+
+    def load(self, policy, sampler):
+        ckpt = load_checkpoint(self.path, policy)
+        st = ckpt.state
+        if st.get("kind") != self.KIND or st.get("task_name") != self.task.name \
+                or st.get("config_hash") != self.config_hash:
+            raise ExpertCacheError(f"partial expert run {str(self.path)!r} is for "
+                                   f"{st.get('task_name')!r} (config "
+                                   f"{st.get('config_hash')!r}), expected {self.task.name!r} "
+                                   f"(config {self.config_hash}); remove it to start over")
+        from aedist_ros.learn.checkpoint import restore_rng
+        restore_rng(sampler.rng, ckpt.rng_states["sampler"])
+        best_params = None
+        if self.best_path.is_file():
+            best_params = [p.detach().clone() for p in
+                           load_checkpoint(self.best_path).make_policy().parameters()]
+        return (int(st["iteration"]), list(st["curve"]), list(st["env_steps"]),
+                float(st["best_return"]), int(st["best_iteration"]), best_params)
+
+    def remove(self) -> None:
+        for p in (self.path, self.best_path, self.json_path):
+            if p.exists():
+                p.unlink()
 
 
 # -- the library -----------------------------------------------------------------------------
@@ -915,7 +986,9 @@ class ExpertLibrary:
     def _train(self, target: Task, path: Path) -> GaussianMLPPolicy:
         cfg = self.config
         sampler = self._sampler(cfg.trajs_per_task, cfg.horizon)
-        policy, info = train_expert(target, cfg, sampler, progress=self.progress)
+        partial = path.with_name(path.name[:-len(".safetensors")] + ".partial.safetensors")
+        policy, info = train_expert(target, cfg, sampler, progress=self.progress,
+                                    partial=partial)
         state = {"kind": EXPERT_KIND, "task": target.to_dict(), "task_name": target.name,
                  "config_hash": self.config_hash, "iterations": cfg.iterations, **info}
         self.root.mkdir(parents=True, exist_ok=True)

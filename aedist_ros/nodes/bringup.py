@@ -65,6 +65,22 @@ def _checkpoint_env_kwargs(checkpoint: str, params_file: str):
     return None
 
 
+def _sim_convention(params_file: str) -> str:
+    """The Ant convention of the tasks the params file's sim_node hosts ('' if none; the
+    policy node refuses a checkpoint of the other). ValueError for mixed conventions."""
+    import yaml
+    from aedist_ros.graph_tasks import parse_task_spec
+    from aedist_ros.sim.conventions import sim_convention
+    with open(params_file, encoding="utf-8") as f:
+        doc = yaml.safe_load(f) or {}
+    specs = ((doc.get("sim_node") or {}).get("ros__parameters") or {}).get("task_specs") or []
+    try:
+        families = [parse_task_spec(s).family for s in specs]
+    except ValueError:
+        return ""   # the sim node reports the malformed spec
+    return sim_convention(families)
+
+
 def run(argv=None) -> int:
     """Parse arguments, build the graph, spin; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -87,7 +103,8 @@ def run(argv=None) -> int:
     try:
         subs = 2 if args.bag else 1   # aedist_node (+ recorder) on /aedist/transition
         nodes.append(PolicyNode(parameter_overrides=[
-            Parameter("checkpoint", value=os.path.abspath(args.checkpoint))]))
+            Parameter("checkpoint", value=os.path.abspath(args.checkpoint)),
+            Parameter("convention", value=_sim_convention(params_file))]))
         ae = AEDistNode()
         nodes.append(ae)
         if args.bag:

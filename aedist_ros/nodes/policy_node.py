@@ -21,6 +21,7 @@ from aedist_ros.learn.online import OnlineAdapter
 from aedist_ros.nodes.common import (StartupError, declare_and_read, hot_publisher,
                                      hot_subscription, qos, run_nodes)
 from aedist_ros.ros import codec, params as P, topics as T
+from aedist_ros.sim.conventions import check_served
 
 
 class PolicyNode(Node):
@@ -37,6 +38,11 @@ class PolicyNode(Node):
             raise StartupError(str(exc)) from None
         self.obs_dim, self.act_dim = policy.obs_dim, policy.act_dim
         mconf = ckpt.config or {}
+        try:
+            check_served(str(mconf.get("family", "")), cfg["convention"],
+                         f"checkpoint {cfg['checkpoint']}")
+        except ValueError as exc:
+            raise StartupError(str(exc)) from None
         self.adapter = OnlineAdapter(
             policy, adapt_after=int(cfg["adapt_after_episodes"]),
             max_steps=int(cfg["adapt_steps"]), step_size=float(cfg["adapt_step_size"]),

@@ -63,6 +63,12 @@ def _task_specs(v):
     return None
 
 
+def _convention(v):
+    from aedist_ros.sim.conventions import CONVENTIONS
+    return None if v == "" or v in CONVENTIONS else \
+        f"must be '' (not checked) or one of {', '.join(CONVENTIONS)}"
+
+
 def _json_object(v):
     try:
         obj = json.loads(v or "{}")
@@ -117,6 +123,8 @@ POLICY = (
     ParamSpec("deterministic", False, "serve the mean action instead of sampling"),
     ParamSpec("seed", 0, "seed of the action noise (per task: seed + task index)",
               _non_negative),
+    ParamSpec("convention", "", "Ant convention of the sim served (project or rllab; '' = not "
+              "checked): a checkpoint trained under the other is refused", _convention),
 )
 
 AEDIST = (

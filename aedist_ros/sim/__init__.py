@@ -2,7 +2,8 @@
 
 ``make_env(family)`` builds the environment that hosts a task family, ``make_vector_env`` a
 batch of them. Importing this package registers the Gymnasium ids ``aedist_ros/Tensegrity-v0``,
-``aedist_ros/Ant-v0`` and ``aedist_ros/PointGoal-v0``.
+``aedist_ros/Ant-v0``, ``aedist_ros/AntRllab-v0`` (rllab's Ant, the reference's; see
+:mod:`aedist_ros.sim.conventions`) and ``aedist_ros/PointGoal-v0``.
 """
 from __future__ import annotations
 
@@ -19,6 +20,9 @@ FAMILIES: dict[str, str] = {
     "ant_direction": "aedist_ros.sim.ant:AntEnv",
     "ant_velocity": "aedist_ros.sim.ant:AntEnv",
     "ant_goal": "aedist_ros.sim.ant:AntEnv",
+    "ant_direction_rllab": "aedist_ros.sim.ant_rllab:AntRllabEnv",
+    "ant_velocity_rllab": "aedist_ros.sim.ant_rllab:AntRllabEnv",
+    "ant_goal_rllab": "aedist_ros.sim.ant_rllab:AntRllabEnv",
     "tensegrity_incline": "aedist_ros.sim.tensegrity:TensegrityEnv",
 }
 
@@ -26,6 +30,7 @@ FAMILIES: dict[str, str] = {
 GYM_IDS: dict[str, str] = {
     "aedist_ros/Tensegrity-v0": "aedist_ros.sim.tensegrity:TensegrityEnv",
     "aedist_ros/Ant-v0": "aedist_ros.sim.ant:AntEnv",
+    "aedist_ros/AntRllab-v0": "aedist_ros.sim.ant_rllab:AntRllabEnv",
     "aedist_ros/PointGoal-v0": "aedist_ros.sim.point:PointEnv",
 }
 

@@ -1,0 +1,53 @@
+"""The rllab-Ant presets carry the reference's settings; their trainers and checks smoke-run."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from aedist_ros.learn.config import load_preset
+from aedist_ros.learn.experts import load_expert_config
+from aedist_ros.learn.train import Trainer
+
+torch.set_num_threads(1)
+REFERENCE = dict(meta_batch_size=40, horizon=200, fast_lr=0.1, first_order=False, max_kl=0.01,
+                 cg_iters=10, num_inner_steps=1, hidden_sizes=(100, 100), init_std=1.0,
+                 env_kwargs={})
+
+
+@pytest.mark.parametrize("preset,family,trajs", [
+    ("ant_direction_rllab", "ant_direction_rllab", 40),
+    ("ant_velocity_rllab", "ant_velocity_rllab", 20)])
+def test_maml_presets_are_the_references(preset, family, trajs):
+    cfg = load_preset(preset)
+    assert cfg.family == family and cfg.trajs_per_task == trajs and cfg.algo == "maml"
+    for k, v in REFERENCE.items():
+        assert getattr(cfg, k) == v, k
+
+
+@pytest.mark.parametrize("preset", ["ant_direction_rllab", "ant_velocity_rllab"])
+def test_expert_presets(preset):
+    cfg = load_expert_config(preset)
+    assert cfg.family == preset and cfg.trajs_per_task == 100 and cfg.horizon == 200
+    assert cfg.max_kl == 0.01 and cfg.env_kwargs == {}
+
+
+def test_maml_smoke_on_rllab_ant(tmp_path):
+    cfg = load_preset("ant_direction_rllab", {
+        "meta_batch_size": 2, "trajs_per_task": 2, "horizon": 10, "num_iterations": 2,
+        "hidden_sizes": [8], "eval_interval": 0, "checkpoint_interval": 0})
+    tr = Trainer(cfg, tmp_path)
+    rows = tr.train()
+    assert len(rows) == 2 and tr.policy.obs_dim == 125
+    assert (tmp_path / "checkpoints" / "last.safetensors").is_file()
+
+
+def test_checks_script_smoke():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from ant_rllab_checks import run
+    out = run(seeds=1, episodes=2, tasks=2, trajs=2, iterations=2, trpo_trajs=2)
+    assert set(out) == {"reference", "random_init", "zero_action", "trpo"}
+    assert out["zero_action"]["lengths"] == [200] * 5
+    assert isinstance(out["trpo"]["rllab_rises_faster"], bool)
