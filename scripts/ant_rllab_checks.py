@@ -8,8 +8,11 @@
    protocol, ``--tasks`` tasks drawn from {-1, +1} with 20 trajectories each.
 2. ``zero_action``: length and return of zero-action episodes (they must last 200 steps).
 3. ``trpo``: 20 single-task TRPO iterations on direction +1, rllab's Ant against the project
-   Ant's torque preset (action_scale 150, frame_skip 2), the same seed and batch; the rise is
-   the mean of the last 5 iterations minus the first iteration's return.
+   Ant's torque preset (action_scale 150, frame_skip 2), the same seeds and batch. ``slope``:
+   the least-squares slope of the training return per iteration (every iteration counts);
+   ``rise``: the mean of the last 5 iterations minus that of the first 5. Single iterations
+   of 50 trajectories are noisy (the first version of this check took the last-5 mean minus
+   the first iteration, and its first iteration of rllab's Ant happened to be high).
 
 Prints one JSON object (``--out`` also writes it). Usage:
     OMP_NUM_THREADS=1 .venv/bin/python scripts/ant_rllab_checks.py \\
@@ -105,16 +108,20 @@ def trpo_rise(family: str, env_kwargs: dict, iterations: int, trajs: int, seed: 
     _, info = train_expert(Task.make(family, direction=1.0), cfg)
     c = info["curve"]
     k = min(5, len(c))
+    slope = float(np.polyfit(np.arange(len(c)), c, 1)[0]) if len(c) > 1 else 0.0
     return {"family": family, "env_kwargs": env_kwargs, "iterations": iterations,
             "trajs_per_iteration": trajs, "seed": seed, "curve": [round(x, 3) for x in c],
-            "first": round(c[0], 3), "last5_mean": round(float(np.mean(c[-k:])), 3),
-            "rise": round(float(np.mean(c[-k:]) - c[0]), 3),
+            "first5_mean": round(float(np.mean(c[:k])), 3),
+            "last5_mean": round(float(np.mean(c[-k:])), 3),
+            "rise": round(float(np.mean(c[-k:]) - np.mean(c[:k])), 3),
+            "slope": round(slope, 4),
             "env_steps": int(info["env_steps"][-1]),
             "wall_s": round(time.perf_counter() - t0, 1)}
 
 
 def run(seeds: int = 8, episodes: int = 50, tasks: int = 40, trajs: int = 20,
-        iterations: int = 20, trpo_trajs: int = 50, seed: int = 0) -> dict:
+        iterations: int = 20, trpo_trajs: int = 50, seed: int = 0,
+        trpo_seeds: tuple = (0,)) -> dict:
     """Every check; small arguments make a smoke run."""
     paired = [paired_random_return(s, episodes) for s in range(seeds)]
     vals = [p["direction_averaged_return"] for p in paired]
@@ -124,11 +131,15 @@ def run(seeds: int = 8, episodes: int = 50, tasks: int = 40, trajs: int = 20,
                            "sampled": sampled_random_return(seed, tasks, trajs)},
            "zero_action": zero_action()}
     if iterations > 0:
-        rl = trpo_rise(FAMILY, {}, iterations, trpo_trajs, seed)
-        tq = trpo_rise(TORQUE_PRESET["family"], TORQUE_PRESET["env_kwargs"], iterations,
-                       trpo_trajs, seed)
-        out["trpo"] = {"rllab": rl, "torque_preset": tq,
-                       "rllab_rises_faster": rl["rise"] > tq["rise"]}
+        rows = []
+        for s in trpo_seeds:
+            rl = trpo_rise(FAMILY, {}, iterations, trpo_trajs, s)
+            tq = trpo_rise(TORQUE_PRESET["family"], TORQUE_PRESET["env_kwargs"], iterations,
+                           trpo_trajs, s)
+            rows.append({"seed": s, "rllab": rl, "torque_preset": tq,
+                         "rllab_rises_faster": rl["slope"] > tq["slope"]})
+        out["trpo"] = {"per_seed": rows,
+                       "rllab_rises_faster": all(r["rllab_rises_faster"] for r in rows)}
     return out
 
 
@@ -139,12 +150,14 @@ def main() -> None:
     ap.add_argument("--tasks", type=int, default=40, help="tasks of the sampled estimate")
     ap.add_argument("--iterations", type=int, default=20, help="TRPO iterations (0: skip)")
     ap.add_argument("--trpo-trajs", type=int, default=50, help="trajectories per iteration")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="seed of the sampled estimate")
+    ap.add_argument("--trpo-seeds", type=int, nargs="+", default=[0, 1],
+                    help="seeds of the TRPO comparison")
     ap.add_argument("--out", help="also write the JSON here")
     args = ap.parse_args()
     torch.set_num_threads(1)
     out = run(args.seeds, args.episodes, args.tasks, 20, args.iterations, args.trpo_trajs,
-              args.seed)
+              args.seed, tuple(args.trpo_seeds))
     text = json.dumps(out, indent=1)
     if args.out:
         with open(args.out, "w") as f:

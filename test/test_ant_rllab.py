@@ -129,13 +129,14 @@ def test_random_policy_step0_return_is_about_the_references():
     """Direction-averaged step-0 return of the initial policy (std 1). The trajectory does not
     depend on the direction, so averaging its returns under +1 and -1 leaves survive + costs.
     Reference (cbfinn/maml_rl random init, 0 steps): 3.1. The bounds come from
-    results/maml_ant_direction_rllab/checks.json (8 seeds x 50 episodes)."""
+    results/maml_ant_direction_rllab/checks.json: 3.72 with a spread of 0.34 over 8 seeds of
+    50 episodes (3.06-4.03); 20 episodes, about 0.5: 3.7 +- 1.5."""
     import sys
     from pathlib import Path
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
     from ant_rllab_checks import paired_random_return
     got = paired_random_return(seed=0, episodes=20)
-    assert 2.0 <= got["direction_averaged_return"] <= 5.5, got
+    assert 2.2 <= got["direction_averaged_return"] <= 5.2, got
     assert got["mean_length"] > 60
 
 

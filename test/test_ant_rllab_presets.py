@@ -51,3 +51,4 @@ def test_checks_script_smoke():
     assert set(out) == {"reference", "random_init", "zero_action", "trpo"}
     assert out["zero_action"]["lengths"] == [200] * 5
     assert isinstance(out["trpo"]["rllab_rises_faster"], bool)
+    assert {"slope", "rise"} <= set(out["trpo"]["per_seed"][0]["rllab"])

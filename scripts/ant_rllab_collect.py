@@ -1,0 +1,258 @@
+"""Copy the rllab-Ant long runs' small resumable state and curves into results/, with a table.
+
+Reads what ``scripts/ant_rllab_evidence.sh`` writes under ``runs/ant_rllab/`` and writes
+``results/maml_ant_direction_rllab/``:
+
+* ``oracles/<task>.*``: each direction's expert (finished) or its partial run (policy, best
+  parameters, sampler RNG, iteration and curve: what ``train_experts`` resumes from), and
+  ``oracles/curve.png``;
+* ``maml_mb<M>_s<S>/``: ``checkpoints/last.safetensors`` (parameters, RNG streams, iteration:
+  what ``train_maml --resume`` continues from), ``checkpoints/best.safetensors``,
+  ``config.json``, ``curve.csv``, ``curve.png``, ``eval.csv`` when evaluated;
+* ``summary.json`` (``protocol``, ``budget``, ``seeds``; ``null`` where nothing is measured yet)
+  and ``README.md`` with the table beside the reference's rows.
+
+To resume in a new checkout, copy the directories back (``--restore``) and rerun the evidence
+script. Usage::
+
+    .venv/bin/python scripts/ant_rllab_collect.py [--runs runs/ant_rllab] [--restore]
+"""
+import argparse
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "results" / "maml_ant_direction_rllab"
+REF = {"maml": [8.7, 499.2, 500.7, 499.1], "pretrained": [3.2, 1.3, 6.5, 6.9],
+       "random": [3.1, 9.3, 16.0, 26.1], "oracle": 524.8}
+TARGETS = {"oracle": 450.0, "maml_step1": 400.0, "maml_step0_max": 20.0}
+RUN_FILES = ("config.json", "curve.csv", "curve.json", "curve.png", "eval.csv", "eval.json")
+
+
+def _rel(p: Path) -> str:
+    return str(p.resolve().relative_to(ROOT))
+
+
+def collect_oracles(runs: Path) -> list[dict]:
+    """Copy each direction's expert or partial run; return one row per direction."""
+    dst = OUT / "oracles"
+    dst.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for hash_dir in sorted((runs / "experts" / "ant_direction_rllab").glob("*")):
+        for cfg in hash_dir.glob("config.json"):
+            shutil.copy2(cfg, dst / "config.json")
+        (dst / "cache.json").write_text(json.dumps({"config_hash": hash_dir.name}) + "\n")
+        slugs = {_slug(p.name) for p in hash_dir.glob("*.safetensors")}
+        for slug in sorted(slugs):
+            done = hash_dir / f"{slug}.safetensors"
+            files = [done, *hash_dir.glob(f"{slug}.returns.json")] if done.is_file() \
+                else sorted(hash_dir.glob(f"{slug}.partial*"))
+            for f in files:
+                shutil.copy2(f, dst / f.name)
+            rows.append(_oracle_row(hash_dir, slug, done.is_file()))
+    _plot_oracles(rows, dst / "curve.png")
+    return rows
+
+
+def _slug(name: str) -> str:
+    for suffix in (".partial.best.safetensors", ".partial.safetensors", ".safetensors"):
+        if name.endswith(suffix):
+            return name[:-len(suffix)]
+    return name
+
+
+def _oracle_row(hash_dir: Path, slug: str, done: bool) -> dict:
+    from aedist_ros.learn.checkpoint import load_checkpoint
+    if done:
+        st = load_checkpoint(hash_dir / f"{slug}.safetensors").state
+        rj = hash_dir / f"{slug}.returns.json"
+        r_expert = None
+        if rj.is_file():
+            vals = [v["mean"] for v in json.loads(rj.read_text()).get("returns", {}).values()]
+            r_expert = vals[0] if vals else None
+    else:
+        st = json.loads((hash_dir / f"{slug}.partial.json").read_text())
+        r_expert = None
+    curve = st["curve"]
+    return {"task": st.get("task_name", slug), "finished": done, "iterations": len(curve),
+            "env_steps": int(st["env_steps"][-1]) if st["env_steps"] else 0,
+            "best_training_return": float(max(curve)) if curve else None,
+            "last10_training_return": float(np.mean(curve[-10:])) if curve else None,
+            "expert_return": r_expert, "curve": [round(c, 3) for c in curve]}
+
+
+def _plot_oracles(rows: list[dict], path: Path) -> None:
+    if not rows:
+        return
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for r in rows:
+        ax.plot(r["curve"], label=r["task"])
+    ax.axhline(REF["oracle"], color="k", ls="--", lw=0.8, label="reference oracle 524.8")
+    ax.set_xlabel("TRPO iteration (20 000 steps)")
+    ax.set_ylabel("mean training return")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def collect_maml(runs: Path) -> list[dict]:
+    """Copy every MAML run's resumable state and curves; one row per run."""
+    rows = []
+    for run in sorted(runs.glob("maml_direction_mb*_s*")):
+        if not run.is_dir() or not (run / "curve.csv").is_file():
+            continue
+        dst = OUT / run.name.replace("maml_direction_", "maml_")
+        (dst / "checkpoints").mkdir(parents=True, exist_ok=True)
+        for name in RUN_FILES:
+            if (run / name).is_file():
+                shutil.copy2(run / name, dst / name)
+        for name in ("last.safetensors", "best.safetensors"):
+            if (run / "checkpoints" / name).is_file():
+                shutil.copy2(run / "checkpoints" / name, dst / "checkpoints" / name)
+        with open(run / "curve.csv") as f:
+            curve = list(csv.DictReader(f))
+        cfg = json.loads((run / "config.json").read_text())
+        evals = []
+        if (run / "eval.csv").is_file():
+            with open(run / "eval.csv") as f:
+                evals = list(csv.DictReader(f))
+        last = evals[-1] if evals else None
+        steps = [float(last[f"return_step{j}"]) for j in range(4)
+                 if last and f"return_step{j}" in last] if last else None
+        rows.append({"run": _rel(dst), "seed": cfg["seed"],
+                     "meta_batch_size": cfg["meta_batch_size"],
+                     "trajs_per_task": cfg["trajs_per_task"], "iterations": len(curve),
+                     "env_steps": int(float(curve[-1]["env_steps"])) if curve else 0,
+                     "wall_s": float(curve[-1]["wall_time"]) if curve else 0.0,
+                     "pre_return_first": float(curve[0]["pre_return"]) if curve else None,
+                     "post_return_first": float(curve[0]["post_return"]) if curve else None,
+                     "pre_return_last": float(curve[-1]["pre_return"]) if curve else None,
+                     "post_return_last": float(curve[-1]["post_return"]) if curve else None,
+                     "eval_iteration": int(last["iteration"]) if last else None,
+                     "eval_returns": steps})
+    return rows
+
+
+def summary(oracles: list[dict], maml: list[dict], checks: dict) -> dict:
+    def mean(xs):
+        xs = [x for x in xs if x is not None]
+        return float(np.mean(xs)) if xs else None
+    evals = [r["eval_returns"] for r in maml if r["eval_returns"]]
+    proto_maml = [mean(e[j] for e in evals) for j in range(4)] if evals else [None] * 4
+    rand0 = (checks.get("random_init") or {}).get("sampled", {}).get("mean_return")
+    oracle = mean(r["expert_return"] for r in oracles) if oracles and all(
+        r["expert_return"] is not None for r in oracles) else None
+    return {
+        "protocol": {"maml": proto_maml, "pretrained": [None] * 4,
+                     "random": [rand0, None, None, None], "oracle": oracle},
+        "protocol_note": "maml: the trainer's periodic evaluation (eval.csv, 40 held-out tasks, "
+                         "20 trajectories, step sizes 0.1 then 0.05) of the latest evaluated "
+                         "iteration, averaged over seeds; random step 0: checks.json (40 tasks "
+                         "x 20 trajectories); null: not measured yet",
+        "oracle_training": [{k: v for k, v in r.items() if k != "curve"} for r in oracles],
+        "budget": {"meta_iterations": sum(r["iterations"] for r in maml),
+                   "env_steps": sum(r["env_steps"] for r in maml),
+                   "wall_s": round(sum(r["wall_s"] for r in maml), 1),
+                   "oracle_env_steps": sum(r["env_steps"] for r in oracles)},
+        "seeds": maml,
+        "reference": REF, "targets": TARGETS,
+    }
+
+
+def _f(x, nd=1):
+    return "-" if x is None else f"{x:.{nd}f}"
+
+
+def readme(s: dict) -> str:
+    p, b = s["protocol"], s["budget"]
+    lines = [
+        "# MAML on rllab's Ant forward/backward (ant_direction_rllab)",
+        "",
+        "rllab's Ant (`aedist_ros/AntRllab-v0`, the reference's conventions; see "
+        "`aedist_ros/sim/ant_rllab.py`), preset `params/maml/ant_direction_rllab.yaml` with "
+        "the meta-batch given below. Runs: `scripts/ant_rllab_evidence.sh` (background, "
+        "resumable); this directory: `scripts/ant_rllab_collect.py`. "
+        "Runs still in progress: every number is the state at collection time.",
+        "",
+        "| row | 0 steps | 1 step | 2 steps | 3 steps |",
+        "|---|---|---|---|---|",
+    ]
+    for key, name in (("maml", "MAML"), ("pretrained", "pretrained"), ("random", "random init")):
+        ref = REF[key]
+        lines.append(f"| reference {name} | " + " | ".join(_f(x) for x in ref) + " |")
+        lines.append(f"| ours {name} | " + " | ".join(_f(x) for x in p[key]) + " |")
+    lines.append(f"| reference oracle | {_f(REF['oracle'])} | | | |")
+    lines.append(f"| ours oracle | {_f(p['oracle'])} | | | |")
+    lines += ["", "Targets (issue 14): oracle >= 450, MAML after one step >= 400 with 0 steps "
+              "<= 20. '-': not measured yet.", "",
+              "## Budget so far", "",
+              f"- MAML: {b['meta_iterations']} meta-iterations, {b['env_steps']:,} env steps, "
+              f"{b['wall_s']:.0f} s of training wall time (reference: 500-800 meta-iterations, "
+              "meta-batch 40)",
+              f"- oracles: {b['oracle_env_steps']:,} env steps (reference: 40 M)", ""]
+    lines += ["## MAML runs", "", "| run | meta-batch | trajs/task | iterations | env steps | "
+              "pre / post return, first iteration | last iteration |",
+              "|---|---|---|---|---|---|---|"]
+    for r in s["seeds"]:
+        lines.append(f"| {r['run']} | {r['meta_batch_size']} | {r['trajs_per_task']} | "
+                     f"{r['iterations']} | {r['env_steps']:,} | {_f(r['pre_return_first'])} / "
+                     f"{_f(r['post_return_first'])} | {_f(r['pre_return_last'])} / "
+                     f"{_f(r['post_return_last'])} |")
+    lines += ["", "## Oracles (single-task TRPO per direction, 100 trajectories per iteration)",
+              "", "| task | finished | iterations | env steps | best training return | "
+              "mean of last 10 | R_expert |", "|---|---|---|---|---|---|---|"]
+    for r in s["oracle_training"]:
+        lines.append(f"| {r['task']} | {r['finished']} | {r['iterations']} | "
+                     f"{r['env_steps']:,} | {_f(r['best_training_return'])} | "
+                     f"{_f(r['last10_training_return'])} | {_f(r['expert_return'])} |")
+    lines += ["", "Curves: `oracles/curve.png`, `maml_*/curve.png`. Cheap checks before the "
+              "runs: `checks.json` (`scripts/ant_rllab_checks.py`).", ""]
+    return "\n".join(lines)
+
+
+def restore(runs: Path) -> None:
+    """Put the committed resumable state back under ``runs`` (a fresh checkout)."""
+    for d in OUT.glob("maml_mb*_s*"):
+        dst = runs / d.name.replace("maml_", "maml_direction_")
+        shutil.copytree(d, dst, dirs_exist_ok=True)
+    cache = OUT / "oracles" / "cache.json"
+    if cache.is_file():
+        h = json.loads(cache.read_text())["config_hash"]
+        dst = runs / "experts" / "ant_direction_rllab" / h
+        dst.mkdir(parents=True, exist_ok=True)
+        for f in (OUT / "oracles").glob("*.safetensors"):
+            shutil.copy2(f, dst / f.name)
+        for f in [*(OUT / "oracles").glob("*.partial.json"), OUT / "oracles" / "config.json"]:
+            if f.is_file():
+                shutil.copy2(f, dst / f.name)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", default=str(ROOT / "runs" / "ant_rllab"))
+    ap.add_argument("--restore", action="store_true",
+                    help="copy the committed state back into --runs instead")
+    args = ap.parse_args()
+    runs = Path(args.runs)
+    if args.restore:
+        restore(runs)
+        return
+    OUT.mkdir(parents=True, exist_ok=True)
+    checks_path = OUT / "checks.json"
+    checks = json.loads(checks_path.read_text()) if checks_path.is_file() else {}
+    s = summary(collect_oracles(runs), collect_maml(runs), checks)
+    (OUT / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
+    (OUT / "README.md").write_text(readme(s))
+    print(json.dumps(s["budget"]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Long runs on rllab's Ant (issue 14), started or resumed in the background:
+#   lane A: the two ant_direction_rllab oracles, single-task TRPO per direction
+#           (train_experts --preset ant_direction_rllab; resumes from the experts' partial
+#           checkpoints, written every 10 TRPO iterations);
+#   lane B: one seed of ant_direction_rllab meta-training (train_maml; resumes from
+#           checkpoints/last.safetensors, written every iteration).
+# Usage: scripts/ant_rllab_evidence.sh [META_BATCH] [SEED]
+#   META_BATCH: tasks per meta-iteration (default 20: a meta-batch-40 iteration, 640 000 env
+#   steps, takes far too long on a 2-core machine; 40 is the reference's). SEED: default 0.
+# Output (git-ignored): runs/ant_rllab/experts/ (expert cache), runs/ant_rllab/oracles.log,
+# runs/ant_rllab/maml_direction_mb<M>_s<SEED>/ and its .log. Rerunning the script resumes
+# both lanes; a lane whose process is still running is left alone.
+# scripts/ant_rllab_collect.py copies the small resumable state and curves into results/.
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+venv=${AEDIST_VENV:-$root/.venv}
+cd "$root"
+mb=${1:-20}
+seed=${2:-0}
+export OMP_NUM_THREADS=1
+out=runs/ant_rllab
+mkdir -p "$out"
+running() { [ -f "$1" ] && kill -0 "$(cat "$1")" 2>/dev/null; }
+
+if running "$out/oracles.pid"; then
+  echo "oracles: already running (pid $(cat "$out/oracles.pid"))"
+else
+  setsid nohup nice -n 15 "$venv/bin/train_experts" --family ant_direction_rllab \
+      --preset ant_direction_rllab --cache "$out/experts" --tasks all --no-progress \
+      >> "$out/oracles.log" 2>&1 < /dev/null &
+  echo $! > "$out/oracles.pid"
+  echo "oracles: started (pid $!), log $out/oracles.log"
+fi
+
+run=$out/maml_direction_mb${mb}_s$seed
+if running "$run.pid"; then
+  echo "maml: already running (pid $(cat "$run.pid"))"
+else
+  if [ -f "$run/checkpoints/last.safetensors" ]; then resume=--resume; else resume=; fi
+  setsid nohup nice -n 15 "$venv/bin/train_maml" --preset ant_direction_rllab --out "$run" \
+      --seed "$seed" --set meta_batch_size="$mb" --no-progress $resume \
+      >> "$run.log" 2>&1 < /dev/null &
+  echo $! > "$run.pid"
+  echo "maml: started (pid $!), log $run.log"
+fi
