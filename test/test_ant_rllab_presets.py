@@ -52,3 +52,49 @@ def test_checks_script_smoke():
     assert out["zero_action"]["lengths"] == [200] * 5
     assert isinstance(out["trpo"]["rllab_rises_faster"], bool)
     assert {"slope", "rise"} <= set(out["trpo"]["per_seed"][0]["rllab"])
+
+
+def test_collect_and_restore_smoke(tmp_path, monkeypatch):
+    """scripts/ant_rllab_collect.py on a tiny partial oracle and a tiny MAML run."""
+    import json
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import ant_rllab_collect as col
+    from aedist_ros.learn import experts as E
+    from aedist_ros.sim.base import Task
+
+    runs = tmp_path / "runs"
+    monkeypatch.setattr(col, "ROOT", tmp_path)
+    monkeypatch.setattr(col, "OUT", tmp_path / "results")
+    cfg = load_expert_config("ant_direction_rllab").replace(
+        iterations=5, trajs_per_task=2, horizon=10, hidden_sizes=[8])
+    task = Task.make("ant_direction_rllab", direction=1.0)
+    part = runs / "experts" / "ant_direction_rllab" / cfg.hash() / \
+        f"{E.task_slug(task)}.partial.safetensors"
+    sampler = E._make_sampler(cfg, 2, 10)
+    inner, calls = sampler.sample, []
+
+    def sample(*a, **k):
+        calls.append(1)
+        if len(calls) > 3:
+            raise KeyboardInterrupt
+        return inner(*a, **k)
+    sampler.sample = sample
+    with pytest.raises(KeyboardInterrupt):
+        E.train_expert(task, cfg, sampler, partial=part, save_every=2)
+    mcfg = load_preset("ant_direction_rllab", {
+        "meta_batch_size": 2, "trajs_per_task": 2, "horizon": 10, "num_iterations": 1,
+        "hidden_sizes": [8], "eval_interval": 0, "checkpoint_interval": 0})
+    Trainer(mcfg, runs / "maml_direction_mb2_s0").train()
+    (tmp_path / "results").mkdir()
+    s = col.summary(col.collect_oracles(runs), col.collect_maml(runs), {})
+    assert s["oracle_training"][0]["iterations"] == 2 and not s["oracle_training"][0]["finished"]
+    assert s["budget"]["meta_iterations"] == 1 and s["protocol"]["maml"] == [None] * 4
+    assert "| reference MAML | 8.7 | 499.2" in col.readme(s)
+    out = tmp_path / "results"
+    assert (out / "maml_mb2_s0" / "checkpoints" / "last.safetensors").is_file()
+    assert json.loads((out / "oracles" / "cache.json").read_text())["config_hash"] == cfg.hash()
+    fresh = tmp_path / "fresh"
+    col.restore(fresh)
+    assert (fresh / "maml_direction_mb2_s0" / "checkpoints" / "last.safetensors").is_file()
+    assert (fresh / part.relative_to(runs)).is_file()
