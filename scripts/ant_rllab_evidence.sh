@@ -1,16 +1,16 @@
 #!/usr/bin/env bash
 # Long runs on rllab's Ant (issue 14), started or resumed in the background:
-#   lane A: the two ant_direction_rllab oracles, single-task TRPO per direction
-#           (train_experts --preset ant_direction_rllab; resumes from the experts' partial
-#           checkpoints, written every 10 TRPO iterations);
+#   lanes A+, A-: the two ant_direction_rllab oracles, single-task TRPO per direction, one
+#           process each (train_experts --preset ant_direction_rllab; resumes from the
+#           experts' partial checkpoints, written every 10 TRPO iterations);
 #   lane B: one seed of ant_direction_rllab meta-training (train_maml; resumes from
 #           checkpoints/last.safetensors, written every iteration).
 # Usage: scripts/ant_rllab_evidence.sh [META_BATCH] [SEED]
 #   META_BATCH: tasks per meta-iteration (default 20: a meta-batch-40 iteration, 640 000 env
 #   steps, takes far too long on a 2-core machine; 40 is the reference's). SEED: default 0.
-# Output (git-ignored): runs/ant_rllab/experts/ (expert cache), runs/ant_rllab/oracles.log,
+# Output (git-ignored): runs/ant_rllab/experts/ (expert cache), runs/ant_rllab/oracle_dir<D>.log,
 # runs/ant_rllab/maml_direction_mb<M>_s<SEED>/ and its .log. Rerunning the script resumes
-# both lanes; a lane whose process is still running is left alone.
+# every lane; a lane whose process is still running is left alone.
 # scripts/ant_rllab_collect.py copies the small resumable state and curves into results/.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -23,15 +23,19 @@ out=runs/ant_rllab
 mkdir -p "$out"
 running() { [ -f "$1" ] && kill -0 "$(cat "$1")" 2>/dev/null; }
 
-if running "$out/oracles.pid"; then
-  echo "oracles: already running (pid $(cat "$out/oracles.pid"))"
-else
+for d in 1 -1; do   # one process per direction, so that both oracles progress
+  lane=$out/oracle_dir$d
+  if running "$lane.pid"; then
+    echo "oracle direction $d: already running (pid $(cat "$lane.pid"))"
+    continue
+  fi
   setsid nohup nice -n 15 "$venv/bin/train_experts" --family ant_direction_rllab \
-      --preset ant_direction_rllab --cache "$out/experts" --tasks all --no-progress \
-      >> "$out/oracles.log" 2>&1 < /dev/null &
-  echo $! > "$out/oracles.pid"
-  echo "oracles: started (pid $!), log $out/oracles.log"
-fi
+      --preset ant_direction_rllab --cache "$out/experts" \
+      --tasks "ant_direction_rllab[direction=$d]" --no-progress \
+      >> "$lane.log" 2>&1 < /dev/null &
+  echo $! > "$lane.pid"
+  echo "oracle direction $d: started (pid $!), log $lane.log"
+done
 
 run=$out/maml_direction_mb${mb}_s$seed
 if running "$run.pid"; then
