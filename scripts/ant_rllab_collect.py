@@ -22,6 +22,7 @@ import csv
 import json
 import shutil
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
@@ -30,7 +31,7 @@ OUT = ROOT / "results" / "maml_ant_direction_rllab"
 REF = {"maml": [8.7, 499.2, 500.7, 499.1], "pretrained": [3.2, 1.3, 6.5, 6.9],
        "random": [3.1, 9.3, 16.0, 26.1], "oracle": 524.8}
 TARGETS = {"oracle": 450.0, "maml_step1": 400.0, "maml_step0_max": 20.0}
-RUN_FILES = ("config.json", "curve.csv", "curve.json", "curve.png", "eval.csv", "eval.json")
+RUN_FILES = ("config.json", "curve.csv", "curve.json", "eval.csv", "eval.json")
 
 
 def _rel(p: Path) -> str:
@@ -103,6 +104,24 @@ def _plot_oracles(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def _plot_maml(curve: list[dict], path: Path, title: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    it = [int(r["iteration"]) for r in curve]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(it, [float(r["pre_return"]) for r in curve], "o-", ms=3, label="pre-update")
+    ax.plot(it, [float(r["post_return"]) for r in curve], "o-", ms=3, label="after one step")
+    ax.axhline(REF["maml"][1], color="k", ls="--", lw=0.8, label="reference after one step")
+    ax.set_xlabel("meta-iteration")
+    ax.set_ylabel("mean training return")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def collect_maml(runs: Path) -> list[dict]:
     """Copy every MAML run's resumable state and curves; one row per run."""
     rows = []
@@ -119,6 +138,7 @@ def collect_maml(runs: Path) -> list[dict]:
                 shutil.copy2(run / "checkpoints" / name, dst / "checkpoints" / name)
         with open(run / "curve.csv") as f:
             curve = list(csv.DictReader(f))
+        _plot_maml(curve, dst / "curve.png", run.name)
         cfg = json.loads((run / "config.json").read_text())
         evals = []
         if (run / "eval.csv").is_file():
@@ -171,7 +191,7 @@ def _f(x, nd=1):
     return "-" if x is None else f"{x:.{nd}f}"
 
 
-def readme(s: dict) -> str:
+def readme(s: dict, checks: Optional[dict] = None) -> str:
     p, b = s["protocol"], s["budget"]
     lines = [
         "# MAML on rllab's Ant forward/backward (ant_direction_rllab)",
@@ -213,9 +233,52 @@ def readme(s: dict) -> str:
         lines.append(f"| {r['task']} | {r['finished']} | {r['iterations']} | "
                      f"{r['env_steps']:,} | {_f(r['best_training_return'])} | "
                      f"{_f(r['last10_training_return'])} | {_f(r['expert_return'])} |")
-    lines += ["", "Curves: `oracles/curve.png`, `maml_*/curve.png`. Cheap checks before the "
-              "runs: `checks.json` (`scripts/ant_rllab_checks.py`).", ""]
+    lines += ["", "Curves: `oracles/curve.png`, `maml_*/curve.png`.", ""]
+    lines += _checks_lines(checks or {})
+    lines += ["## Notes", "",
+              "- Meta-batch 20, not the reference's 40: one meta-batch-20 iteration (about "
+              "230 000 env steps with early terminations) took 600-750 s on this 2-core "
+              "machine at load averages of 20-30 (seven sessions shared it); 40 doubles "
+              "that. Every MAML number above is at meta-batch 20 (`META_BATCH=40` is the "
+              "script's first argument).",
+              "- The oracles are single-task TRPO per direction (1000 iterations of 100 "
+              "trajectories each planned, the reference's 40 M steps for the pair); the "
+              "reference's oracle is one policy with the direction in its observation.",
+              "- MuJoCo >= 2 cannot reproduce the reference's MuJoCo 1.31 contacts exactly "
+              "(`mjcf/ant_rllab.xml` documents the approximation).",
+              "- Resume in a fresh checkout: `.venv/bin/python scripts/ant_rllab_collect.py "
+              "--restore`, then `bash scripts/ant_rllab_evidence.sh`.", ""]
     return "\n".join(lines)
+
+
+def _checks_lines(c: dict) -> list[str]:
+    """The cheap checks of checks.json as README lines."""
+    if not c:
+        return []
+    ri, out = c["random_init"], ["## Cheap checks (`checks.json`, `scripts/ant_rllab_checks.py`)",
+                                 ""]
+    out.append(f"- Random init (std 1) at step 0, averaged over both directions: "
+               f"{ri['paired_mean']:.2f} (spread {ri['paired_std_over_seeds']:.2f} over "
+               f"{len(ri['paired'])} policy seeds of {ri['paired'][0]['episodes']} episodes, "
+               f"each episode scored under +1 and -1); the reference's protocol (40 tasks x 20 "
+               f"trajectories, seed 0): {ri['sampled']['mean_return']:.2f}; reference 3.1.")
+    z = c["zero_action"]
+    out.append(f"- Zero action: episodes of {sorted(set(z['lengths']))} steps, return "
+               f"{z['mean_return']:.2f}.")
+    t = c.get("trpo")
+    if t and "per_seed" in t:
+        for r in t["per_seed"]:
+            a, b = r["rllab"], r["torque_preset"]
+            out.append(f"- 20 TRPO iterations on direction +1 ({a['trajs_per_iteration']} "
+                       f"trajectories each), seed {r['seed']}: rllab's Ant slope "
+                       f"{a['slope']:.2f} per iteration (first 5 {a['first5_mean']:.1f} -> last "
+                       f"5 {a['last5_mean']:.1f}), the torque preset {b['slope']:.2f} "
+                       f"({b['first5_mean']:.1f} -> {b['last5_mean']:.1f}).")
+        out.append(f"- rllab's Ant rises faster on every seed: {t['rllab_rises_faster']}. "
+                   "`checks_v1.json`: the first version of the check (seed 0, rise = last-5 "
+                   "mean minus the first iteration) gave a tie, 11.4 against 11.6, because "
+                   "rllab's first iteration happened to score 20.0.")
+    return out + [""]
 
 
 def restore(runs: Path) -> None:
@@ -250,7 +313,7 @@ def main() -> None:
     checks = json.loads(checks_path.read_text()) if checks_path.is_file() else {}
     s = summary(collect_oracles(runs), collect_maml(runs), checks)
     (OUT / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
-    (OUT / "README.md").write_text(readme(s))
+    (OUT / "README.md").write_text(readme(s, checks))
     print(json.dumps(s["budget"]))
 
 
