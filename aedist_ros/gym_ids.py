@@ -17,6 +17,7 @@ GYM_IDS: dict[str, str] = {
     "aedist_ros/TensegrityLocomotion-v0":
         "aedist_ros.sim.tensegrity_locomotion:TensegrityLocomotionEnv",
     "aedist_ros/Ant-v0": "aedist_ros.sim.ant:AntEnv",
+    "aedist_ros/AntRllab-v0": "aedist_ros.sim.ant_rllab:AntRllabEnv",
     "aedist_ros/PointGoal-v0": "aedist_ros.sim.point:PointEnv",
 }
 

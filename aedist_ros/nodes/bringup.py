@@ -135,7 +135,9 @@ def graph_plan(checkpoint: str, params_file: str, bag=None, ros_args=()) -> list
     aedist_node (and the recorder) subscribe to its transitions and the policy to its
     observations (``min_subscribers``), then ``START_DELAY_S`` more. ``ros_args``: the
     command line's ROS arguments (they can set the sim's env_kwargs)."""
-    plan = [("policy_node", {"checkpoint": os.path.abspath(checkpoint)}), ("aedist_node", {})]
+    plan = [("policy_node", {"checkpoint": os.path.abspath(checkpoint),
+                             "convention": _sim_convention(params_file, ros_args)}),
+            ("aedist_node", {})]
     if bag:
         plan.append(("recorder_node", {"output": os.path.abspath(bag)}))
     sim = {"min_subscribers": 2 if bag else 1, "start_delay_s": START_DELAY_S}
@@ -144,6 +146,25 @@ def graph_plan(checkpoint: str, params_file: str, bag=None, ros_args=()) -> list
         sim["env_kwargs"] = env_kwargs
     plan.append(("sim_node", sim))
     return plan
+
+
+def _sim_convention(params_file: str, ros_args=()) -> str:
+    """The Ant convention of the tasks the graph's sim_node hosts (its ``task_specs`` as the
+    params file and ``ros_args`` give them, by rcl's rules; '' if none: the policy node
+    refuses a checkpoint of the other). ValueError for mixed conventions."""
+    from aedist_ros.graph_tasks import parse_task_spec
+    from aedist_ros.sim.conventions import sim_convention
+
+    ros = P.parse_ros_args(["--ros-args", "--params-file", params_file, *ros_args])
+    given, _ = P.resolve(ros.sources, P.fqn("sim_node", ros.namespace))
+    specs = given.get("task_specs", (None,))[0]
+    if specs is None:
+        specs = next(sp.default for sp in P.SIM if sp.name == "task_specs")
+    try:
+        families = [parse_task_spec(sp).family for sp in specs]
+    except (ValueError, TypeError):
+        return ""   # the sim node reports the malformed spec
+    return sim_convention(families)
 
 
 def run(argv=None) -> int:
@@ -166,7 +187,7 @@ def run(argv=None) -> int:
         rcl_argv = ["bringup", "--ros-args", "--params-file", params_file, *extra,
                     *ros_args[1:]]
         plan = graph_plan(args.checkpoint, params_file, args.bag, ros_args)
-    except (P.ParamError, FileNotFoundError, StartupError) as exc:
+    except (ValueError, FileNotFoundError, StartupError) as exc:
         return startup_failure("bringup", exc)
     overrides = dict(plan)
     names = [executable for executable, _ in plan]

@@ -151,6 +151,12 @@ def parse_json_object(text: str) -> dict:
     return obj
 
 
+def _convention(v):
+    from aedist_ros.sim.conventions import CONVENTIONS
+    return None if v == "" or v in CONVENTIONS else \
+        f"must be '' (not checked) or one of {', '.join(CONVENTIONS)}"
+
+
 def _json_object(v):
     try:
         parse_json_object(v)
@@ -223,6 +229,8 @@ POLICY = (
     ParamSpec("deterministic", False, "serve the mean action instead of sampling"),
     ParamSpec("seed", 0, "seed of the action noise (per task: seed + task index)",
               _non_negative, lo=0, hi=MAX_SEED),
+    ParamSpec("convention", "", "Ant convention of the sim served (project or rllab; '' = not "
+              "checked): a checkpoint trained under the other is refused", _convention),
 )
 
 AEDIST = (

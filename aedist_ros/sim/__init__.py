@@ -2,8 +2,9 @@
 
 ``make_env(family)`` builds the environment that hosts a task family, ``make_vector_env`` a
 batch of them. The Gymnasium ids ``aedist_ros/Tensegrity-v0``,
-``aedist_ros/Ant-v0`` and ``aedist_ros/PointGoal-v0`` are registered by ``import aedist_ros``
-(:mod:`aedist_ros.gym_ids`).
+``aedist_ros/TensegrityLocomotion-v0``, ``aedist_ros/Ant-v0``, ``aedist_ros/AntRllab-v0``
+(rllab's Ant, the reference's; see :mod:`aedist_ros.sim.conventions`) and
+``aedist_ros/PointGoal-v0`` are registered by ``import aedist_ros`` (:mod:`aedist_ros.gym_ids`).
 """
 from __future__ import annotations
 
@@ -19,6 +20,9 @@ FAMILIES: dict[str, str] = {
     "ant_direction": "aedist_ros.sim.ant:AntEnv",
     "ant_velocity": "aedist_ros.sim.ant:AntEnv",
     "ant_goal": "aedist_ros.sim.ant:AntEnv",
+    "ant_direction_rllab": "aedist_ros.sim.ant_rllab:AntRllabEnv",
+    "ant_velocity_rllab": "aedist_ros.sim.ant_rllab:AntRllabEnv",
+    "ant_goal_rllab": "aedist_ros.sim.ant_rllab:AntRllabEnv",
     "tensegrity_incline": "aedist_ros.sim.tensegrity_locomotion:TensegrityLocomotionEnv",
 }
 
