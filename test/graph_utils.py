@@ -300,14 +300,14 @@ def write_transition_bag(path, total: int, steps: int = 100, seed: int = 0,
     tasks = TRANSITION_TASKS
     state = {t: rng.normal(size=3) for t in tasks}
     with BagWriter(str(path)) as w:
-        w.add_topic(T.TRANSITION, T.F64_ARRAY, [QosProfile(reliability="reliable")])
+        w.add_topic(T.full_name(T.TRANSITION), T.F64_ARRAY, [QosProfile(reliability="reliable")])
         t_ns = 1_000_000_000
         if task_list:
-            w.add_topic(T.SIM_TASKS, T.F64_ARRAY,
+            w.add_topic(T.full_name(T.SIM_TASKS), T.F64_ARRAY,
                         [QosProfile(reliability="reliable", durability="transient_local")])
             msg = codec.to_msg(*codec.encode_task_list(codec.TaskList(
                 list(tasks), [(3, 2)] * len(tasks))))
-            w.write(T.SIM_TASKS, serialize_message(msg), t_ns)
+            w.write(T.full_name(T.SIM_TASKS), serialize_message(msg), t_ns)
         for i in range(total):
             task = tasks[i % len(tasks)]
             ep, k = divmod(i // len(tasks), steps)
@@ -316,7 +316,7 @@ def write_transition_bag(path, total: int, steps: int = 100, seed: int = 0,
             s2 = 0.9 * s + _SLOPE[task] * np.concatenate([a, a])[:3] + 0.01 * rng.normal(size=3)
             tr = codec.Transition(task, ep, k, 0.05 * k, 0.0, k == steps - 1, s, a, s2, "meta")
             t_ns += spacing_ns
-            w.write(T.TRANSITION, serialize_message(codec.to_msg(*codec.encode_transition(tr))),
-                    t_ns)
+            w.write(T.full_name(T.TRANSITION),
+                    serialize_message(codec.to_msg(*codec.encode_transition(tr))), t_ns)
             state[task] = rng.normal(size=3) if k == steps - 1 else s2
     return path

@@ -309,12 +309,12 @@ def _make_fixtures(root):
         os.makedirs(os.path.join(root, name))
         w(f"{name}/{name}_0.mcap", data)
     with BagWriter(os.path.join(root, "good")) as bw:
-        bw.add_topic(T.TRANSITION, T.F64_ARRAY)
+        bw.add_topic(T.full_name(T.TRANSITION), T.F64_ARRAY)
         for i in range(40):
             t = codec.Transition("a" if i % 2 else "b", i // 20, i % 20, 0.05 * i, 0.0, False,
                                  rng.normal(size=3), rng.normal(size=2), rng.normal(size=3),
                                  "meta")
-            bw.write(T.TRANSITION, serialize_message(codec.to_msg(
+            bw.write(T.full_name(T.TRANSITION), serialize_message(codec.to_msg(
                 *codec.encode_transition(t))), 1000 * (i + 1))
     shutil.copytree(os.path.join(root, "good"), os.path.join(root, "badmeta"))
     w("badmeta/metadata.yaml", b"\xff\xfe\x00not utf-8 \xc3\x28")

@@ -207,10 +207,10 @@ def test_score_bag_survives_1e300_transitions(tmp_path):
     for t in rows[-5:]:
         t.s = np.full(3, 1e300)
     with BagWriter(str(tmp_path / "b")) as w:
-        w.add_topic(T.TRANSITION, T.F64_ARRAY)
+        w.add_topic(T.full_name(T.TRANSITION), T.F64_ARRAY)
         for i, t in enumerate(rows):
-            w.write(T.TRANSITION, serialize_message(codec.to_msg(*codec.encode_transition(t))),
-                    1000 + i)
+            w.write(T.full_name(T.TRANSITION),
+                    serialize_message(codec.to_msg(*codec.encode_transition(t))), 1000 + i)
     params = tmp_path / "p.yaml"
     params.write_text(json.dumps({"aedist_node": {"ros__parameters": {
         "min_source_samples": 100, "min_target_samples": 32}}}))
