@@ -13,6 +13,8 @@
   <!-- ROS 2 packages the nodes and the launch file import -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <!-- bag/schema.py validates .msg files with ROS 2's own parser -->
+  <exec_depend>rosidl_adapter</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

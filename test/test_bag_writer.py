@@ -411,6 +411,7 @@ def test_reindexed_metadata_gets_mode_0644(tmp_path):
     from aedist_ros.bag.recover import reindex
     with BagWriter(tmp_path / "b") as w:
         w.add_topic("/x", "std_msgs/msg/String")
+        w.write("/x", bytes([0, 1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0]), 1)   # CDR of String('')
     os.unlink(tmp_path / "b" / "metadata.yaml")
     old = os.umask(0o022)
     try:

@@ -6,6 +6,8 @@ import sys
 
 import pytest
 
+from aedist_ros.gym_ids import GYM_IDS
+
 HEAVY = ("gymnasium", "numpy", "torch", "mujoco", "rclpy")
 
 
@@ -32,8 +34,7 @@ def test_gym_make_works_after_import_aedist_ros(first):
                "ids = sorted(i for i in gym.registry if i.startswith('aedist_ros/'))\n"
                "print(json.dumps({'ids': ids, 'obs': len(obs), "
                "'ant': gym.spec('aedist_ros/Ant-v0').entry_point}))")
-    assert got["ids"] == ["aedist_ros/Ant-v0", "aedist_ros/PointGoal-v0",
-                          "aedist_ros/Tensegrity-v0"]
+    assert got["ids"] == sorted(GYM_IDS)
     assert got["obs"] > 0 and got["ant"] == "aedist_ros.sim.ant:AntEnv"
 
 
@@ -50,4 +51,4 @@ def test_registration_is_idempotent_with_aedist_ros_sim():
                "aedist_ros.sim.register_envs()\n"
                "print(json.dumps(sorted(i for i in gym.registry if "
                "i.startswith('aedist_ros/'))))")
-    assert len(got) == 3
+    assert got == sorted(GYM_IDS)

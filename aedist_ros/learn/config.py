@@ -110,7 +110,8 @@ class MAMLConfig:
     """Master seed: policy init, task sampling, rollout noise and evaluation streams."""
     torch_threads: int = 1
     """torch.set_num_threads for training (the trainer sets it process-wide)."""
-    num_workers: Optional[int] = None  # sampler workers, 1..cores (None: all); results don't vary
+    num_workers: Optional[int] = None
+    """Sampler worker processes, 1..cores (None: all cores); results do not depend on it."""
 
     # -- evaluation -------------------------------------------------------------------------
     eval_interval: int = 0
