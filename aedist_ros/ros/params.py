@@ -309,19 +309,13 @@ def validate(spec: ParamSpec, value: Any) -> Any:
 
 
 def _type_word(value) -> str:
-    if isinstance(value, bool):
-        return "a bool"
-    if isinstance(value, int):
-        return "an integer"
-    if isinstance(value, float):
-        return "a number"
-    if isinstance(value, str):
-        return "a string"
+    if isinstance(value, dict):
+        return "a mapping (quote JSON object strings: name:='{\"key\": 1}')"
     if isinstance(value, (list, tuple)):
         return "a list" if all(isinstance(v, str) for v in value) else \
             "a list that is not all strings"
-    if isinstance(value, dict):
-        return "a mapping (quote JSON object strings: name:='{\"key\": 1}')"
+    if isinstance(value, (bool, int, float, str)):
+        return _TYPE_WORDS[_kind(value)].split(" (")[0]
     return type(value).__name__
 
 
