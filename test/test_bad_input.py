@@ -479,3 +479,23 @@ def process_results(fixtures, tmp_path_factory):
 @pytest.mark.parametrize("case", PROCESS_CASES)
 def test_bad_input_as_a_process(case, process_results):
     _check(case, *process_results[case])
+
+
+def test_score_bag_creates_its_out_and_needs_force_for_an_existing_one(fixtures, tmp_path):
+    from aedist_ros.tools.score_bag import main
+
+    bag, out = os.path.join(fixtures, "good"), tmp_path / "deep" / "scores"
+    assert main([bag, "--out", str(out), "--no-matrix"]) == 0
+    assert sorted(os.listdir(out)) == ["scores.json", "scores.md"]
+    assert os.stat(out).st_mode & 0o777 == 0o777 & ~_umask()
+    first = (out / "scores.json").read_bytes()
+    assert main([bag, "--out", str(out), "--no-matrix", "--seed", "1"]) == 2
+    assert (out / "scores.json").read_bytes() == first
+    assert main([bag, "--out", str(out), "--no-matrix", "--force"]) == 0
+    assert sorted(os.listdir(tmp_path / "deep")) == ["scores"]   # no temporary left
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -4,7 +4,6 @@ import os
 
 import numpy as np
 import pytest
-import yaml
 
 from aedist_ros.graph_tasks import format_task_spec, parse_task_spec
 from aedist_ros.ros import codec, params as P, topics as T
