@@ -195,3 +195,29 @@ def test_plain_scalars_are_typed_as_rcl_types_them(tmp_path):
     args = ["--ros-args", "--params-file", str(path)]
     ours, _ = P.resolve(P.parse_ros_args(args).sources, "/n1")
     assert {k: v for k, (v, _) in ours.items()} == _rclpy_overrides(args, "")
+
+
+def test_sim_node_applies_its_rate_and_refuses_the_rest(ros_context):
+    from rclpy.parameter import Parameter
+
+    from aedist_ros.nodes.sim_node import SimNode
+
+    node = SimNode(context=ros_context, parameter_overrides=[
+        Parameter("task_ids", value=["a"]), Parameter("task_specs", value=[
+            "point_goal:goal=(1,1)"]), Parameter("mode", value="free"),
+        Parameter("start_paused", value=True)])
+    try:
+        period = node._free_timer.timer_period_ns
+        res = node.set_parameters([Parameter("real_time_factor", value=2.0)])[0]
+        assert res.successful and node._free_timer.timer_period_ns == period // 2
+        res = node.set_parameters([Parameter("action_timeout_s", value=0.5)])[0]
+        assert res.successful and node.cfg["action_timeout_s"] == 0.5
+        res = node.set_parameters([Parameter("horizon", value=7)])[0]
+        assert not res.successful and "read-only" in res.reason
+        res = node.set_parameters([Parameter("real_time_factor", value=-1.0)])[0]
+        assert not res.successful and node.cfg["real_time_factor"] == 2.0
+        d = node.describe_parameter("horizon")
+        assert d.read_only and (d.integer_range[0].from_value, d.integer_range[0].to_value) \
+            == (1, 1_000_000)
+    finally:
+        node.destroy_node()
