@@ -123,6 +123,9 @@ CASES = {
                               "is unreadable"),
     "sim_params_typo_key": _c("sim_node", ros("--params-file", "typo_key.yaml"),
                               "did you mean 'max_episodes'"),
+    "sim_params_other_nodes_key": _c("sim_node", ros("--params-file", "other_key.yaml"),
+                                     "section '/**/sim_node': sim_node has no parameter "
+                                     "'metric'"),
     "sim_params_namespaced_bad_value": _c("sim_node", ros("--params-file", "ns_bad.yaml", "-r",
                                                           "__ns:=/robot1"),
                                           "'horizon'=-5 is out of range"),
@@ -331,6 +334,7 @@ def _make_fixtures(root):
     w("not_utf8.yaml", b"/**/sim_node:\n  ros__parameters:\n    mode: \xff\xfe\n")
     w("policy_only.yaml", _params({"/**/policy_node": {"seed": 1}}))
     w("typo_key.yaml", _params({"/**/sim_node": {"max_episode": 3}}))
+    w("other_key.yaml", _params({"/**/sim_node": {"metric": "ae"}}))
     w("typo_sections.yaml", _params({"/**/simnode": {"horizon": 3},
                                      "/**/aedistnode": {"seed": 1}}))
     w("ns_bad.yaml", _params({"/robot1/sim_node": {"horizon": -5}}))

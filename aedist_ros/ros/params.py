@@ -656,6 +656,13 @@ def preflight(argv: Iterable[str], nodes: Iterable[str],
         specs = {s.name: s for s in NODES[node]}
         values, _ = resolve(args.sources, node_fqn)
         known = set(specs) | set(builtin)
+        for origin, section, body in args.sources:   # a section naming this node: its keys
+            if section.rsplit("/", 1)[-1] not in ("*", "**") \
+                    and section_matches(section, node_fqn):
+                for name in sorted(set(body) - known):
+                    raise ParamError(f"params file {origin!r}, section {section!r}: {node} "
+                                     f"has no parameter {name!r}{_suggest(name, known)} "
+                                     f"(parameters: {', '.join(sorted(specs))})")
         for name, (value, origin) in values.items():
             where = "-p" if origin == "-p" else f"params file {origin!r}"
             if name not in known:
@@ -671,8 +678,7 @@ def preflight(argv: Iterable[str], nodes: Iterable[str],
         cfg.update({k: v for k, (v, _) in values.items() if k in specs})
         cfg.update((overrides or {}).get(node, {}))
         cfg = {name: validate(specs[name], v) for name, v in cfg.items()}
-        if not (node == "policy_node" and not cfg["checkpoint"]):
-            check_config(node, cfg)
+        check_config(node, cfg)
         configs[node] = cfg
     return configs, warnings
 
