@@ -123,6 +123,9 @@ CASES = {
                               "is unreadable"),
     "sim_params_typo_key": _c("sim_node", ros("--params-file", "typo_key.yaml"),
                               "did you mean 'max_episodes'"),
+    "sim_params_other_nodes_key": _c("sim_node", ros("--params-file", "other_key.yaml"),
+                                     "section '/**/sim_node': sim_node has no parameter "
+                                     "'metric'"),
     "sim_params_namespaced_bad_value": _c("sim_node", ros("--params-file", "ns_bad.yaml", "-r",
                                                           "__ns:=/robot1"),
                                           "'horizon'=-5 is out of range"),
@@ -331,6 +334,7 @@ def _make_fixtures(root):
     w("not_utf8.yaml", b"/**/sim_node:\n  ros__parameters:\n    mode: \xff\xfe\n")
     w("policy_only.yaml", _params({"/**/policy_node": {"seed": 1}}))
     w("typo_key.yaml", _params({"/**/sim_node": {"max_episode": 3}}))
+    w("other_key.yaml", _params({"/**/sim_node": {"metric": "ae"}}))
     w("typo_sections.yaml", _params({"/**/simnode": {"horizon": 3},
                                      "/**/aedistnode": {"seed": 1}}))
     w("ns_bad.yaml", _params({"/robot1/sim_node": {"horizon": -5}}))
@@ -479,3 +483,23 @@ def process_results(fixtures, tmp_path_factory):
 @pytest.mark.parametrize("case", PROCESS_CASES)
 def test_bad_input_as_a_process(case, process_results):
     _check(case, *process_results[case])
+
+
+def test_score_bag_creates_its_out_and_needs_force_for_an_existing_one(fixtures, tmp_path):
+    from aedist_ros.tools.score_bag import main
+
+    bag, out = os.path.join(fixtures, "good"), tmp_path / "deep" / "scores"
+    assert main([bag, "--out", str(out), "--no-matrix"]) == 0
+    assert sorted(os.listdir(out)) == ["scores.json", "scores.md"]
+    assert os.stat(out).st_mode & 0o777 == 0o777 & ~_umask()
+    first = (out / "scores.json").read_bytes()
+    assert main([bag, "--out", str(out), "--no-matrix", "--seed", "1"]) == 2
+    assert (out / "scores.json").read_bytes() == first
+    assert main([bag, "--out", str(out), "--no-matrix", "--force"]) == 0
+    assert sorted(os.listdir(tmp_path / "deep")) == ["scores"]   # no temporary left
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

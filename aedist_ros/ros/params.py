@@ -325,19 +325,13 @@ def validate(spec: ParamSpec, value: Any) -> Any:
 
 
 def _type_word(value) -> str:
-    if isinstance(value, bool):
-        return "a bool"
-    if isinstance(value, int):
-        return "an integer"
-    if isinstance(value, float):
-        return "a number"
-    if isinstance(value, str):
-        return "a string"
+    if isinstance(value, dict):
+        return "a mapping (quote JSON object strings: name:='{\"key\": 1}')"
     if isinstance(value, (list, tuple)):
         return "a list" if all(isinstance(v, str) for v in value) else \
             "a list that is not all strings"
-    if isinstance(value, dict):
-        return "a mapping (quote JSON object strings: name:='{\"key\": 1}')"
+    if isinstance(value, (bool, int, float, str)):
+        return _TYPE_WORDS[_kind(value)].split(" (")[0]
     return type(value).__name__
 
 
@@ -678,6 +672,13 @@ def preflight(argv: Iterable[str], nodes: Iterable[str],
         specs = {s.name: s for s in NODES[node]}
         values, _ = resolve(args.sources, node_fqn)
         known = set(specs) | set(builtin)
+        for origin, section, body in args.sources:   # a section naming this node: its keys
+            if section.rsplit("/", 1)[-1] not in ("*", "**") \
+                    and section_matches(section, node_fqn):
+                for name in sorted(set(body) - known):
+                    raise ParamError(f"params file {origin!r}, section {section!r}: {node} "
+                                     f"has no parameter {name!r}{_suggest(name, known)} "
+                                     f"(parameters: {', '.join(sorted(specs))})")
         for name, (value, origin) in values.items():
             where = "-p" if origin == "-p" else f"params file {origin!r}"
             if name not in known:
@@ -693,8 +694,7 @@ def preflight(argv: Iterable[str], nodes: Iterable[str],
         cfg.update({k: v for k, (v, _) in values.items() if k in specs})
         cfg.update((overrides or {}).get(node, {}))
         cfg = {name: validate(specs[name], v) for name, v in cfg.items()}
-        if not (node == "policy_node" and not cfg["checkpoint"]):
-            check_config(node, cfg)
+        check_config(node, cfg)
         configs[node] = cfg
     return configs, warnings
 
