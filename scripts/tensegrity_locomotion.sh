@@ -3,12 +3,14 @@
 #   1. gait search per incline (aedist_ros.learn.gait_search: cross-entropy search over the
 #      gait-residual policy's mean, 12 generations x 16 candidates x 2 seeds of 30 s);
 #      from the scripted gait (--start zero) below 20 deg, from a holding pattern (--start hold)
-#      from 20 deg on; INIT_<deg>=CKPT warm-starts an incline from another's result instead;
+#      from 20 deg on (START_<deg>=zero|hold|quick and SD_<deg>=0.4 override);
+#      INIT_<deg>=CKPT warm-starts an incline from another's result instead;
 #   2. TRPO experts warm-started from it (train_experts, params/experts/tensegrity_locomotion.yaml,
 #      --set init_checkpoint=..., 15 iterations of 12 episodes, std 0.1), cached like every
 #      expert (ExpertLibrary layout: <cache>/tensegrity_incline/<config hash>/<task>.safetensors);
 #   3. the table and curves (scripts/tensegrity_locomotion_table.py, evaluate_policy's code).
-# Usage: bash scripts/tensegrity_locomotion.sh [INCLINE ...]   (default: 0 10 20 24)
+# Usage: bash scripts/tensegrity_locomotion.sh [INCLINE ...]   (default: 0 10 20 24;
+# TABLE=0 skips step 3)
 # Long: run it in the background (setsid nohup nice -n 15 ...). Each step skips what exists.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,9 +26,12 @@ for inc in "${INCLINES[@]}"; do
   init=${!init_var:-}
   start=zero
   if [ "${inc%.*}" -ge 20 ]; then start=hold; fi
+  start_var="START_$inc"
+  start=${!start_var:-$start}
+  sd_var="SD_$inc"
   if [ ! -f "$ck" ]; then
     $PY -m aedist_ros.learn.gait_search --incline "$inc" --out "$ck" --start "$start" \
-      ${init:+--init "$init"}
+      --init-sd "${!sd_var:-0.4}" ${init:+--init "$init"}
   fi
   cp "$ck" "$OUT/search/"
   $PY -m aedist_ros.learn.experts --family tensegrity_incline --cache "$OUT/experts" \
@@ -34,4 +39,6 @@ for inc in "${INCLINES[@]}"; do
     --tasks "tensegrity_incline[incline=$inc.0,heading=0.0]" \
     --set iterations=15 --set init_std=0.1 --set "init_checkpoint=$OUT/search/gait_$inc.safetensors"
 done
-$PY scripts/tensegrity_locomotion_table.py --out "$OUT"
+if [ "${TABLE:-1}" = 1 ]; then
+  $PY scripts/tensegrity_locomotion_table.py --out "$OUT"
+fi
