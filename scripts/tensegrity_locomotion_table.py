@@ -55,10 +55,43 @@ def speed_row(res: dict) -> dict:
                 res.get("sampled", {}).get("mean", {}).get("speed_bar_lengths_s")}
 
 
+def incline_row(inc, out, ex, found, init, metas, episodes) -> dict:
+    """The table row of one incline."""
+    task = f"tensegrity_incline:incline={inc:g}"
+    sc = [gait_speed(inc, 30.0, s)["bar_lengths_per_s"] for s in range(episodes)]
+    row = {"incline_deg": inc, "scripted_bar_lengths_s": float(np.mean(sc))}
+    if init.is_file():
+        row["landing_zero"] = speed_row(evaluate(str(init), ENV, task, KWARGS, 0,
+                                                 episodes))
+    if found:
+        src = min(found, key=lambda k: (abs(k - inc), -k))
+        res = evaluate(str(found[src]), ENV, task, KWARGS, 0, episodes)
+        row["search"] = {"trained_incline_deg": src, **speed_row(res),
+                         "checkpoint": str(found[src].relative_to(out))}
+    if ex:
+        src = min(ex, key=lambda k: (abs(k - inc), -k))
+        res = evaluate(str(ex[src]), ENV, task, KWARGS, 0, episodes)
+        row["expert"] = {"trained_incline_deg": src, **speed_row(res),
+                         "checkpoint": str(ex[src].relative_to(out))}
+    if inc in TARGETS:
+        row["target_bar_lengths_s"] = TARGETS[inc]
+        for key in ("search", "expert"):
+            if key in row:
+                v = row[key]["speed_bar_lengths_s"]
+                row[key]["target_met"] = bool(v >= TARGETS[inc] if inc != 24.0 else v > 0)
+    for meta in metas:
+        row[f"meta:{meta.stem}"] = {
+            str(k): speed_row(evaluate(str(meta), ENV, task, KWARGS, k, episodes))
+            for k in range(4)}
+    print(json.dumps(row), file=sys.stderr, flush=True)
+    return row
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="results/tensegrity_locomotion")
     p.add_argument("--episodes", type=int, default=3)
+    p.add_argument("--jobs", type=int, default=1, help="inclines evaluated in parallel")
     p.add_argument("--inclines", type=float, nargs="+",
                    default=[0.0, 5.0, 10.0, 15.0, 20.0, 24.0, 25.0, 30.0])
     args = p.parse_args(argv)
@@ -67,34 +100,13 @@ def main(argv=None) -> int:
     found = by_incline(out / "search", "*.safetensors")
     init = out / "checkpoints" / "init_gait_residual.safetensors"
     metas = sorted((out / "meta").glob("*.safetensors")) if (out / "meta").is_dir() else []
-    rows = []
-    for inc in args.inclines:
-        task = f"tensegrity_incline:incline={inc:g}"
-        sc = [gait_speed(inc, 30.0, s)["bar_lengths_per_s"] for s in range(args.episodes)]
-        row = {"incline_deg": inc, "scripted_bar_lengths_s": float(np.mean(sc))}
-        if init.is_file():
-            row["landing_zero"] = speed_row(evaluate(str(init), ENV, task, KWARGS, 0,
-                                                     args.episodes))
-        if found:
-            src = min(found, key=lambda k: (abs(k - inc), -k))
-            res = evaluate(str(found[src]), ENV, task, KWARGS, 0, args.episodes)
-            row["search"] = {"trained_incline_deg": src, **speed_row(res),
-                             "checkpoint": str(found[src].relative_to(out))}
-        if ex:
-            src = min(ex, key=lambda k: (abs(k - inc), -k))
-            res = evaluate(str(ex[src]), ENV, task, KWARGS, 0, args.episodes)
-            row["expert"] = {"trained_incline_deg": src, **speed_row(res),
-                             "checkpoint": str(ex[src].relative_to(out))}
-            if inc in TARGETS:
-                v = row["expert"]["speed_bar_lengths_s"]
-                row["target_bar_lengths_s"] = TARGETS[inc]
-                row["target_met"] = bool(v >= TARGETS[inc] if inc != 24.0 else v > 0)
-        for meta in metas:
-            row[f"meta:{meta.stem}"] = {
-                str(k): speed_row(evaluate(str(meta), ENV, task, KWARGS, k, args.episodes))
-                for k in range(4)}
-        rows.append(row)
-        print(json.dumps(row), file=sys.stderr, flush=True)
+    job = (out, ex, found, init, metas, args.episodes)
+    if args.jobs > 1:
+        from multiprocessing import Pool
+        with Pool(args.jobs) as pool:
+            rows = pool.starmap(incline_row, [(inc,) + job for inc in args.inclines])
+    else:
+        rows = [incline_row(inc, *job) for inc in args.inclines]
     table = {"env": ENV, "env_kwargs": KWARGS, "episodes": args.episodes,
              "episode_seconds": 30.0, "bar_length_m": BAR, "rows": rows}
     (out / "table.json").write_text(json.dumps(table, indent=2) + "\n")
@@ -105,7 +117,7 @@ def main(argv=None) -> int:
 
 def write_markdown(out: Path, table: dict) -> None:
     lines = ["| incline (deg) | scripted gait | landing, zero residual | gait search (at) | "
-             "expert (trained at) | expert sampled | target | met |",
+             "expert (trained at) | expert sampled | target | met (search / expert) |",
              "|---|---|---|---|---|---|---|---|"]
     for r in table["rows"]:
         lz = r.get("landing_zero", {}).get("speed_bar_lengths_s")
@@ -118,7 +130,8 @@ def write_markdown(out: Path, table: dict) -> None:
                      f"{f(g.get('speed_bar_lengths_s'))} ({g.get('trained_incline_deg', '-')}) | "
                      f"{f(e.get('speed_bar_lengths_s'))} ({e.get('trained_incline_deg', '-')}) "
                      f"| {f(e.get('sampled_speed_bar_lengths_s'))} | "
-                     f"{f(r.get('target_bar_lengths_s'))} | {r.get('target_met', '-')} |")
+                     f"{f(r.get('target_bar_lengths_s'))} | "
+                     f"{g.get('target_met', '-')} / {e.get('target_met', '-')} |")
     (out / "table.md").write_text("Uphill speed in bar lengths/s (1.5 m bars), mean over "
                                   f"{table['episodes']} episodes of 30 s, deterministic mean "
                                   "action unless marked sampled.\n\n" + "\n".join(lines) + "\n")
