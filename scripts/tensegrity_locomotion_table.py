@@ -92,6 +92,8 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="results/tensegrity_locomotion")
     p.add_argument("--episodes", type=int, default=3)
     p.add_argument("--jobs", type=int, default=1, help="inclines evaluated in parallel")
+    p.add_argument("--merge", action="store_true",
+                   help="keep the rows of table.json for inclines not given in --inclines")
     p.add_argument("--inclines", type=float, nargs="+",
                    default=[0.0, 5.0, 10.0, 15.0, 20.0, 24.0, 25.0, 30.0])
     args = p.parse_args(argv)
@@ -107,6 +109,10 @@ def main(argv=None) -> int:
             rows = pool.starmap(incline_row, [(inc,) + job for inc in args.inclines])
     else:
         rows = [incline_row(inc, *job) for inc in args.inclines]
+    if args.merge and (out / "table.json").is_file():
+        old = json.loads((out / "table.json").read_text())["rows"]
+        rows += [r for r in old if r["incline_deg"] not in args.inclines]
+        rows.sort(key=lambda r: r["incline_deg"])
     table = {"env": ENV, "env_kwargs": KWARGS, "episodes": args.episodes,
              "episode_seconds": 30.0, "bar_length_m": BAR, "rows": rows}
     (out / "table.json").write_text(json.dumps(table, indent=2) + "\n")
