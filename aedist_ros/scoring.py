@@ -34,6 +34,7 @@ from typing import Any, Iterable, Optional
 import numpy as np
 
 from aedist_ros.metric import make_metric
+from aedist_ros.metric.base import FitInterrupted
 from aedist_ros.metric.data import TransitionSet
 from aedist_ros.ros import codec
 from aedist_ros.ros.codec import TaskList, Transition
@@ -155,6 +156,7 @@ class Intake:
         self.counts = dict.fromkeys(INTAKE_COUNTERS, 0)
         self._last: dict[str, tuple] = {}
         self._cond = threading.Condition()
+        self._interrupted = False
 
     # -- input ------------------------------------------------------------------------------
     def add_message(self, msg: Any) -> Optional[str]:
@@ -210,11 +212,9 @@ class Intake:
                 if task in self.announced:
                     continue
                 self.announced.append(task)
-                if self.score_unannounced:
-                    continue
+                self.buffers.declare(task, ds, da)
                 held = self._held.pop(task)
                 self.counts["unannounced"] -= len(held)
-                self.buffers.declare(task, ds, da)
                 for t in held:
                     try:
                         self.buffers.add(t)
@@ -241,6 +241,17 @@ class Intake:
         """Transitions buffered for scoring so far."""
         return self.counts["received"]
 
+    def counters(self) -> dict:
+        """A copy of the counters."""
+        with self._cond:
+            return dict(self.counts)
+
+    def interrupt(self) -> None:
+        """End every :meth:`wait_snapshot` now (a node shutting down)."""
+        with self._cond:
+            self._interrupted = True
+            self._cond.notify_all()
+
     def snapshot(self) -> tuple[TaskBuffers, dict]:
         """(buffers, counters) at one instant: the counters describe exactly the buffers."""
         with self._cond:
@@ -250,7 +261,9 @@ class Intake:
         """Wait up to ``timeout`` s until ``received`` transitions were buffered, then
         snapshot under the same lock: (reached, buffers, counters)."""
         with self._cond:
-            ok = self._cond.wait_for(lambda: self.counts["received"] >= received, timeout)
+            self._cond.wait_for(lambda: self.counts["received"] >= received
+                                or self._interrupted, timeout)
+            ok = self.counts["received"] >= received
             return ok, self.buffers.copy(self.announced), dict(self.counts)
 
 
@@ -317,8 +330,10 @@ def _holdout_episodes(episodes: np.ndarray, fraction: float) -> set:
 def score_tasks(buffers: TaskBuffers, source: str, metric: str = "ae",
                 metric_config: Optional[dict] = None, *, seed: int = 0,
                 min_source_samples: int = 200, min_target_samples: int = 64,
-                holdout_fraction: float = 0.25) -> ScoreTable:
-    """Train ``metric`` on ``source`` and score every task in ``buffers`` (see module doc)."""
+                holdout_fraction: float = 0.25, stop=None) -> ScoreTable:
+    """Train ``metric`` on ``source`` and score every task in ``buffers`` (see module doc).
+    ``stop``: a callable checked before every training epoch; True abandons the round
+    (status ``interrupted``)."""
     cfg = dict(metric_config or {})
     cfg.setdefault("seed", seed)
     cfg.setdefault("min_samples", min_target_samples)
@@ -355,7 +370,9 @@ def score_tasks(buffers: TaskBuffers, source: str, metric: str = "ae",
     model = make_metric(metric, **cfg)
     try:
         with np.errstate(over="ignore", invalid="ignore"):
-            model.fit(_to_set(train_rows, source), seed=seed)
+            model.fit(_to_set(train_rows, source), seed=seed, stop=stop)
+    except FitInterrupted as exc:
+        return ScoreTable(source, metric, len(train_rows), [], "interrupted", str(exc))
     except FloatingPointError as exc:   # TrainingDivergedError included
         return ScoreTable(source, metric, len(train_rows), [
             TaskScore(t, None, buffers.count(t), "insufficient_data", "source not trained")
@@ -404,11 +421,11 @@ def _within_z_limit(rows: list[Transition], standardizer) -> tuple[list[Transiti
     return [r for r, k in zip(rows, keep) if k], int((~keep).sum())
 
 
-def score_configured(buffers: TaskBuffers, cfg: dict) -> ScoreTable:
+def score_configured(buffers: TaskBuffers, cfg: dict, stop=None) -> ScoreTable:
     """:func:`score_tasks` with the settings of an ``aedist_node`` parameter dict (what both
     aedist_node and score_bag call)."""
     return score_tasks(buffers, cfg["source"], cfg["metric"],
                        json.loads(cfg["metric_config"] or "{}"), seed=int(cfg["seed"]),
                        min_source_samples=int(cfg["min_source_samples"]),
                        min_target_samples=int(cfg["min_target_samples"]),
-                       holdout_fraction=float(cfg["holdout_fraction"]))
+                       holdout_fraction=float(cfg["holdout_fraction"]), stop=stop)

@@ -223,3 +223,17 @@ def test_score_bag_survives_1e300_transitions(tmp_path):
     assert doc["read"]["intake"]["out_of_range"] == 5 and doc["read"]["task_list"] is None
     tgt = {s["task"]: s for s in doc["table"]["scores"]}["tgt"]
     assert tgt["status"] == "ok" and tgt["n_samples"] == 235
+
+
+def test_a_stop_request_ends_training_and_waits_at_once():
+    import threading
+    from aedist_ros.scoring import Intake
+
+    buf = TaskBuffers()
+    buf.extend(_stream("src", 0.1))
+    table = score_tasks(buf, "src", "ae", CFG, min_source_samples=100, stop=lambda: True)
+    assert table.status == "interrupted" and "stopped before epoch 1" in table.message
+    intake = Intake()
+    threading.Timer(0.2, intake.interrupt).start()
+    reached, _, counts = intake.wait_snapshot(10, timeout=60)   # returns at the interrupt
+    assert not reached and counts["received"] == 0

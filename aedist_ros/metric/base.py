@@ -42,7 +42,7 @@ from aedist_ros.seeding import spawn_seeds
 from aedist_ros.metric.data import RngLike, Standardizer, TransitionSet
 
 __all__ = ["TransferMetric", "DistanceResult", "MetricConfig", "NotFittedError",
-           "TrainingDivergedError", "make_metric", "load_metric", "metric_kinds",
+           "TrainingDivergedError", "FitInterrupted", "make_metric", "load_metric", "metric_kinds",
            "register_metric", "FORMAT"]
 
 FORMAT = "aedist_ros.metric/1"
@@ -56,6 +56,10 @@ class NotFittedError(ValueError, RuntimeError):
 
 class TrainingDivergedError(FloatingPointError):
     """The training loss became NaN or inf (lower ``lr`` or check the data scale)."""
+
+
+class FitInterrupted(RuntimeError):
+    """``fit(stop=...)``: ``stop()`` returned True before an epoch (the fit is abandoned)."""
 
 
 # --------------------------------------------------------------------------- results
@@ -476,7 +480,7 @@ class TransferMetric:
 
     def fit(self, source: TransitionSet, *, sample_weight: Any = None,
             epochs: Optional[int] = None, warm_start: bool = False, rng: RngLike = None,
-            seed: Optional[int] = None) -> "TransferMetric":
+            seed: Optional[int] = None, stop=None) -> "TransferMetric":
         """Train on the source tuples; returns ``self``.
 
         Args:
@@ -490,6 +494,8 @@ class TransferMetric:
             this call's held-out episodes) than it started with.
           rng / seed: re-seed this call (a numpy Generator or int; not both). Default: a fresh
             fit uses ``config.seed``; a warm start continues the metric's own random streams.
+          stop: optional callable checked before every epoch; when it returns True the fit
+            raises :class:`FitInterrupted` (a node shutting down does not wait for training).
         """
         cfg = self._config
         self._check_source(source)
@@ -505,6 +511,7 @@ class TransferMetric:
             arch = self._resolve_arch(source.tuple_dim)  # raises before any state changes
         else:
             self._check_dims(source, "source")
+        self._stop = stop
         try:
             self._fit(source, w, epochs, fresh, new_seed, arch if fresh else None)
         except BaseException:
@@ -516,6 +523,8 @@ class TransferMetric:
                 self._dim_names = []
                 self.history = []
             raise
+        finally:
+            self._stop = None
         return self
 
     def _fit(self, source: TransitionSet, w: Optional[np.ndarray], epochs: int, fresh: bool,
@@ -564,7 +573,11 @@ class TransferMetric:
             best = ref = self._eval_loss(u_va, w_va)
             best_state = self._clone_state()
         bad = 0
+        stop = getattr(self, "_stop", None)
         for _ in range(epochs):
+            if stop is not None and stop():
+                raise FitInterrupted(f"{self.kind} fit stopped before epoch "
+                                     f"{len(self.history) + 1}")
             t_start, c_start = time.perf_counter(), time.process_time()
             tl = self._train_epoch(u_tr, w_tr)
             if not math.isfinite(tl):

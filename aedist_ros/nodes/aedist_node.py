@@ -15,6 +15,7 @@ were received and scores exactly that snapshot (taken under the intake's lock); 
 from __future__ import annotations
 
 import json
+import threading
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -40,6 +41,7 @@ class AEDistNode(Node):
         self.intake = Intake(int(self.cfg["max_samples_per_task"]),
                              bool(self.cfg["score_unannounced"]))
         self.last_table, self.last_counts = None, {}
+        self._stopping = threading.Event()
         rx, work = MutuallyExclusiveCallbackGroup(), MutuallyExclusiveCallbackGroup()
         hot_subscription(self, Float64MultiArray, T.TRANSITION, self._on_transition,
                          "reliable_deep", callback_group=rx)
@@ -84,7 +86,9 @@ class AEDistNode(Node):
         """Train on the source and publish the scores of one ``(buffers, counts)`` snapshot
         (default: taken now); returns the table (its counts are ``last_counts``)."""
         buffers, counts = snapshot if snapshot is not None else self.intake.snapshot()
-        table = score_configured(buffers, self.cfg)
+        table = score_configured(buffers, self.cfg, stop=self._stopping.is_set)
+        if table.status == "interrupted":
+            return table
         self.last_table, self.last_counts = table, counts
         self._publish(table, counts)
         return table
@@ -111,8 +115,13 @@ class AEDistNode(Node):
                 self.pub_task[s.task].publish(Float64(data=float(s.distance)))
         self.pub_scores.publish(arr)
 
+    def request_stop(self) -> None:
+        """Shutting down: end a training round or a score_now wait in progress now."""
+        self._stopping.set()
+        self.intake.interrupt()
+
     def _publish_status(self) -> None:
-        _, counts = self.intake.snapshot()
+        counts = self.intake.counters()
         self.pub_status.publish(status_array(
             self, "aedist_node", counts, warn=bool(counts["dropped"] or counts["sequence_gaps"]),
             message=f"{len(self.intake.announced)} announced tasks"))

@@ -77,6 +77,8 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Optional[list] = 
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
+            for n in nodes:   # end long callbacks (training) instead of waiting for them
+                getattr(n, "request_stop", lambda: None)()
             executor.shutdown()
     finally:
         for n in nodes:
