@@ -31,6 +31,30 @@ from aedist_ros.sim import FAMILIES, VectorTaskEnv, env_class
 from aedist_ros.sim.parallel import ParallelVectorEnv, available_cores
 
 
+def cpu_seconds(pids: Sequence[int] = ()) -> float:
+    """CPU seconds used so far by this process plus the processes ``pids`` (Linux /proc)."""
+    total = time.process_time()
+    tick = os.sysconf("SC_CLK_TCK")
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+        except (OSError, IndexError, ValueError):
+            pass
+    return total
+
+
+def _pids(v) -> list[int]:
+    if isinstance(v, ParallelVectorEnv):
+        return [w.pid for w in v.workers]
+    if isinstance(v, gym.vector.AsyncVectorEnv):
+        return [p.pid for p in v.processes]
+    if isinstance(v, BatchSampler):
+        return [w.pid for venv in v._venvs.values() for w in venv.workers]
+    return []
+
+
 def load() -> float:
     """1-minute load average."""
     return round(os.getloadavg()[0], 2)
@@ -88,11 +112,12 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
     gym_env = _gym_async(family, env_kwargs)
     rng = np.random.default_rng(seed)
     rates: dict[str, list[float]] = {k: [] for k in list(envs) + ["gym_async_2"]}
+    cpu: dict[str, list[float]] = {k: [] for k in rates}
     loads = [load()]
     for r in range(rounds):
         acts = rng.uniform(-1, 1, size=(steps, num_envs, a_dim))
         for name, v in envs.items():
-            t0 = time.perf_counter()
+            c0, t0 = cpu_seconds(_pids(v)), time.perf_counter()
             v.reset(seed=seed + 1000 * r)
             count = 0
             for a in acts:
@@ -102,24 +127,33 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
                 v.step(a)
                 count += active
             rates[name].append(count / (time.perf_counter() - t0))
+            cpu[name].append((cpu_seconds(_pids(v)) - c0) / count * 1e6)
         # the same number of env steps through gymnasium's AsyncVectorEnv, 2 at a time
         it = iter(rng.uniform(-1, 1, size=(steps * num_envs, 2, a_dim)))
-        t0 = time.perf_counter()
+        c0, t0 = cpu_seconds(_pids(gym_env)), time.perf_counter()
         count = _round_async(gym_env, tasks[: max(1, num_envs // 2)], 2, steps, seed,
                              lambda obs: next(it))
         rates["gym_async_2"].append(count / (time.perf_counter() - t0))
+        cpu["gym_async_2"].append((cpu_seconds(_pids(gym_env)) - c0) / count * 1e6)
         loads.append(load())
     for v in envs.values():
         v.close()
     gym_env.close()
     return _summary({"family": family, "env_kwargs": env_kwargs, "num_envs": num_envs,
-                     "steps_per_round": steps, "rounds": rounds}, rates, loads)
+                     "steps_per_round": steps, "rounds": rounds}, rates, loads, cpu)
 
 
-def _summary(head: dict, rates: dict, loads: list) -> dict:
+def _summary(head: dict, rates: dict, loads: list, cpu: dict) -> dict:
+    """Medians; ``cpu_us_per_step`` counts every process involved (parent and workers), so
+    ``cpu_efficiency_2_workers`` (1-worker CPU / 2-worker CPU per step) is what the hand-off
+    costs whatever the load; ``2 x`` it bounds the 2-worker speed-up on two idle cores."""
     med = {k: round(statistics.median(v)) for k, v in rates.items()}
     per_round = {k: [round(x) for x in v] for k, v in rates.items()}
-    out = dict(head, steps_per_s=med, per_round=per_round, load_average=loads)
+    cpu_med = {k: round(statistics.median(v), 1) for k, v in cpu.items()}
+    out = dict(head, steps_per_s=med, per_round=per_round, cpu_us_per_step=cpu_med,
+               load_average=loads)
+    if "workers_2" in cpu_med:
+        out["cpu_efficiency_2_workers"] = round(cpu_med["workers_1"] / cpu_med["workers_2"], 3)
     if "workers_2" in med:
         out["speedup_2_vs_1_workers"] = round(med["workers_2"] / med["workers_1"], 3)
         out["speedup_2_workers_vs_gym_async_2"] = round(med["workers_2"] / med["gym_async_2"],
@@ -149,28 +183,31 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
             mean = mean.double().numpy()
         return mean + std * noise.standard_normal(mean.shape)
     rates: dict[str, list[float]] = {k: [] for k in list(samplers) + ["gym_async_2"]}
+    cpu: dict[str, list[float]] = {k: [] for k in rates}
     loads = [load()]
     same: Optional[bool] = True
     for _ in range(rounds):
         results = {}
         for name, s in samplers.items():
-            t0 = time.perf_counter()
+            c0, t0 = cpu_seconds(_pids(s)), time.perf_counter()
             eps = s.sample(policy, tasks)
             rates[name].append(total_steps(eps) / (time.perf_counter() - t0))
+            cpu[name].append((cpu_seconds(_pids(s)) - c0) / total_steps(eps) * 1e6)
             results[name] = eps
         if len(results) == 2:
             a, b = results.values()
             same = same and all(torch.equal(x.obs, y.obs) and torch.equal(x.actions, y.actions)
                                 for x, y in zip(a, b))
-        t0 = time.perf_counter()
+        c0, t0 = cpu_seconds(_pids(gym_env)), time.perf_counter()
         count = _round_async(gym_env, tasks, trajs, horizon, seed, act)
         rates["gym_async_2"].append(count / (time.perf_counter() - t0))
+        cpu["gym_async_2"].append((cpu_seconds(_pids(gym_env)) - c0) / count * 1e6)
         loads.append(load())
     for s in samplers.values():
         s.close()
     gym_env.close()
     out = _summary({"family": family, "env_kwargs": kw, "num_tasks": num_tasks,
                     "trajs_per_task": trajs, "horizon": horizon, "rounds": rounds,
-                    "policy": f"GaussianMLP {list(hidden)}"}, rates, loads)
+                    "policy": f"GaussianMLP {list(hidden)}"}, rates, loads, cpu)
     out["bitwise_equal_1_vs_2_workers"] = same if len(samplers) == 2 else None
     return out

@@ -450,22 +450,20 @@ class ParallelVectorEnv:
     def _gather(self, what: str, raise_errors: bool = True) -> None:
         """Wait for one reply from every worker; a dead worker or an error is fatal.
 
-        A worker that dies closes its reply pipe, which wakes this wait (end of file), so a
+        The replies are read in worker order (all are needed; no selector per step). A
+        worker that dies closes its reply pipe, so reading it ends at once (end of file): a
         dead worker never leaves the caller waiting.
         """
-        pending = {wk.recv_conn: wk for wk in self.workers}
         errors: list[str] = []
-        while pending:
-            for conn in connection.wait(list(pending)):
-                wk = pending.pop(conn)
-                try:
-                    msg = _recv(conn)
-                except (EOFError, OSError, ValueError):
-                    errors.append(f"{self._describe_worker(wk.k)} died "
-                                  f"({wk.exit_status()}) during {what}")
-                    continue
-                if msg[0] == "error":
-                    errors.append(f"worker {wk.k}: {msg[2]}")
+        for wk in self.workers:
+            try:
+                msg = _recv(wk.recv_conn)
+            except (EOFError, OSError, ValueError):
+                errors.append(f"{self._describe_worker(wk.k)} died "
+                              f"({wk.exit_status()}) during {what}")
+                continue
+            if msg[0] == "error":
+                errors.append(f"worker {wk.k}: {msg[2]}")
         if errors and raise_errors:
             self._fail("; ".join(errors), drain=False)
 
