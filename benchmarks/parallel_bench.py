@@ -4,6 +4,7 @@ Three ways to step the same environments, measured alternately round by round in
 
 * ``old``: :class:`~aedist_ros.sim.base.VectorTaskEnv` (one process, the path before workers);
 * ``workers_W``: :class:`~aedist_ros.sim.parallel.ParallelVectorEnv` with W workers;
+* ``threads_2``: the thread alternative (:class:`ThreadedVectorEnv`, 2 threads);
 * ``gym_async_2``: Gymnasium's own ``gymnasium.vector.AsyncVectorEnv`` with 2 sub-environment
   processes (what a user would pick instead), over the same environment class and kwargs.
 
@@ -70,6 +71,45 @@ def _make(family: str, env_kwargs: dict):
     return lambda: cls(family=family, **env_kwargs)
 
 
+class ThreadedVectorEnv:
+    """The thread alternative: two halves of a VectorTaskEnv stepped by a 2-thread pool (MuJoCo
+    releases the GIL inside ``mj_step``; the envs' Python code holds it)."""
+
+    def __init__(self, make, num_envs: int, threads: int = 2) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+        self.parts = [VectorTaskEnv(make, len(ix)) for ix in
+                      np.array_split(np.arange(num_envs), threads)]
+        self.pool = ThreadPoolExecutor(threads)
+
+    @property
+    def active(self) -> np.ndarray:
+        return np.concatenate([p.active for p in self.parts])
+
+    def set_tasks(self, tasks) -> None:
+        i = 0
+        for p in self.parts:
+            p.set_tasks(tasks[i:i + p.num_envs])
+            i += p.num_envs
+
+    def reset(self, seed: int) -> None:
+        i = 0
+        for p in self.parts:
+            p.reset(seed=seed + i)
+            i += p.num_envs
+
+    def step(self, actions: np.ndarray) -> None:
+        bounds = np.cumsum([0] + [p.num_envs for p in self.parts])
+        futs = [self.pool.submit(p.step, actions[a:b])
+                for p, a, b in zip(self.parts, bounds[:-1], bounds[1:])]
+        for f in futs:
+            f.result()
+
+    def close(self) -> None:
+        self.pool.shutdown()
+        for p in self.parts:
+            p.close()
+
+
 def _gym_async(family: str, env_kwargs: dict, n: int = 2):
     return gym.vector.AsyncVectorEnv([_make(family, env_kwargs)] * n, shared_memory=True)
 
@@ -103,7 +143,8 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
     tasks = probe.sample_tasks(num_envs, np.random.default_rng(seed))
     a_dim = int(np.prod(probe.action_space.shape))
     probe.close()
-    envs: dict[str, Any] = {"old": VectorTaskEnv(make, num_envs)}
+    envs: dict[str, Any] = {"old": VectorTaskEnv(make, num_envs),
+                            "threads_2": ThreadedVectorEnv(make, num_envs)}
     for w in worker_counts():
         envs[f"workers_{w}"] = ParallelVectorEnv(FAMILIES[family], family, env_kwargs,
                                                  num_envs, w)
@@ -154,6 +195,8 @@ def _summary(head: dict, rates: dict, loads: list, cpu: dict) -> dict:
                load_average=loads)
     if "workers_2" in cpu_med:
         out["cpu_efficiency_2_workers"] = round(cpu_med["workers_1"] / cpu_med["workers_2"], 3)
+    if "threads_2" in med:
+        out["speedup_threads_2_vs_old"] = round(med["threads_2"] / med["old"], 3)
     if "workers_2" in med:
         out["speedup_2_vs_1_workers"] = round(med["workers_2"] / med["workers_1"], 3)
         out["speedup_2_workers_vs_gym_async_2"] = round(med["workers_2"] / med["gym_async_2"],
