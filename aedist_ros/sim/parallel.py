@@ -322,12 +322,15 @@ class ParallelVectorEnv:
         self.obs_names = first.obs_names
         self.action_names = first.action_names
         size = _layout(n, d, a)[1]
-        self._file = None
+        self._path: Optional[str] = None
         if w > 1:
             shm_dir = "/dev/shm" if os.path.isdir("/dev/shm") else None
-            self._file = tempfile.NamedTemporaryFile(prefix="aedist-sampler-", dir=shm_dir)
-            self._file.truncate(size)
-            self._buf = mmap.mmap(self._file.fileno(), size)
+            fd, self._path = tempfile.mkstemp(prefix="aedist-sampler-", dir=shm_dir)
+            try:
+                os.ftruncate(fd, size)
+                self._buf = mmap.mmap(fd, size)
+            finally:
+                os.close(fd)            # the mapping stays valid
         else:
             self._buf = bytearray(size)
         self._b = _views(self._buf, n, d, a)
@@ -338,14 +341,25 @@ class ParallelVectorEnv:
         self._seed: Optional[int] = None
         try:
             for k in range(1, w):
-                cfg = {"n": n, "obs_dim": d, "act_dim": a, "buffer": self._file.name,
+                cfg = {"n": n, "obs_dim": d, "act_dim": a, "buffer": self._path,
                        "entry": entry, "family": family, "env_kwargs": self.env_kwargs,
                        "index": self._index[k].tolist()}
                 self.workers.append(_Worker(k, cfg))
         except Exception:
             self.close()
             raise
-        self._gather("start")
+        try:
+            self._gather("start")
+        finally:
+            self._unlink()              # every worker has mapped it (or failed): no file left
+
+    def _unlink(self) -> None:
+        if self._path is not None:
+            try:
+                os.unlink(self._path)
+            except FileNotFoundError:
+                pass
+            self._path = None
 
     # -- VectorTaskEnv interface -------------------------------------------------------------
     @property
@@ -405,8 +419,7 @@ class ParallelVectorEnv:
             wk.stop()
         for env in self._own.envs:
             env.close()
-        if self._file is not None:
-            self._file.close()          # removes the shared buffer file
+        self._unlink()
 
     def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
         try:
