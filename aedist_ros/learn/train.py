@@ -43,7 +43,7 @@ from aedist_ros.learn.maml import MAMLTRPO, evaluate_adaptation
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, total_steps
 from aedist_ros.seeding import make_rng, seed_everything, spawn_seeds
-from aedist_ros.sim.parallel import available_cores, resolve_num_workers
+from aedist_ros.sim.parallel import WorkerError, available_cores, resolve_num_workers
 
 #: columns of the learning curve (curve.csv / curve.json), in order
 CURVE_COLUMNS = ("iteration", "env_steps", "wall_time", "pre_return", "post_return", "kl",
@@ -451,7 +451,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Entry point of ``train_maml``; returns the exit status (0 ok, 2 bad input)."""
+    """Entry point of ``train_maml``; returns the exit status (0 ok, 2 bad input, 1 a sampler
+    worker failed)."""
     args = build_parser().parse_args(argv)
     out = Path(args.out)
     try:
@@ -493,6 +494,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except (ConfigError, CheckpointError, FileNotFoundError) as exc:
         print(f"train_maml: error: {exc}", file=sys.stderr)
         return 2
+    except WorkerError as exc:  # a sampler worker died / its env went non-finite
+        print(f"train_maml: sampling failed (resume from the last checkpoint with --resume): "
+              f"{exc}", file=sys.stderr)
+        return 1
     last_row = trainer.history[-1] if trainer.history else {}
     summary = {"out": str(out), "iterations": trainer.iteration,
                "env_steps": trainer.env_steps, "best_return": trainer.best_return,
