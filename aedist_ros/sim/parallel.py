@@ -220,9 +220,9 @@ def worker_main(argv: Optional[Sequence[str]] = None) -> None:  # pragma: no cov
             _send(wconn, ["ok"])
         except _EnvFailure as f:
             _send(wconn, ["error", f.k, f"{sl.describe(f.k)} at step {f.t}: {f.what}"])
-        except Exception as exc:  # noqa: BLE001
-            _send(wconn, ["error", None, f"{cmd} failed: {type(exc).__name__}: {exc}\n"
-                                         f"{traceback.format_exc()}"])
+        except Exception as exc:  # noqa: BLE001 - one line to the parent, details to stderr
+            traceback.print_exc()
+            _send(wconn, ["error", None, f"{cmd} failed: {type(exc).__name__}: {exc}"])
 
 
 class _Worker:
