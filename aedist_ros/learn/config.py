@@ -108,6 +108,7 @@ class MAMLConfig:
     torch_threads: int = 1
     """torch.set_num_threads for training (the trainer sets it process-wide)."""
     num_workers: Optional[int] = None  # sampler workers, 1..cores (None: all); results don't vary
+    """Sampler worker processes (this one included), 1..cores; None: every core."""
 
     # -- evaluation -------------------------------------------------------------------------
     eval_interval: int = 0

@@ -181,6 +181,7 @@ class ExpertConfig:
     torch_threads: int = 1
     """torch.set_num_threads while training."""
     num_workers: Optional[int] = None  # sampler workers (1..cores; None: all cores)
+    """Sampler worker processes (this one included), 1..cores; None: every core (not hashed)."""
 
     def __post_init__(self) -> None:
         self.validate()
