@@ -220,9 +220,9 @@ def worker_main(argv: Optional[Sequence[str]] = None) -> None:  # pragma: no cov
             _send(wconn, ["ok"])
         except _EnvFailure as f:
             _send(wconn, ["error", f.k, f"{sl.describe(f.k)} at step {f.t}: {f.what}"])
-        except Exception as exc:  # noqa: BLE001
-            _send(wconn, ["error", None, f"{cmd} failed: {type(exc).__name__}: {exc}\n"
-                                         f"{traceback.format_exc()}"])
+        except Exception as exc:  # noqa: BLE001 - one line to the parent, details to stderr
+            traceback.print_exc()
+            _send(wconn, ["error", None, f"{cmd} failed: {type(exc).__name__}: {exc}"])
 
 
 class _Worker:
@@ -322,12 +322,15 @@ class ParallelVectorEnv:
         self.obs_names = first.obs_names
         self.action_names = first.action_names
         size = _layout(n, d, a)[1]
-        self._file = None
+        self._path: Optional[str] = None
         if w > 1:
             shm_dir = "/dev/shm" if os.path.isdir("/dev/shm") else None
-            self._file = tempfile.NamedTemporaryFile(prefix="aedist-sampler-", dir=shm_dir)
-            self._file.truncate(size)
-            self._buf = mmap.mmap(self._file.fileno(), size)
+            fd, self._path = tempfile.mkstemp(prefix="aedist-sampler-", dir=shm_dir)
+            try:
+                os.ftruncate(fd, size)
+                self._buf = mmap.mmap(fd, size)
+            finally:
+                os.close(fd)            # the mapping stays valid
         else:
             self._buf = bytearray(size)
         self._b = _views(self._buf, n, d, a)
@@ -338,14 +341,25 @@ class ParallelVectorEnv:
         self._seed: Optional[int] = None
         try:
             for k in range(1, w):
-                cfg = {"n": n, "obs_dim": d, "act_dim": a, "buffer": self._file.name,
+                cfg = {"n": n, "obs_dim": d, "act_dim": a, "buffer": self._path,
                        "entry": entry, "family": family, "env_kwargs": self.env_kwargs,
                        "index": self._index[k].tolist()}
                 self.workers.append(_Worker(k, cfg))
         except Exception:
             self.close()
             raise
-        self._gather("start")
+        try:
+            self._gather("start")
+        finally:
+            self._unlink()              # every worker has mapped it (or failed): no file left
+
+    def _unlink(self) -> None:
+        if self._path is not None:
+            try:
+                os.unlink(self._path)
+            except FileNotFoundError:
+                pass
+            self._path = None
 
     # -- VectorTaskEnv interface -------------------------------------------------------------
     @property
@@ -405,8 +419,7 @@ class ParallelVectorEnv:
             wk.stop()
         for env in self._own.envs:
             env.close()
-        if self._file is not None:
-            self._file.close()          # removes the shared buffer file
+        self._unlink()
 
     def __del__(self) -> None:  # pragma: no cover - best effort at interpreter exit
         try:
@@ -450,22 +463,20 @@ class ParallelVectorEnv:
     def _gather(self, what: str, raise_errors: bool = True) -> None:
         """Wait for one reply from every worker; a dead worker or an error is fatal.
 
-        A worker that dies closes its reply pipe, which wakes this wait (end of file), so a
+        The replies are read in worker order (all are needed; no selector per step). A
+        worker that dies closes its reply pipe, so reading it ends at once (end of file): a
         dead worker never leaves the caller waiting.
         """
-        pending = {wk.recv_conn: wk for wk in self.workers}
         errors: list[str] = []
-        while pending:
-            for conn in connection.wait(list(pending)):
-                wk = pending.pop(conn)
-                try:
-                    msg = _recv(conn)
-                except (EOFError, OSError, ValueError):
-                    errors.append(f"{self._describe_worker(wk.k)} died "
-                                  f"({wk.exit_status()}) during {what}")
-                    continue
-                if msg[0] == "error":
-                    errors.append(f"worker {wk.k}: {msg[2]}")
+        for wk in self.workers:
+            try:
+                msg = _recv(wk.recv_conn)
+            except (EOFError, OSError, ValueError):
+                errors.append(f"{self._describe_worker(wk.k)} died "
+                              f"({wk.exit_status()}) during {what}")
+                continue
+            if msg[0] == "error":
+                errors.append(f"worker {wk.k}: {msg[2]}")
         if errors and raise_errors:
             self._fail("; ".join(errors), drain=False)
 
