@@ -261,7 +261,9 @@ def _checks_lines(c: dict) -> list[str]:
                f"{ri['paired_mean']:.2f} (spread {ri['paired_std_over_seeds']:.2f} over "
                f"{len(ri['paired'])} policy seeds of {ri['paired'][0]['episodes']} episodes, "
                f"each episode scored under +1 and -1); the reference's protocol (40 tasks x 20 "
-               f"trajectories, seed 0): {ri['sampled']['mean_return']:.2f}; reference 3.1.")
+               f"trajectories, seed 0): {ri['sampled']['mean_return']:.2f} (standard error "
+               f"{ri['sampled']['std_over_tasks'] / np.sqrt(ri['sampled']['tasks']):.1f}: the "
+               f"forward term does not cancel); reference 3.1.")
     z = c["zero_action"]
     out.append(f"- Zero action: episodes of {sorted(set(z['lengths']))} steps, return "
                f"{z['mean_return']:.2f}.")
