@@ -36,6 +36,7 @@ CONSOLE_SCRIPTS = [
     "aedist_score = aedist_ros.metric.cli:main",
     "aedist_sanity = aedist_ros.experiments.sanity:main",
     "reproduce = aedist_ros.experiments.reproduce:main",
+    "study = aedist_ros.experiments.study.cli:main",
     "tensegrity_demo = aedist_ros.sim.gait:main",
     "render_tensegrity = aedist_ros.sim.render:main",
     "main_job = aedist_ros.tools.main_job:main",

@@ -1,0 +1,163 @@
+"""``study``: run an arm of the transfer study as a job graph (local Ray by default).
+
+Usage::
+
+    study [--arm a] [--size {full,smoke}] [--work DIR] [--out DIR]
+          [--executor {ray,direct}] [--address HOST:PORT] [--num-cpus N]
+          [--overhead] [--no-progress]
+
+``--work`` holds the job cache (``jobs/<key>.json``) and the long jobs' checkpoints
+(``scratch/``): rerun the same command to resume; another machine given the same work dir
+skips what is done. ``--out`` gets ``arm_a.json`` (every number) and ``arm_a.md`` (generated
+from it). ``--address`` (or ``RAY_ADDRESS``) runs on a Ray cluster, whose nodes must have this
+package installed; without it a local Ray with ``--num-cpus`` CPUs (default: all) starts and
+stops with the run. ``--overhead`` then runs the jobs after meta-training again, uncached,
+called directly and through Ray with 1 and N CPUs, and records the wall times and CPU use.
+Exit status: 0 when every job finished, 1 when some failed (the report marks what is
+missing), 2 on bad input or an unreachable cluster.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Optional, Sequence
+
+from aedist_ros.experiments.study.graph import (EXECUTORS, GraphError, job_keys, main_error,
+                                                record_path, run_graph, write_json_atomic)
+
+RESULT_FORMAT = "aedist_ros.study.arm_a/1"
+OUR_FILES = ("arm_a.json", "arm_a.md")
+ARMS = ("a",)
+
+
+def _load() -> str:
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:  # pragma: no cover
+        return "unknown"
+
+
+def design_commit() -> Optional[str]:
+    """The commit of ``docs/study_design.md`` this checkout has (None outside git)."""
+    root = Path(__file__).resolve().parents[3]
+    try:
+        out = subprocess.run(["git", "-C", str(root), "log", "-1", "--format=%H", "--",
+                              "docs/study_design.md"], capture_output=True, text=True,
+                             timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def check_out_dir(out: Path) -> None:
+    """GraphError when ``out`` holds files this program did not write."""
+    if out.exists() and not out.is_dir():
+        raise GraphError(f"--out {str(out)!r} exists and is not a directory")
+    if out.is_dir():
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in OUR_FILES)
+        if foreign:
+            raise GraphError(f"--out {str(out)!r} holds files this program did not write "
+                             f"({', '.join(foreign[:3])}); give an empty or new directory")
+
+
+def measure_overhead(jobs, workdir: Path, num_cpus: int, progress) -> dict:
+    """The jobs after meta-training, uncached, directly and through Ray (1 and N CPUs)."""
+    keys = job_keys(jobs)
+    train = [j for j in jobs if j.kind == "train"]
+    runs = []
+    for executor, cpus in (("direct", 1), ("ray", 1), ("ray", num_cpus)):
+        with tempfile.TemporaryDirectory(prefix="study_overhead_") as tmp:
+            for j in train:      # meta-policies from the main run's cache
+                dst = record_path(Path(tmp), keys[j.name])
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy(record_path(workdir, keys[j.name]), dst)
+            res = run_graph(jobs, tmp, executor=executor, num_cpus=cpus, progress=progress)
+            summ = res.summary()
+            summ["load_after"] = _load()
+            runs.append(summ)
+    direct, ray1 = runs[0]["wall_s"], runs[1]["wall_s"]
+    return {"jobs": f"{len(jobs) - len(train)} jobs after meta-training (train results cached)",
+            "load": _load(), "runs": runs,
+            "ray_cost_fraction": (ray1 - direct) / ray1 if ray1 > 0 else None}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``study`` argument parser."""
+    from aedist_ros.experiments.study.arm_a import SIZES
+    p = argparse.ArgumentParser(prog="study", description=__doc__.split("\n\n")[0])
+    p.add_argument("--arm", choices=ARMS, default="a", help="study arm (only A runs so far)")
+    p.add_argument("--size", choices=sorted(SIZES), default="full",
+                   help="full: the design's size; smoke: a seconds-long check")
+    p.add_argument("--work", type=Path, default=None,
+                   help="job cache and checkpoints (default runs/study/arm_<arm>_<size>)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="report directory (default results/study/arm_<arm> for full, else "
+                        "<work>/report)")
+    p.add_argument("--executor", choices=EXECUTORS, default="ray")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address (default: RAY_ADDRESS, else a local Ray)")
+    p.add_argument("--num-cpus", type=int, default=None,
+                   help="CPUs of the local Ray (default: all of this machine)")
+    p.add_argument("--overhead", action="store_true",
+                   help="also measure Ray's cost against the same jobs called directly")
+    p.add_argument("--no-progress", action="store_true", help="no progress line")
+    return p
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of the ``study`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return _main(args, argv)
+    except GraphError as exc:
+        return main_error(exc)
+
+
+def _main(args, argv) -> int:
+    from aedist_ros.experiments.study import analysis, arm_a
+    if args.num_cpus is not None and args.num_cpus < 1:
+        raise GraphError(f"--num-cpus must be a positive integer, got {args.num_cpus}")
+    work = args.work or Path("runs") / "study" / f"arm_{args.arm}_{args.size}"
+    out = args.out or (Path("results") / "study" / f"arm_{args.arm}" if args.size == "full"
+                       else work / "report")
+    check_out_dir(out)
+    address = args.address or os.environ.get("RAY_ADDRESS") or None
+    if address and args.executor != "ray":
+        raise GraphError("--address needs --executor ray")
+    jobs = arm_a.build_jobs(args.size)
+    progress = None if args.no_progress else sys.stderr
+    load_start = _load()
+    res = run_graph(jobs, work, executor=args.executor, address=address,
+                    num_cpus=args.num_cpus, progress=progress)
+    summary = res.summary()
+    doc = {"format": RESULT_FORMAT, "arm": args.arm, "size": args.size,
+           "command": "study " + " ".join(argv if argv is not None else sys.argv[1:]),
+           "design_commit": design_commit(), "load": f"{load_start} (start), {_load()} (end)",
+           "graph": summary, "stats": res.results.get("stats")}
+    if args.overhead:
+        if address:
+            raise GraphError("--overhead measures a local Ray; leave --address out")
+        cpus = args.num_cpus or os.cpu_count() or 1
+        doc["overhead"] = measure_overhead(jobs, work, cpus, progress)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "arm_a.json", doc)
+    if doc["stats"] is not None:
+        (out / "arm_a.md").write_text(analysis.markdown(doc) + "\n")
+    else:
+        (out / "arm_a.md").write_text(
+            "# Arm A: no report\n\nThe stats job did not finish: "
+            + json.dumps(summary["failed"].get("stats") or summary["skipped"].get("stats"))
+            + "\n")
+    print(json.dumps({"out": str(out), "done": summary["done"], "jobs": summary["jobs"],
+                      "failed": sorted(summary["failed"]), "wall_s": round(res.wall_s, 1)}))
+    return 1 if summary["failed"] or summary["skipped"] else 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
