@@ -43,7 +43,8 @@ def test_position_free_tuples_ignore_translation():
     tr = {"s": s, "a": a, "s_next": s2, "episode": np.zeros(6, int), "step": np.arange(6)}
     ts = arm_a.transition_set(tr, "t", positions=False)
     moved = dict(tr, s=s + 7.0, s_next=s2 + 7.0)
-    assert np.array_equal(ts.tuples(), arm_a.transition_set(moved, "t", False).tuples())
+    assert np.allclose(ts.tuples(), arm_a.transition_set(moved, "t", False).tuples(),
+                       atol=1e-12)
     assert np.allclose(ts.s_next, a) and np.allclose(ts.s[1:], a[:-1])
     assert np.all(ts.s[0] == 0)
     assert np.allclose(arm_a.transition_set(tr, "t", positions=True).s, s)

@@ -365,7 +365,7 @@ def run_graph(jobs: Sequence[Job], workdir, *, executor: str = "direct",
         if ray is None:
             _run_direct(order, keys, workdir, retries, use_cache, out, prog)
         else:
-            _run_ray(ray, order, keys, by_name, workdir, retries, use_cache, out, prog)
+            _run_ray(ray, order, keys, by_name, workdir, retries, use_cache, out, prog, cpus)
     finally:
         if ray is not None:
             ray.shutdown()
@@ -438,7 +438,10 @@ def _error_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}{where}"
 
 
-def _run_ray(ray, order, keys, by_name, workdir, retries, use_cache, out, prog) -> None:
+def _run_ray(ray, order, keys, by_name, workdir, retries, use_cache, out, prog,
+             cpus: float) -> None:
+    # jobs are submitted while their CPUs fit the cluster's, so 'running' means running and
+    # a retry does not queue behind every job that is ready
     remote = ray.remote(max_retries=0)(execute)
     refs: dict = {}          # job name -> ObjectRef of its result (deps pass through Ray)
     pending: dict = {}       # ObjectRef -> (job name, attempt)
@@ -451,6 +454,9 @@ def _run_ray(ray, order, keys, by_name, workdir, retries, use_cache, out, prog) 
         pending[ref] = (job.name, attempt)
         if attempt == 1:
             prog.start(job.name)
+
+    def busy():
+        return sum(by_name[n].num_cpus for n, _ in pending.values())
 
     def ready(job):
         if job.needs_all:
@@ -466,7 +472,7 @@ def _run_ray(ray, order, keys, by_name, workdir, retries, use_cache, out, prog) 
                 prog.finish(job.name, None, ok=False)
             elif _from_cache(job, keys[job.name], workdir, use_cache, out, prog):
                 refs[job.name] = ray.put(out.results[job.name])
-            elif ready(job):
+            elif ready(job) and (not pending or busy() + job.num_cpus <= cpus):
                 submit(job, 1)
             else:
                 still.append(job)
