@@ -110,3 +110,12 @@ def test_unreachable_address_is_one_clear_error():
         g._check_address(f"127.0.0.1:{port}", timeout=2)
     with pytest.raises(g.GraphError, match="host:port"):
         g._check_address("nonsense")
+
+
+def test_list_schedule_is_the_ideal_makespan():
+    jobs = _jobs()
+    secs = {"a/1": 2.0, "a/2": 3.0, "b/1": 1.0, "c/1": 4.0, "report": 1.0}
+    # a/1 and a/2 in parallel (3 s), then b/1, c/1, report in a chain
+    assert g.list_schedule(jobs, secs, 2) == pytest.approx(3 + 1 + 4 + 1)
+    assert g.list_schedule(jobs, secs, 1) == pytest.approx(11.0)
+    assert g.list_schedule(jobs, {}, 2) == 0.0

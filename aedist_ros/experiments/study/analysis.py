@@ -255,11 +255,20 @@ def markdown(doc: Mapping[str, Any]) -> str:
                          f"{_f(r['cpu_utilisation'], 2)} |")
         lines += ["", f"Ray's cost at equal parallelism (1 CPU): "
                   f"{_f(ov.get('ray_cost_fraction'), 3)} of the Ray run's wall time.", ""]
-    g = doc["graph"]
-    lines += ["## The run", "",
-              f"Executor {g['executor']} ({g['num_cpus']:g} CPUs): {g['done']} of {g['jobs']} "
-              f"jobs done ({g['cached']} from the cache), {len(g['failed'])} failed, "
-              f"{len(g['skipped'])} skipped; wall {_f(g['wall_s'], 1)} s, CPU utilisation of "
-              f"the jobs run {_f(g['cpu_utilisation'], 2)} (load average {doc.get('load')}).",
-              ""]
+    lines += ["## The runs (this command's, and earlier ones into the same directory)", "",
+              "| executor | CPUs | jobs computed | cached | failed | wall s | start-up s | "
+              "job s (sum) | CPU utilisation | ideal wall s | Ray + load cost | load average |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in doc.get("runs") or [doc["graph"]]:
+        lines.append(
+            f"| {r['executor']} | {r['num_cpus']:g} | {len(r.get('computed', []))} | "
+            f"{r['cached']} | {len(r['failed'])} | {_f(r['wall_s'], 1)} | "
+            f"{_f(r['startup_s'], 1)} | {_f(r['job_seconds'], 1)} | "
+            f"{_f(r['cpu_utilisation'], 2)} | {_f(r.get('ideal_wall_s'), 1)} | "
+            f"{_f(r.get('scheduler_cost_fraction'), 3)} | {r.get('load')} |")
+    lines += ["", "CPU utilisation: CPU seconds of the jobs (measured in the workers) over wall "
+              "time x CPUs. Ideal wall: the same jobs with their measured durations on an "
+              "ideal scheduler (greedy list scheduling, no start-up, no transfers); the cost "
+              "column is (wall - ideal) / wall: Ray's start-up, scheduling and result "
+              "transfers, plus any wait on the machine's other load.", ""]
     return "\n".join(lines)

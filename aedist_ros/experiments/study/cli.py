@@ -28,8 +28,9 @@ import tempfile
 from pathlib import Path
 from typing import Optional, Sequence
 
-from aedist_ros.experiments.study.graph import (EXECUTORS, GraphError, job_keys, main_error,
-                                                record_path, run_graph, write_json_atomic)
+from aedist_ros.experiments.study.graph import (EXECUTORS, GraphError, job_keys,
+                                                list_schedule, main_error, record_path,
+                                                run_graph, write_json_atomic)
 
 RESULT_FORMAT = "aedist_ros.study.arm_a/1"
 OUR_FILES = ("arm_a.json", "arm_a.md")
@@ -87,6 +88,34 @@ def measure_overhead(jobs, workdir: Path, num_cpus: int, progress) -> dict:
             "ray_cost_fraction": (ray1 - direct) / ray1 if ray1 > 0 else None}
 
 
+def _earlier_runs(out: Path, size: str, jobs) -> list:
+    """The run summaries of an earlier ``arm_a.json`` of the same size in ``out`` (kept, so
+    that a resumed or cached rerun does not lose the timing of the run that did the work)."""
+    try:
+        old = json.loads((out / "arm_a.json").read_text())
+    except (OSError, ValueError):
+        return []
+    if old.get("format") != RESULT_FORMAT or old.get("size") != size:
+        return []
+    runs = old.get("runs") or [old["graph"]]
+    for r in runs:
+        if "computed" not in r:   # a summary written before 'computed' was recorded
+            train = [j.name for j in jobs if j.kind == "train"]
+            cached = train if r.get("cached") == len(train) else []
+            r["computed"] = sorted(j.name for j in jobs if j.name not in cached)
+            r.setdefault("load", old.get("load"))
+    return runs
+
+
+def _add_ideal(run: dict, jobs, records) -> None:
+    """The wall time of the run's computed jobs on an ideal scheduler (see list_schedule)."""
+    secs = {n: records[n]["seconds"] for n in run["computed"] if n in records}
+    ideal = list_schedule(jobs, secs, run["num_cpus"])
+    run["ideal_wall_s"] = ideal
+    run["scheduler_cost_fraction"] = (run["wall_s"] - ideal) / run["wall_s"] \
+        if run["wall_s"] > 0 and secs else None
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``study`` argument parser."""
     from aedist_ros.experiments.study.arm_a import SIZES
@@ -136,10 +165,15 @@ def _main(args, argv) -> int:
     res = run_graph(jobs, work, executor=args.executor, address=address,
                     num_cpus=args.num_cpus, progress=progress)
     summary = res.summary()
+    summary["computed"] = sorted(n for n in res.records if n not in res.cached)
+    summary["load"] = f"{load_start} (start), {_load()} (end)"
+    runs = _earlier_runs(out, args.size, jobs) + [summary]
+    for r in runs:
+        _add_ideal(r, jobs, res.records)
     doc = {"format": RESULT_FORMAT, "arm": args.arm, "size": args.size,
            "command": "study " + " ".join(argv if argv is not None else sys.argv[1:]),
            "design_commit": design_commit(), "load": f"{load_start} (start), {_load()} (end)",
-           "graph": summary, "stats": res.results.get("stats")}
+           "graph": summary, "runs": runs, "stats": res.results.get("stats")}
     if args.overhead:
         if address:
             raise GraphError("--overhead measures a local Ray; leave --address out")

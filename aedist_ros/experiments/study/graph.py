@@ -46,8 +46,8 @@ from typing import Any, Callable, Mapping, Optional, Sequence, TextIO
 RECORD_FORMAT = "aedist_ros.study.job/1"
 #: executors :func:`run_graph` accepts
 EXECUTORS = ("direct", "ray")
-#: how long a local Ray's raylet waits for its agents (ms); Ray's default is too short on a
-#: machine under heavy load (measured: start-up aborted after 30 s at load average 25)
+#: how long a local Ray's raylet waits for its agents to register (ms); start-up aborted on
+#: this project's machine at load average 25 with Ray's defaults
 RAY_AGENT_TIMEOUT_MS = 600_000
 
 
@@ -160,6 +160,31 @@ def job_keys(jobs: Sequence[Job]) -> dict:
                "deps": {d: keys[d] for d in sorted(j.deps)}}
         keys[j.name] = hashlib.sha256(canonical(doc).encode()).hexdigest()[:32]
     return keys
+
+
+def list_schedule(jobs: Sequence[Job], seconds: Mapping[str, float], cpus: float) -> float:
+    """Makespan of greedy list scheduling of ``jobs`` with the given durations on ``cpus``
+    CPUs, in dependency order, free of any scheduler cost: the wall time the same jobs take
+    when called directly by an ideal scheduler (jobs without a duration take 0 s)."""
+    import heapq
+    order = check_graph(jobs)
+    finish: dict = {}
+    free = [0.0] * max(1, int(cpus))
+    heapq.heapify(free)
+    for j in sorted(order, key=lambda j: _depth(j, {x.name: x for x in order})):
+        ready = max([finish[d] for d in j.deps], default=0.0)
+        start = max(ready, heapq.heappop(free))
+        finish[j.name] = start + float(seconds.get(j.name, 0.0))
+        heapq.heappush(free, finish[j.name])
+    return max(finish.values(), default=0.0)
+
+
+def _depth(job: Job, by_name: Mapping[str, Job], memo: Optional[dict] = None) -> int:
+    memo = {} if memo is None else memo
+    if job.name not in memo:
+        memo[job.name] = 1 + max((_depth(by_name[d], by_name, memo) for d in job.deps),
+                                 default=-1)
+    return memo[job.name]
 
 
 def record_path(workdir: Path, key: str) -> Path:
@@ -329,12 +354,20 @@ def _init_ray(address: Optional[str], num_cpus: Optional[int]):
     else:
         env = dict(os.environ)
         os.environ.pop("RAY_ADDRESS", None)
-        # the raylet waits for its metrics agent's port file, by default about 30 s; on a
-        # loaded machine the agent (a Python process) starts later and Ray aborts start-up
+        # the raylet waits a fixed 15-30 s for its metrics agent (a Python process) to start;
+        # on a loaded machine it starts later and Ray aborts: the study uses no Ray metrics
+        os.environ.setdefault("RAY_enable_metrics_collection", "0")
         os.environ.setdefault("RAY_agent_register_timeout_ms", str(RAY_AGENT_TIMEOUT_MS))
         try:
-            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False,
-                     configure_logging=False)
+            for attempt in (1, 2):
+                try:
+                    ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False,
+                             configure_logging=False)
+                    break
+                except Exception as exc:  # noqa: BLE001 - ray raises many types here
+                    if attempt == 2:
+                        raise GraphError(f"the local Ray did not start (twice): "
+                                         f"{str(exc).splitlines()[0] if str(exc) else exc!r}")
         finally:
             os.environ.clear()
             os.environ.update(env)
