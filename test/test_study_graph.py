@@ -119,3 +119,18 @@ def test_list_schedule_is_the_ideal_makespan():
     assert g.list_schedule(jobs, secs, 2) == pytest.approx(3 + 1 + 4 + 1)
     assert g.list_schedule(jobs, secs, 1) == pytest.approx(11.0)
     assert g.list_schedule(jobs, {}, 2) == 0.0
+
+
+def test_rerun_keeps_the_timing_of_the_run_that_did_the_work(tmp_path):
+    from aedist_ros.experiments.study import cli
+    jobs = [g.Job("train/1", f"{TOY}:add", {"value": 1}),
+            g.Job("x/1", f"{TOY}:add", {"value": 2}, deps=("train/1",))]
+    first = {"executor": "ray", "num_cpus": 2, "cached": 1, "wall_s": 10.0, "failed": {}}
+    (tmp_path / "arm_a.json").write_text(json.dumps(
+        {"format": cli.RESULT_FORMAT, "size": "full", "graph": first, "load": "1 1 1"}))
+    runs = cli._earlier_runs(tmp_path, "full", jobs)
+    assert runs[0]["computed"] == ["x/1"] and runs[0]["load"] == "1 1 1"
+    cli._add_ideal(runs[0], jobs, {"x/1": {"seconds": 8.0}, "train/1": {"seconds": 99.0}})
+    assert runs[0]["ideal_wall_s"] == 8.0
+    assert runs[0]["scheduler_cost_fraction"] == pytest.approx(0.2)
+    assert cli._earlier_runs(tmp_path, "smoke", jobs) == []
