@@ -134,3 +134,17 @@ def test_rerun_keeps_the_timing_of_the_run_that_did_the_work(tmp_path):
     assert runs[0]["ideal_wall_s"] == 8.0
     assert runs[0]["scheduler_cost_fraction"] == pytest.approx(0.2)
     assert cli._earlier_runs(tmp_path, "smoke", jobs) == []
+
+
+def test_report_now_uses_the_cache_and_lists_the_rest(tmp_path):
+    from aedist_ros.experiments.study import cli
+    full = _jobs()
+    g.run_graph(full[:2], tmp_path)                      # only a/1 and a/2 are done
+    kept, left = cli.cached_only(full, tmp_path)
+    assert [j.name for j in kept] == ["a/1", "a/2", "report"]
+    assert left == ["b/1", "c/1"]
+    rep = kept[-1]
+    assert rep.deps == ("a/1",) and rep.inputs["not_run"] == ["c/1"]
+    assert g.job_keys(kept)["report"] != g.job_keys(full)["report"]
+    res = g.run_graph(kept, tmp_path)
+    assert res.results["report"]["deps"] == ["a/1"] and sorted(res.cached) == ["a/1", "a/2"]

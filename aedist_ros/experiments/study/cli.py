@@ -88,6 +88,26 @@ def measure_overhead(jobs, workdir: Path, num_cpus: int, progress) -> dict:
             "ray_cost_fraction": (ray1 - direct) / ray1 if ray1 > 0 else None}
 
 
+def cached_only(jobs, work: Path) -> tuple:
+    """The graph cut to the jobs already cached in ``work`` plus the report job, whose inputs
+    list what is missing (so its key differs from the complete report's); and the names of
+    the jobs left out."""
+    from aedist_ros.experiments.study.graph import Job, load_record
+    keys = job_keys(jobs)
+    have = {j.name for j in jobs if load_record(work, keys[j.name]) is not None}
+    kept, left = [], []
+    for j in jobs:
+        if j.needs_all and j.name not in have:
+            left.append(j.name)
+        elif j.needs_all:
+            kept.append(j)
+        else:
+            kept.append(Job(j.name, j.func, dict(j.inputs, not_run=sorted(
+                d for d in j.deps if d not in have)), tuple(d for d in j.deps if d in have),
+                j.num_cpus, j.needs_all))
+    return kept, left
+
+
 def _earlier_runs(out: Path, size: str, jobs) -> list:
     """The run summaries of an earlier ``arm_a.json`` of the same size in ``out`` (kept, so
     that a resumed or cached rerun does not lose the timing of the run that did the work)."""
@@ -135,6 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="CPUs of the local Ray (default: all of this machine)")
     p.add_argument("--overhead", action="store_true",
                    help="also measure Ray's cost against the same jobs called directly")
+    p.add_argument("--report-now", action="store_true",
+                   help="report from the jobs already in the work dir's cache (run directly); "
+                        "the others are listed as not run")
     p.add_argument("--no-progress", action="store_true", help="no progress line")
     return p
 
@@ -160,10 +183,13 @@ def _main(args, argv) -> int:
     if address and args.executor != "ray":
         raise GraphError("--address needs --executor ray")
     jobs = arm_a.build_jobs(args.size)
+    not_run: list = []
+    if args.report_now:
+        jobs, not_run = cached_only(jobs, work)
     progress = None if args.no_progress else sys.stderr
     load_start = _load()
-    res = run_graph(jobs, work, executor=args.executor, address=address,
-                    num_cpus=args.num_cpus, progress=progress)
+    res = run_graph(jobs, work, executor="direct" if args.report_now else args.executor,
+                    address=address, num_cpus=args.num_cpus, progress=progress)
     summary = res.summary()
     summary["computed"] = sorted(n for n in res.records if n not in res.cached)
     summary["load"] = f"{load_start} (start), {_load()} (end)"
@@ -173,7 +199,8 @@ def _main(args, argv) -> int:
     doc = {"format": RESULT_FORMAT, "arm": args.arm, "size": args.size,
            "command": "study " + " ".join(argv if argv is not None else sys.argv[1:]),
            "design_commit": design_commit(), "load": f"{load_start} (start), {_load()} (end)",
-           "graph": summary, "runs": runs, "stats": res.results.get("stats")}
+           "graph": summary, "runs": runs, "not_run": not_run,
+           "stats": res.results.get("stats")}
     if args.overhead:
         if address:
             raise GraphError("--overhead measures a local Ray; leave --address out")
@@ -190,7 +217,7 @@ def _main(args, argv) -> int:
             + "\n")
     print(json.dumps({"out": str(out), "done": summary["done"], "jobs": summary["jobs"],
                       "failed": sorted(summary["failed"]), "wall_s": round(res.wall_s, 1)}))
-    return 1 if summary["failed"] or summary["skipped"] else 0
+    return 1 if summary["failed"] or summary["skipped"] or not_run else 0
 
 
 if __name__ == "__main__":  # pragma: no cover
