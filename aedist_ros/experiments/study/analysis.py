@@ -153,6 +153,12 @@ def analyse_arm_a(inputs: Mapping[str, Any], deps: Mapping[str, Any]) -> dict:
     return out
 
 
+def _yes_no(v: bool, a: Mapping[str, Any], kind: str) -> str:
+    if a["variants"]["expert_free"]["per_kind"].get(kind) is None:
+        return ": missing"
+    return ": yes" if v else ": no"
+
+
 def _fin(v) -> Optional[float]:
     return float(v) if v is not None and math.isfinite(v) else None
 
@@ -192,7 +198,7 @@ def markdown(doc: Mapping[str, Any]) -> str:
     lines += ["## Verdict", "",
               f"Positive control (expected negative sign, Holm-adjusted p < 0.05 on every metric "
               f"kind, primary predictor): **{'passes' if passed else 'does not pass'}** "
-              f"({', '.join(k + (': yes' if v else ': no') for k, v in pc.items())}). "
+              f"({', '.join(k + _yes_no(v, a, k) for k, v in pc.items())}). "
               f"Gate of the design (ae is 'predicts' or 'predicts, but adds nothing'): "
               f"**{'passes' if a['gate']['passes'] else 'fails'}** "
               f"(ae: {a['gate']['ae_verdict']}).",
