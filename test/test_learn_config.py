@@ -49,7 +49,8 @@ def test_defaults_and_every_field_documented():
     import inspect
 
     from aedist_ros.learn import config as mod
-    src = inspect.getsource(mod.MAMLConfig)
+    # the shared policy/TRPO part declares its fields, MAMLConfig the rest
+    src = inspect.getsource(mod.MAMLConfig) + inspect.getsource(mod.PolicyTRPOSpec)
     for name in field_names():
         # each field declaration is followed by its docstring
         head = src.split(f"    {name}:", 1)[1]

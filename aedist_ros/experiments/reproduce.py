@@ -1150,13 +1150,11 @@ class Run:
 def load_meta_checkpoint(path: Union[str, os.PathLike], family: str) -> MetaPolicy:
     """A ``train_maml`` checkpoint as a :class:`MetaPolicy` (its run's curve when present)."""
     from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
-    from aedist_ros.learn.config import ConfigError, MAMLConfig
+    from aedist_ros.learn.config import MAMLConfig
     ckpt = load_checkpoint(path)
-    try:
-        cfg = MAMLConfig.from_dict(ckpt.config)
-    except (ConfigError, TypeError) as exc:
-        raise CheckpointError(f"checkpoint {str(path)!r} carries no valid train_maml config "
-                              f"({exc})") from None
+    cfg = ckpt.typed_config()
+    if not isinstance(cfg, MAMLConfig):
+        raise CheckpointError(f"checkpoint {str(path)!r} is not a train_maml checkpoint")
     if cfg.family != family:
         raise ReproduceConfigError(f"checkpoint {str(path)!r} was trained on family "
                                    f"{cfg.family!r}; expected {family!r}")
@@ -1221,7 +1219,7 @@ def _resumable(cfg: Any, run_dir: Path, tag: Optional[Mapping[str, Any]] = None)
     (``tag``, :func:`run_tag`; default vanilla), and no more iterations done than ``cfg`` asks
     for (a longer run is never cut short and passed off as this one)."""
     from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
-    from aedist_ros.learn.config import ConfigError, MAMLConfig
+    from aedist_ros.learn.config import ConfigError
     from aedist_ros.learn.train import unresumable_differences
     last = run_dir / "checkpoints" / "last.safetensors"
     if not last.is_file():
@@ -1231,7 +1229,7 @@ def _resumable(cfg: Any, run_dir: Path, tag: Optional[Mapping[str, Any]] = None)
         return False
     try:
         ckpt = load_checkpoint(last)
-        saved = MAMLConfig.from_dict(ckpt.config)
+        saved = ckpt.typed_config()
         done = int(ckpt.state.get("iteration", math.inf))
     except (CheckpointError, ConfigError, OSError, TypeError, ValueError, OverflowError):
         return False

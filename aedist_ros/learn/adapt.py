@@ -60,7 +60,7 @@ import numpy as np
 import torch
 
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
-from aedist_ros.learn.config import ConfigError, MAMLConfig
+from aedist_ros.learn.config import MAMLConfig
 from aedist_ros.learn.maml import adapt_stacked
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler
@@ -420,16 +420,13 @@ def adaptation_returns(policy: GaussianMLPPolicy, sampler: BatchSampler, tasks: 
 def _load_run_checkpoint(path: Union[str, os.PathLike], role: str):
     """(policy, MAMLConfig, checkpoint) of a ``train_maml`` checkpoint; CheckpointError else."""
     ckpt = load_checkpoint(path)
-    where = repr(str(path))
-    if not ckpt.config:
-        raise CheckpointError(f"{role} checkpoint {where} carries no training config (family, "
-                              "horizon, ...); only checkpoints written by train_maml can be "
-                              "evaluated")
     try:
-        cfg = MAMLConfig.from_dict(ckpt.config)
-    except (ConfigError, TypeError) as exc:
-        raise CheckpointError(f"{role} checkpoint {where} is not a train_maml checkpoint: its "
-                              f"config is invalid ({exc})") from None
+        cfg = ckpt.typed_config()
+    except CheckpointError as exc:
+        raise CheckpointError(f"{role} {exc}; only train_maml checkpoints can be "
+                              "evaluated") from None
+    if not isinstance(cfg, MAMLConfig):
+        raise CheckpointError(f"{role} checkpoint {str(path)!r} is not a train_maml checkpoint")
     return ckpt.make_policy(), cfg, ckpt
 
 

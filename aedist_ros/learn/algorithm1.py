@@ -35,19 +35,18 @@ weights, the AE losses and the time spent; ``stats['algorithm1']`` holds the sam
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Optional, Sequence, Union
+from typing import Any, Callable, ClassVar, Mapping, Optional, Sequence, Union
 
 import numpy as np
-import yaml
 
 from aedist_ros.learn.config import ConfigError, ConfigTypeError
+from aedist_ros.spec import Spec
 from aedist_ros.learn.hooks import MetaHook
 from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch
 from aedist_ros.learn.transfer import transfer_loss
@@ -106,8 +105,12 @@ def _int_at_least(name: str, v: Any, low: int, allow_none: bool = False) -> None
 
 
 @dataclass
-class Algorithm1Config:
+class Algorithm1Config(Spec):
     """Settings of the Algorithm 1 hooks (every field is checked by :meth:`validate`)."""
+
+    error: ClassVar[type] = ConfigError
+    type_error: ClassVar[type] = ConfigTypeError
+    what: ClassVar[str] = "Algorithm 1 config"
 
     mode: str = "vanilla"
     """Which scheme of the seed paper runs: 'vanilla' (2.4, AEDist after training),
@@ -193,9 +196,6 @@ class Algorithm1Config:
     """Seed of the hook's own streams (sample capping, held-out split, vanilla task draw and
     rollouts) and the default metric seed. The trainer's streams are never touched."""
 
-    def __post_init__(self) -> None:
-        self.validate()
-
     @property
     def guides_ae(self) -> bool:
         """True when line 14's return-weighted AE loss is on ('guided_ae', 'mutual')."""
@@ -207,25 +207,14 @@ class Algorithm1Config:
         'mutual')."""
         return self.mode in ("aedist_guided_maml", "mutual")
 
-    def validate(self) -> "Algorithm1Config":
+    def check(self, where: str = "") -> None:
         """Check every field; raise :class:`ConfigError` saying what is wrong and allowed."""
-        for name in ("mode", "metric_kind", "transfer_rule", "normalisation", "score_on",
-                     "ratio_reference"):
-            if not isinstance(getattr(self, name), str):
-                raise ConfigTypeError(f"{name} must be a string, got "
-                                      f"{getattr(self, name)!r}")
         _choice("mode", self.mode, MODES)
         _choice("metric_kind", self.metric_kind, tuple(metric_kinds()))
         _choice("transfer_rule", self.transfer_rule, TRANSFER_RULES)
         _choice("normalisation", self.normalisation, AEDIST_NORMALISATIONS)
         _choice("score_on", self.score_on, SCORE_ON)
         _choice("ratio_reference", self.ratio_reference, RATIO_REFERENCES)
-        if self.metric_config is None:
-            self.metric_config = {}
-        if not isinstance(self.metric_config, Mapping):
-            raise ConfigTypeError(f"metric_config must be a mapping of metric settings, got "
-                                  f"{self.metric_config!r}")
-        self.metric_config = dict(self.metric_config)
         _positive("c", self.c, "line 14 scales sample losses by c * t")
         _positive("b", self.b, "line 16 scales task losses by b * (1 - AEDist)")
         _positive("ratio_cap", self.ratio_cap)
@@ -241,71 +230,22 @@ class Algorithm1Config:
         if not (_num(self.heldout_fraction) and 0 < self.heldout_fraction < 1):
             raise ConfigError(f"heldout_fraction must be a number in (0, 1), got "
                               f"{self.heldout_fraction!r}")
-        for name in ("transfer_normalize", "warm_start", "save_state"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise ConfigTypeError(f"{name} must be true or false, got "
-                                      f"{getattr(self, name)!r}")
         _int_at_least("ae_epochs", self.ae_epochs, 1)
         _int_at_least("max_samples", self.max_samples, 2, allow_none=True)
         _int_at_least("vanilla_num_tasks", self.vanilla_num_tasks, 1)
         _int_at_least("vanilla_epochs", self.vanilla_epochs, 1, allow_none=True)
         _int_at_least("seed", self.seed, 0)
-        self.c, self.b = float(self.c), float(self.b)
         try:
             self.build_metric()
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"metric_config is invalid for metric_kind "
                               f"{self.metric_kind!r}: {exc}") from None
-        return self
 
     def build_metric(self) -> Any:
         """A new, unfitted metric of ``metric_kind`` with ``metric_config`` (seed defaulted)."""
         cfg = dict(self.metric_config)
         cfg.setdefault("seed", int(self.seed))
         return make_metric(self.metric_kind, **cfg)
-
-    def to_dict(self) -> dict:
-        """Plain JSON/YAML-friendly dict (tuples become lists)."""
-        d = dataclasses.asdict(self)
-        d["metric_config"] = {k: list(v) if isinstance(v, tuple) else v
-                              for k, v in d["metric_config"].items()}
-        return d
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "Algorithm1Config":
-        """Build from a mapping; unknown keys raise :class:`ConfigError` listing the allowed."""
-        if not isinstance(d, Mapping):
-            raise ConfigTypeError(f"an Algorithm 1 config must be a mapping, got "
-                                  f"{type(d).__name__}")
-        allowed = [f.name for f in dataclasses.fields(cls)]
-        unknown = sorted(set(d) - set(allowed))
-        if unknown:
-            raise ConfigError(f"unknown Algorithm 1 config key(s) {unknown}; allowed: "
-                              f"{', '.join(allowed)}")
-        return cls(**dict(d))
-
-    def replace(self, **changes: Any) -> "Algorithm1Config":
-        """A validated copy with ``changes`` (``metric_config.x`` sets one metric setting)."""
-        return Algorithm1Config.from_dict(_apply(self.to_dict(), changes))
-
-
-def _apply(base: dict, overrides: Optional[Mapping[str, Any]]) -> dict:
-    out = dict(base)
-    allowed = [f.name for f in dataclasses.fields(Algorithm1Config)]
-    for key, value in (overrides or {}).items():
-        head, _, tail = str(key).partition(".")
-        if head not in allowed:
-            raise ConfigError(f"unknown Algorithm 1 config key {head!r}; allowed: "
-                              f"{', '.join(allowed)}")
-        if tail:
-            if head != "metric_config":
-                raise ConfigError(f"dotted key {key!r}: only metric_config takes sub-keys")
-            sub = dict(out.get(head) or {})
-            sub[tail] = value
-            out[head] = sub
-        else:
-            out[head] = value
-    return out
 
 
 def load_algorithm1_config(path: Union[str, Path, None] = None,
@@ -315,18 +255,10 @@ def load_algorithm1_config(path: Union[str, Path, None] = None,
     'metric_config.latent': 2}``) and ``mode`` (applied last, e.g. from ``--mode``)."""
     data: dict = {}
     if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise FileNotFoundError(f"Algorithm 1 config file {str(p)!r} does not exist")
-        try:
-            loaded = yaml.safe_load(p.read_text())
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{str(p)!r} is not valid YAML: {exc}") from None
-        if loaded is not None and not isinstance(loaded, Mapping):
-            raise ConfigError(f"{str(p)!r} must hold a mapping of Algorithm 1 config keys, "
-                              f"got {type(loaded).__name__}")
-        data = dict(loaded or {})
-    data = _apply(Algorithm1Config().to_dict() | data, overrides)
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"Algorithm 1 config file {str(path)!r} does not exist")
+        data = Algorithm1Config.read_yaml(path)
+    data = Algorithm1Config.apply_overrides(Algorithm1Config().to_dict() | data, overrides)
     if mode is not None:
         data["mode"] = mode
     return Algorithm1Config.from_dict(data)

@@ -92,6 +92,29 @@ class Checkpoint:
     path: Optional[Path] = None
     """File it was read from."""
 
+    def typed_config(self, missing_ok: bool = False) -> Any:
+        """The run's config as its typed spec: an expert checkpoint (``state['kind']``
+        'expert') gives an :class:`~aedist_ros.learn.experts.ExpertConfig`, any other a
+        :class:`~aedist_ros.learn.config.MAMLConfig`. A checkpoint without a config gives None
+        when ``missing_ok``; otherwise, and for an invalid config, :class:`CheckpointError`."""
+        from aedist_ros.learn.config import ConfigError, MAMLConfig
+        if self.state.get("kind") == "expert":
+            from aedist_ros.learn.experts import ExpertConfig as cls
+        else:
+            cls = MAMLConfig
+        if not self.config:
+            if missing_ok:
+                return None
+            raise CheckpointError(f"checkpoint {self._where()}carries no training config "
+                                  f"(family, horizon, ...); only checkpoints written by "
+                                  f"train_maml or train_experts have one")
+        try:
+            return cls.from_dict(self.config)
+        except (ConfigError, TypeError) as exc:
+            tool = "train_experts" if cls is not MAMLConfig else "train_maml"
+            raise CheckpointError(f"checkpoint {self._where()}is not a {tool} checkpoint: its "
+                                  f"config is no valid {cls.__name__} ({exc})") from None
+
     def make_policy(self) -> GaussianMLPPolicy:
         """A new policy built from ``policy_spec`` with the saved parameters."""
         try:

@@ -67,9 +67,9 @@ import tempfile
 import time
 import zlib
 from collections import OrderedDict
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Optional, Sequence, Union
+from typing import Any, ClassVar, Mapping, Optional, Sequence, Union
 
 import numpy as np
 import torch
@@ -77,7 +77,8 @@ import yaml
 
 from aedist_ros.graph_tasks import split_top_level
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from aedist_ros.learn.config import ConfigError, parse_overrides
+from aedist_ros.learn.config import (ConfigError, ConfigTypeError, PolicyTRPOSpec,
+                                     parse_overrides)
 from aedist_ros.learn.maml import MAMLTRPO
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch
@@ -100,6 +101,10 @@ class ExpertConfigError(ConfigError):
     """An invalid expert configuration value, key or preset."""
 
 
+class ExpertConfigTypeError(ExpertConfigError, ConfigTypeError):
+    """An expert configuration value of the wrong type."""
+
+
 class ExpertCacheError(CheckpointError):
     """A cached expert that cannot be used (corrupted, truncated, foreign or mismatched)."""
 
@@ -110,51 +115,20 @@ class ExpertNotFoundError(FileNotFoundError):
 
 # -- configuration ---------------------------------------------------------------------------
 @dataclass
-class ExpertConfig:
-    """Settings of the per-task experts of one family (all documented here)."""
+class ExpertConfig(PolicyTRPOSpec):
+    """Settings of the per-task experts of one family: the policy/TRPO part MAML shares
+    (:class:`~aedist_ros.learn.config.PolicyTRPOSpec`, all hashed but ``description``,
+    ``max_envs`` and ``torch_threads``) plus the fields below."""
 
-    family: str = "point_goal"
-    """Task family (aedist_ros.sim.FAMILIES)."""
-    description: str = ""
-    """Free text (informational; not hashed)."""
-    env_kwargs: dict = field(default_factory=dict)
-    """Extra keyword arguments of the environment constructor (hashed)."""
+    error: ClassVar[type] = ExpertConfigError
+    type_error: ClassVar[type] = ExpertConfigTypeError
+    what: ClassVar[str] = "expert config"
+    preset_dir: ClassVar[str] = "experts"
+    preset_kind: ClassVar[str] = "expert"
 
     # -- training (all hashed) --------------------------------------------------------------
     iterations: int = 100
     """TRPO iterations per expert."""
-    trajs_per_task: int = 20
-    """Trajectories sampled per TRPO iteration."""
-    horizon: int = 100
-    """Maximum steps per trajectory (also passed to the env when it takes 'horizon')."""
-    gamma: float = 0.99
-    """Discount factor."""
-    gae_lambda: float = 1.0
-    """GAE lambda."""
-    baseline_reg: float = 1e-5
-    """Ridge coefficient of the linear feature baseline."""
-    normalize_advantages: bool = True
-    """Centre and scale advantages."""
-    max_kl: float = 0.01
-    """TRPO trust-region bound on the mean KL."""
-    cg_iters: int = 10
-    """Conjugate-gradient iterations."""
-    cg_damping: float = 1e-5
-    """Damping added to the KL Hessian."""
-    ls_backtrack_ratio: float = 0.8
-    """Line-search shrink factor."""
-    ls_max_steps: int = 15
-    """Line-search maximum tries."""
-    hvp_method: str = "fisher"
-    """KL Hessian-vector products: 'fisher' or 'autograd' (both exact)."""
-    hidden_sizes: tuple = (100, 100)
-    """Hidden layer widths of the expert policy."""
-    activation: str = "relu"
-    """Hidden activation: 'relu' or 'tanh'."""
-    init_std: float = 1.0
-    """Initial action standard deviation."""
-    seed: int = 0
-    """Master seed; each expert's seed is derived from it and the task name."""
     keep_best: bool = True
     """Keep the parameters of the iteration with the best sampled mean return."""
 
@@ -174,81 +148,17 @@ class ExpertConfig:
     """'nearest': a task off the grid uses the nearest grid expert; 'exact': every task gets
     its own expert."""
 
-    # -- resources (not hashed) -------------------------------------------------------------
-    max_envs: Optional[int] = None
-    """At most this many environments are stepped together (None: all)."""
-    torch_threads: int = 1
-    """torch.set_num_threads while training."""
-
-    def __post_init__(self) -> None:
-        self.validate()
-
-    def validate(self) -> "ExpertConfig":
+    def check(self, where: str = "") -> None:
         """Check every field; raise :class:`ExpertConfigError` saying what is allowed."""
-        for f in fields(self):
-            setattr(self, f.name, _coerce(f.name, getattr(self, f.name)))
-        if self.family not in FAMILIES:
-            raise ExpertConfigError(f"unknown task family {self.family!r}; allowed: "
-                                    f"{', '.join(sorted(FAMILIES))}")
-        for name, allowed in (("lookup", LOOKUPS), ("activation", ("relu", "tanh")),
-                              ("hvp_method", ("fisher", "autograd"))):
-            if getattr(self, name) not in allowed:
-                raise ExpertConfigError(f"unknown {name} {getattr(self, name)!r}; allowed: "
-                                        f"{', '.join(allowed)}")
-        for name in ("iterations", "trajs_per_task", "horizon", "cg_iters", "ls_max_steps",
-                     "eval_trajs", "torch_threads"):
+        super().check(where)
+        if self.lookup not in LOOKUPS:
+            raise ExpertConfigError(f"unknown lookup {self.lookup!r}; allowed: "
+                                    f"{', '.join(LOOKUPS)}")
+        for name in ("iterations", "eval_trajs"):
             if getattr(self, name) < 1:
                 raise ExpertConfigError(f"{name} must be >= 1, got {getattr(self, name)!r}")
-        for name in ("seed", "eval_seed"):
-            if getattr(self, name) < 0:
-                raise ExpertConfigError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        if self.max_envs is not None and self.max_envs < 1:
-            raise ExpertConfigError(f"max_envs must be >= 1 or null, got {self.max_envs!r}")
-        for name in ("gamma", "gae_lambda"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ExpertConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
-        for name in ("baseline_reg", "max_kl", "init_std"):
-            if not getattr(self, name) > 0:
-                raise ExpertConfigError(f"{name} must be a positive finite number, got "
-                                        f"{getattr(self, name)!r}")
-        if self.cg_damping < 0:
-            raise ExpertConfigError(f"cg_damping must be >= 0, got {self.cg_damping!r}")
-        if not 0.0 < self.ls_backtrack_ratio < 1.0:
-            raise ExpertConfigError(f"ls_backtrack_ratio must be in (0, 1), got "
-                                    f"{self.ls_backtrack_ratio!r}")
-        if not self.hidden_sizes or any(h < 1 for h in self.hidden_sizes):
-            raise ExpertConfigError(f"hidden_sizes must be a non-empty list of positive "
-                                    f"integers, got {list(self.hidden_sizes)}")
-        if any(not isinstance(k, str) for k in self.env_kwargs):
-            raise ExpertConfigError(f"env_kwargs keys must be strings, got "
-                                    f"{list(self.env_kwargs)}")
-        if not isinstance(self.grid, Mapping) or any(not isinstance(k, str) for k in self.grid):
-            raise ExpertConfigError(f"grid must map parameter names to value lists, got "
-                                    f"{self.grid!r}")
-        return self
-
-    # -- conversion -------------------------------------------------------------------------
-    def to_dict(self) -> dict[str, Any]:
-        """Plain JSON/YAML-friendly dict."""
-        d = asdict(self)
-        d["hidden_sizes"] = list(self.hidden_sizes)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "ExpertConfig":
-        """Build from a dict; unknown keys raise :class:`ExpertConfigError`."""
-        if not isinstance(d, Mapping):
-            raise ExpertConfigError(f"an expert config must be a mapping, got "
-                                    f"{type(d).__name__}")
-        unknown = sorted(set(d) - set(expert_field_names()))
-        if unknown:
-            raise ExpertConfigError(f"unknown expert config key(s) {unknown}; allowed: "
-                                    f"{', '.join(expert_field_names())}")
-        return cls(**dict(d))
-
-    def replace(self, **changes: Any) -> "ExpertConfig":
-        """A validated copy with ``changes`` (dotted ``env_kwargs.x`` / ``grid.x`` allowed)."""
-        return ExpertConfig.from_dict(_apply_overrides(self.to_dict(), changes))
+        if self.eval_seed < 0:
+            raise ExpertConfigError(f"eval_seed must be >= 0, got {self.eval_seed!r}")
 
     def hash(self) -> str:
         """12-hex-digit digest of the settings that change training (:data:`HASHED_FIELDS`)."""
@@ -263,87 +173,10 @@ HASHED_FIELDS = ("family", "env_kwargs", "iterations", "trajs_per_task", "horizo
                  "cg_damping", "ls_backtrack_ratio", "ls_max_steps", "hvp_method",
                  "hidden_sizes", "activation", "init_std", "seed", "keep_best")
 
-_INT = {"iterations", "trajs_per_task", "horizon", "cg_iters", "ls_max_steps", "seed",
-        "eval_trajs", "eval_seed", "torch_threads"}
-_FLOAT = {"gamma", "gae_lambda", "baseline_reg", "max_kl", "cg_damping", "ls_backtrack_ratio",
-          "init_std"}
-_BOOL = {"normalize_advantages", "keep_best"}
-_STR = {"family", "description", "hvp_method", "activation", "lookup"}
-_DICT = {"env_kwargs", "grid"}
-
 
 def expert_field_names() -> list[str]:
     """All expert config keys, in declaration order."""
-    return [f.name for f in fields(ExpertConfig)]
-
-
-def _coerce(name: str, v: Any) -> Any:
-    if name in _INT:
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-            raise ExpertConfigError(f"{name} must be an integer, got {v!r}")
-        return int(v)
-    if name == "max_envs":
-        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer))):
-            raise ExpertConfigError(f"max_envs must be an integer or null, got {v!r}")
-        return None if v is None else int(v)
-    if name in _FLOAT:
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
-                or not math.isfinite(float(v)):
-            raise ExpertConfigError(f"{name} must be a finite number, got {v!r}")
-        return float(v)
-    if name in _BOOL:
-        if not isinstance(v, bool):
-            raise ExpertConfigError(f"{name} must be true or false, got {v!r}")
-        return v
-    if name in _STR:
-        if not isinstance(v, str):
-            raise ExpertConfigError(f"{name} must be a string, got {v!r}")
-        return v
-    if name in _DICT:
-        if v is None:
-            return {}
-        if not isinstance(v, Mapping):
-            raise ExpertConfigError(f"{name} must be a mapping, got {v!r}")
-        return dict(v)
-    if name == "hidden_sizes":
-        if not isinstance(v, (list, tuple)) or any(
-                isinstance(x, bool) or not isinstance(x, (int, np.integer)) for x in v):
-            raise ExpertConfigError(f"hidden_sizes must be a list of integers, got {v!r}")
-        return tuple(int(x) for x in v)
-    raise ExpertConfigError(f"internal: no type rule for {name!r}")  # pragma: no cover
-
-
-def _apply_overrides(base: Mapping[str, Any], overrides: Optional[Mapping[str, Any]]
-                     ) -> dict[str, Any]:
-    out = dict(base)
-    allowed = expert_field_names()
-    for key, value in (overrides or {}).items():
-        head, _, tail = str(key).partition(".")
-        if head not in allowed:
-            raise ExpertConfigError(f"unknown expert config key {head!r}; allowed: "
-                                    f"{', '.join(allowed)}")
-        if tail:
-            if head not in _DICT:
-                raise ExpertConfigError(f"dotted override {key!r}: only {sorted(_DICT)} take "
-                                        "sub-keys")
-            sub = dict(out.get(head) or {})
-            sub[tail] = value
-            out[head] = sub
-        else:
-            out[head] = value
-    return out
-
-
-def expert_preset_dirs() -> list[Path]:
-    """Directories searched for expert presets: the source tree's ``params/experts``, then the
-    installed package's share directory (ROS 2 ament index), when present."""
-    dirs = [Path(__file__).resolve().parents[2] / "params" / "experts"]
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        dirs.append(Path(get_package_share_directory("aedist_ros")) / "params" / "experts")
-    except Exception:  # noqa: BLE001 - not installed / no ament index: source tree only
-        pass
-    return [d for d in dirs if d.is_dir()]
+    return ExpertConfig.field_names()
 
 
 def load_expert_config(preset: Union[str, os.PathLike, None] = None,
@@ -360,41 +193,20 @@ def load_expert_config(preset: Union[str, os.PathLike, None] = None,
         raise ExpertConfigError(f"unknown task family {family!r}; allowed: "
                                 f"{', '.join(sorted(FAMILIES))}")
     data: dict[str, Any] = {}
-    path: Optional[Path] = None
+    path: Optional[str] = None
     if preset is None:
-        for d in expert_preset_dirs():
-            if (d / f"{family}.yaml").is_file():
-                path = d / f"{family}.yaml"
-                break
+        if family in ExpertConfig.available_presets():
+            path = ExpertConfig.preset_path(family)
     else:
-        s = str(preset)
-        if s.endswith((".yaml", ".yml")) or "/" in s or os.sep in s:
-            path = Path(s)
-            if not path.is_file():
-                raise FileNotFoundError(f"expert preset file {s!r} does not exist")
-        else:
-            cands = [d / f"{s}.yaml" for d in expert_preset_dirs() if (d / f"{s}.yaml").is_file()]
-            if not cands:
-                names = sorted({p.stem for d in expert_preset_dirs() for p in d.glob("*.yaml")})
-                raise ExpertConfigError(f"unknown expert preset {s!r}; available: "
-                                        f"{', '.join(names) or '(none)'} (or a YAML path)")
-            path = cands[0]
+        path = ExpertConfig.preset_path(preset)
     if path is not None:
-        try:
-            loaded = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise ExpertConfigError(f"expert preset {str(path)!r} is not valid YAML: "
-                                    f"{exc}") from None
-        if loaded is not None and not isinstance(loaded, Mapping):
-            raise ExpertConfigError(f"expert preset {str(path)!r} must be a mapping of config "
-                                    f"keys, got {type(loaded).__name__}")
-        data = dict(loaded or {})
+        data = ExpertConfig.read_yaml(path)
     if family is not None:
         if "family" in data and data["family"] != family:
             raise ExpertConfigError(f"expert preset {str(path)!r} is for family "
                                     f"{data['family']!r}, not {family!r}")
         data["family"] = family
-    return ExpertConfig.from_dict(_apply_overrides(data, overrides))
+    return ExpertConfig.from_dict(ExpertConfig.apply_overrides(data, overrides))
 
 
 # -- grids and lookup ------------------------------------------------------------------------

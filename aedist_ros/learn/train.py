@@ -291,7 +291,7 @@ class Trainer:
     def _resume(self) -> None:
         path = self.checkpoint_dir / "last.safetensors"
         ckpt = load_checkpoint(path)
-        saved = MAMLConfig.from_dict(ckpt.config)
+        saved = ckpt.typed_config()
         diff = unresumable_differences(self.config, saved)
         if diff:
             raise CheckpointError(
@@ -456,8 +456,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             if args.preset is not None:
                 config = load_preset(args.preset, overrides)
             else:
-                saved = load_checkpoint(last).config
-                config = MAMLConfig.from_dict(_merge(saved, overrides))
+                saved = load_checkpoint(last).typed_config()
+                config = saved.replace(**overrides)
         else:
             if args.preset is None:
                 raise ConfigError("--preset is required (unless --resume)")
@@ -490,11 +490,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                "last_post_return": last_row.get("post_return")}
     print(json.dumps({k: _clean(v) for k, v in summary.items()}, allow_nan=False))
     return 0
-
-
-def _merge(saved: dict, overrides: dict) -> dict:
-    from aedist_ros.learn.config import apply_overrides
-    return apply_overrides(saved, overrides)
 
 
 if __name__ == "__main__":  # pragma: no cover

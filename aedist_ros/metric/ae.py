@@ -38,8 +38,9 @@ class AEConfig(MetricConfig):
     activation: str = "relu"
     """Hidden activation: one of 'relu', 'tanh', 'elu', 'gelu', 'silu', 'leaky_relu'."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
+    def check(self, where: str = "") -> None:
+        """Check every field (ValueError naming the field and what is allowed)."""
+        super().check(where)
         if isinstance(self.hidden, (int, np.integer)):
             self.hidden = (int(self.hidden),)
         if not isinstance(self.hidden, (tuple, list)):

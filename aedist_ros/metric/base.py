@@ -39,6 +39,7 @@ import torch
 from torch import nn
 
 from aedist_ros.seeding import spawn_seeds
+from aedist_ros.spec import Spec
 from aedist_ros.metric.data import RngLike, Standardizer, TransitionSet
 
 __all__ = ["TransferMetric", "DistanceResult", "MetricConfig", "NotFittedError",
@@ -143,8 +144,11 @@ def check_choice(name: str, v: Any, allowed: tuple) -> None:
 
 
 @dataclass
-class MetricConfig:
+class MetricConfig(Spec):
     """Hyperparameters shared by every metric (subclasses add their own)."""
+
+    what: ClassVar[str] = "metric config"
+    strict_types: ClassVar[bool] = False   # check() names type and range in one message
 
     epochs: int = 100
     """Maximum training epochs per ``fit`` call (early stopping may end sooner)."""
@@ -171,7 +175,8 @@ class MetricConfig:
     device: str = "cpu"
     """Torch device for training and scoring ('cpu', 'cuda', 'cuda:0', ...)."""
 
-    def __post_init__(self) -> None:
+    def check(self, where: str = "") -> None:
+        """Check every field (ValueError naming the field and what is allowed)."""
         check_int("epochs", self.epochs, 1)
         check_int("batch_size", self.batch_size, 1)
         check_float("lr", self.lr, 0.0, lo_open=True)
@@ -202,22 +207,18 @@ def make_config(cls: type, kind: str, config: Any = None, overrides: Optional[di
     values: dict = {}
     if config is not None:
         if isinstance(config, cls):
-            values = dataclasses.asdict(config)
+            values = config.to_dict()
         elif isinstance(config, dict):
             values = dict(config)
         else:
             raise TypeError(f"config for {kind!r} must be a {cls.__name__} or a dict, "
                             f"got {type(config)!r}")
     values.update(overrides or {})
-    allowed = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(values) - set(allowed))
+    unknown = sorted(set(values) - set(cls.field_names()))
     if unknown:
         raise ValueError(f"unknown config key(s) {unknown} for metric kind {kind!r}; "
-                         f"allowed keys: {allowed}")
-    for f in dataclasses.fields(cls):
-        if f.name in values and isinstance(values[f.name], list):
-            values[f.name] = tuple(values[f.name])
-    return cls(**values)
+                         f"allowed keys: {cls.field_names()}")
+    return cls.from_dict(values)
 
 
 # --------------------------------------------------------------------------- helpers

@@ -57,8 +57,9 @@ class RBMConfig(MetricConfig):
     sample_visible: bool = False
     """Sample the Gaussian visible units in the negative phase (False: use their mean)."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
+    def check(self, where: str = "") -> None:
+        """Check every field (ValueError naming the field and what is allowed)."""
+        super().check(where)
         check_int("n_hidden", self.n_hidden, 1)
         check_int("cd_k", self.cd_k, 1)
         check_float("momentum", self.momentum, 0.0, 1.0, hi_open=True)

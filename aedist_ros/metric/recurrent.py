@@ -71,8 +71,9 @@ class RecurrentConfig(MetricConfig):
     score_batch_size: int = 2048
     """Windows per forward pass when scoring."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
+    def check(self, where: str = "") -> None:
+        """Check every field (ValueError naming the field and what is allowed)."""
+        super().check(where)
         check_int("window", self.window, 1)
         check_int("stride", self.stride, 1)
         check_int("hidden", self.hidden, 1)

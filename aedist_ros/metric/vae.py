@@ -39,8 +39,9 @@ class VAEConfig(AEConfig):
     distance: str = "recon"
     """'recon' (MSE through the posterior mean) or 'elbo' (negative beta-ELBO per dimension)."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
+    def check(self, where: str = "") -> None:
+        """Check every field (ValueError naming the field and what is allowed)."""
+        super().check(where)
         check_float("beta", self.beta, 0.0)
         check_choice("distance", self.distance, ("recon", "elbo"))
 

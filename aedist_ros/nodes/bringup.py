@@ -46,7 +46,8 @@ def _checkpoint_env_kwargs(checkpoint: str, params_file: str):
     import yaml
     from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
     try:
-        trained = (load_checkpoint(checkpoint).config or {}).get("env_kwargs") or {}
+        cfg = load_checkpoint(checkpoint).typed_config(missing_ok=True)
+        trained = cfg.env_kwargs if cfg is not None else {}
     except (CheckpointError, OSError):
         return None   # the policy node reports the unreadable checkpoint
     with open(params_file, encoding="utf-8") as f:

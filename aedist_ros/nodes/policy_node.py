@@ -17,6 +17,7 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
+from aedist_ros.learn.config import MAMLConfig
 from aedist_ros.learn.online import OnlineAdapter
 from aedist_ros.nodes.common import (StartupError, declare_and_read, hot_publisher,
                                      hot_subscription, qos, run_nodes)
@@ -33,16 +34,16 @@ class PolicyNode(Node):
         try:
             ckpt = load_checkpoint(cfg["checkpoint"])
             policy = ckpt.make_policy()
+            mconf = ckpt.typed_config(missing_ok=True)   # None: saved without a config
         except CheckpointError as exc:
             raise StartupError(str(exc)) from None
         self.obs_dim, self.act_dim = policy.obs_dim, policy.act_dim
-        mconf = ckpt.config or {}
         self.adapter = OnlineAdapter(
             policy, adapt_after=int(cfg["adapt_after_episodes"]),
             max_steps=int(cfg["adapt_steps"]), step_size=float(cfg["adapt_step_size"]),
-            gamma=float(mconf.get("gamma", 0.99)), gae_lambda=float(mconf.get("gae_lambda", 1.0)),
+            gamma=(mconf or MAMLConfig).gamma, gae_lambda=(mconf or MAMLConfig).gae_lambda,
             seed=int(cfg["seed"]), deterministic=bool(cfg["deterministic"]))
-        self.family = mconf.get("family", "")
+        self.family = mconf.family if mconf else ""
         self.dropped = 0
         self.pending: dict[str, tuple] = {}   # task -> (episode, step, obs, action) served
         self.pub_act = hot_publisher(self, Float64MultiArray, T.ACTION, "reliable_deep")
@@ -52,9 +53,9 @@ class PolicyNode(Node):
         self.create_service(Trigger, T.SRV_POLICY_RESET, self._on_reset)
         self.get_logger().info(f"serving {cfg['checkpoint']} (obs {self.obs_dim}, act "
                                f"{self.act_dim}, trained on {self.family or 'unknown'})")
-        if mconf.get("env_kwargs"):
+        if mconf and mconf.env_kwargs:
             self.get_logger().info(
-                f"the policy was trained with env_kwargs {json.dumps(mconf['env_kwargs'])}: "
+                f"the policy was trained with env_kwargs {json.dumps(mconf.env_kwargs)}: "
                 f"run sim_node with the same env_kwargs (bringup copies them)")
 
     def _drop(self, why: str) -> None:
