@@ -37,7 +37,7 @@ CONSOLE_SCRIPTS = [
     "aedist_sanity = aedist_ros.experiments.sanity:main",
     "reproduce = aedist_ros.experiments.reproduce:main",
     "tensegrity_demo = aedist_ros.sim.gait:main",
-    "render_tensegrity = aedist_ros.sim.render:main",
+    "render_tensegrity = aedist_ros.sim.render_gait:main",
     "main_job = aedist_ros.tools.main_job:main",
 ]
 

@@ -31,7 +31,7 @@ from typing import Any, ClassVar, Mapping, Optional, Sequence, Union
 
 import yaml
 
-__all__ = ["Spec", "SpecError", "SpecTypeError", "parse_set_items", "nearest"]
+__all__ = ["Spec", "SpecError", "SpecTypeError", "parse_set_items", "nearest", "jsonable"]
 
 
 class SpecError(ValueError):
@@ -83,7 +83,8 @@ def _type_name(tp: Any) -> str:
         inner = [a for a in args if a is not type(None)]
         return f"{_type_name(inner[0])} or null"
     if origin in (list, tuple):
-        return f"a list of {_type_name(args[0]) if args else 'values'}"
+        plural = {int: "integers", float: "numbers", str: "strings", bool: "booleans"}
+        return f"a list of {plural.get(args[0], _type_name(args[0])) if args else 'values'}"
     return {int: "an integer", float: "a number", bool: "true or false", str: "a string",
             dict: "a mapping"}.get(tp, getattr(tp, "__name__", str(tp)))
 
@@ -217,9 +218,14 @@ class Spec:
         if unknown:
             raise cls.unknown_key_error(unknown, where)
         obj = cls.__new__(cls)
+        hints = cls.field_types()
         for f in dataclasses.fields(cls):
             if f.name in d:
                 value = d[f.name]
+                if (cls._spec_type(hints[f.name]) and isinstance(value, Mapping)
+                        and f.default_factory is not dataclasses.MISSING):
+                    # a nested section given in part: the rest keeps this field's default
+                    value = {**f.default_factory().to_dict(), **value}
             elif f.default_factory is not dataclasses.MISSING:
                 value = f.default_factory()
             else:
@@ -379,4 +385,23 @@ def _plain(v: Any) -> Any:
         return [_plain(x) for x in v]
     if hasattr(v, "item") and type(v).__module__ == "numpy":
         return v.item()
+    return v
+
+
+def jsonable(v: Any) -> Any:
+    """``v`` ready for strict JSON, recursively: specs and mappings -> dicts (string keys),
+    tuples and arrays -> lists, numpy scalars -> Python, non-finite floats -> None."""
+    import math
+    if isinstance(v, Spec):
+        return jsonable(v.to_dict())
+    if isinstance(v, Mapping):
+        return {str(k): jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [jsonable(x) for x in v]
+    if type(v).__module__ == "numpy":
+        v = v.tolist() if hasattr(v, "tolist") else v
+        if isinstance(v, list):
+            return jsonable(v)
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
     return v

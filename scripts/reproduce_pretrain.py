@@ -53,8 +53,8 @@ def main(argv=None) -> int:
     a = parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
-    from aedist_ros.experiments.reproduce import (load_reproduce_config, section_tasks,
-                                                  train_meta)
+    from aedist_ros.experiments.reproduce import (GROUP_FAMILIES, load_reproduce_config,
+                                                  meta_run_dir, section_tasks, train_meta)
     from aedist_ros.learn.experts import ExpertLibrary
     cfg = load_reproduce_config(a.preset)
     torch.set_num_threads(cfg.torch_threads)
@@ -65,7 +65,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         if kind == "--meta":
             group, _, idx = value.partition(":")
-            if group not in ("ant", "tensegrity") or not idx.isdigit():
+            if group not in GROUP_FAMILIES or not idx.isdigit():
                 print(f"--meta wants ant:N or tensegrity:N, got {value!r}", file=sys.stderr)
                 return 2
             si = int(idx)
@@ -74,7 +74,7 @@ def main(argv=None) -> int:
                 continue
             section = cfg.ant if group == "ant" else cfg.tensegrity
             mcfg = section.maml_config(cfg.seeds[si], group)
-            run_dir = work / "runs" / f"{group}_vanilla_s{cfg.seeds[si]}"
+            run_dir = meta_run_dir(work, group, cfg.seeds[si])
             print(f"{group} seed {cfg.seeds[si]}: {mcfg.num_iterations} iterations into "
                   f"{run_dir}", flush=True)
             mp = train_meta(mcfg, run_dir)

@@ -12,7 +12,7 @@ import yaml
 from aedist_ros.learn.experts import (ExpertCacheError, ExpertConfig, ExpertConfigError,
                                       ExpertLibrary, ExpertNotFoundError, grid_tasks,
                                       load_expert_config, main, nearest_grid_task,
-                                      parse_task_name, parse_task_spec, task_distance)
+                                      parse_task_name, parse_tasks_arg, task_distance)
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler
 from aedist_ros.learn.transfer import LearningCurve
@@ -144,22 +144,22 @@ def test_ant_direction_plumbing(tmp_path):
 
 def test_task_specs():
     grid = grid_tasks("point_goal")
-    assert len(grid) == 25 and parse_task_spec("point_goal", "all", grid) == grid
+    assert len(grid) == 25 and parse_tasks_arg("point_goal", "all", grid) == grid
     t = parse_task_name(GOAL.name)
     assert t == GOAL
-    tasks = parse_task_spec("ant_velocity", "[{velocity: 0.5}, {velocity: 2}]", [])
+    tasks = parse_tasks_arg("ant_velocity", "[{velocity: 0.5}, {velocity: 2}]", [])
     assert [x.p["velocity"] for x in tasks] == [0.5, 2.0]
-    assert parse_task_spec("point_goal", "{goal: [0.1, 0.2]}", [])[0].p["goal"] == (0.1, 0.2)
-    two = parse_task_spec("ant_velocity", "ant_velocity[velocity=1];ant_velocity[velocity=2]",
+    assert parse_tasks_arg("point_goal", "{goal: [0.1, 0.2]}", [])[0].p["goal"] == (0.1, 0.2)
+    two = parse_tasks_arg("ant_velocity", "ant_velocity[velocity=1];ant_velocity[velocity=2]",
                           [])
     assert len(two) == 2
     from aedist_ros.learn.adapt import held_out_tasks
-    assert parse_task_spec("point_goal", "heldout:4:3", []) == held_out_tasks("point_goal", 4, 3)
-    assert parse_task_spec("ant_direction", "held_out:2", [])[1].p["direction"] == -1.0
+    assert parse_tasks_arg("point_goal", "heldout:4:3", []) == held_out_tasks("point_goal", 4, 3)
+    assert parse_tasks_arg("ant_direction", "held_out:2", [])[1].p["direction"] == -1.0
     with pytest.raises(ValueError, match="family"):
-        parse_task_spec("point_goal", "ant_velocity[velocity=1]", [])
+        parse_tasks_arg("point_goal", "ant_velocity[velocity=1]", [])
     with pytest.raises(ValueError, match="mapping"):
-        parse_task_spec("point_goal", "[1, 2]", [])
+        parse_tasks_arg("point_goal", "[1, 2]", [])
     with pytest.raises(ValueError, match="not a task name"):
         parse_task_name("point_goal(goal=1)")
 

@@ -1,4 +1,4 @@
-"""Tests of the ``reproduce`` pipeline (aedist_ros/experiments/reproduce.py).
+"""Tests of the ``reproduce`` pipeline (the aedist_ros/experiments/reproduce/ package).
 
 One module-scoped fixture runs the whole smoke preset end to end in a subprocess (about 40 s
 on the loaded 2-core dev machine); the other tests read its outputs or check the preset
@@ -240,7 +240,8 @@ def test_spearman_bootstrap():
 def test_pooling_by_family_puts_each_reward_function_on_its_own_scale():
     """Within a group, two families' transfer metrics live on different scales: z-scored per
     group the ordering inside each family is drowned by the offset, per family it is kept."""
-    from aedist_ros.experiments.reproduce import TRANSFER_METRICS, ManyTasksSection, _pooled
+    from aedist_ros.experiments.reproduce import TRANSFER_METRICS, ManyTasksSection
+    from aedist_ros.experiments.reproduce.statistics import _pooled
 
     def group(tasks, dist, js):
         tr = {m: list(js) for m in TRANSFER_METRICS}
@@ -423,7 +424,8 @@ def test_resume_refuses_another_configuration(smoke, tmp_path, capsys):
 
 def test_resume_refuses_a_rewritten_checkpoint(smoke, tmp_path):
     """A best.safetensors that a still-running training replaced is another meta-policy."""
-    from aedist_ros.experiments.reproduce import _file_digests, previous_report
+    from aedist_ros.experiments.reproduce import previous_report
+    from aedist_ros.experiments.reproduce.runstate import _file_digests
     _, report, _ = smoke
     ck = tmp_path / "best.safetensors"
     ck.write_bytes(b"meta-policy one")

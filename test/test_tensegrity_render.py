@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from aedist_ros.sim import render
+from aedist_ros.sim import render, render_gait
 
 
 def _run_cli(args, extra_env=None, timeout=240):
@@ -16,7 +16,7 @@ def _run_cli(args, extra_env=None, timeout=240):
     env.pop("DISPLAY", None)
     env.pop("WAYLAND_DISPLAY", None)
     env.update(extra_env or {})
-    return subprocess.run([sys.executable, "-m", "aedist_ros.sim.render", *args], env=env,
+    return subprocess.run([sys.executable, "-m", "aedist_ros.sim.render_gait", *args], env=env,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -107,6 +107,6 @@ def test_main_in_a_process_that_already_imported_mujoco(tmp_path):
     if _working_backend() is None:
         pytest.skip("no OpenGL backend here (apt-get install -y libosmesa6)")
     png = tmp_path / "s.png"
-    assert render.main(["-o", str(png), "--seconds", "0.5", "--frames", "2", "--width", "32",
-                        "--height", "32"]) == 0
+    assert render_gait.main(["-o", str(png), "--seconds", "0.5", "--frames", "2", "--width",
+                             "32", "--height", "32"]) == 0
     assert png.is_file()

@@ -51,11 +51,13 @@ from typing import Any, Callable, Mapping, Optional, Sequence, Union
 
 import numpy as np
 
+from aedist_ros.experiments.markdown import fmt as _fmt
 from aedist_ros.metric import TransitionSet, make_metric, metric_kinds
 from aedist_ros.metric.matrix import plot_matrix, to_markdown
 from aedist_ros.seeding import make_rng, spawn_seeds
 from aedist_ros.sim import FAMILIES, make_vector_env
 from aedist_ros.sim.base import Task, VectorTaskEnv
+from aedist_ros.spec import jsonable as _jsonable
 
 __all__ = ["collect", "UniformPolicy", "TensegrityGaitPolicy", "AntGaitPolicy", "ExpertPolicy",
            "SanityBudget", "DEFAULT_METRIC_CONFIGS", "QUICK_METRIC_CONFIGS", "derive_seed",
@@ -960,33 +962,7 @@ def run_sanity(budget: Optional[SanityBudget] = None, seed: int = 0,
     return report
 
 
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, Mapping):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return [_jsonable(x) for x in v.tolist()]
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        return float(v) if math.isfinite(v) else None
-    return v
-
-
 # --------------------------------------------------------------------------- outputs
-def _fmt(v: Any, fmt: str = ".4g") -> str:
-    if v is None:
-        return "n/a"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, (int, float)):
-        return format(float(v), fmt)
-    return str(v)
-
-
 def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(_fmt(c) for c in r) + " |" for r in rows]

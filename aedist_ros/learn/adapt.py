@@ -66,9 +66,9 @@ from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler
 from aedist_ros.seeding import make_rng
 from aedist_ros.sim import FAMILIES, Task
+# the held-out test tasks are the family record's (re-exported here: the protocol's tasks)
+from aedist_ros.sim.families import TEST_TASK_STREAM, held_out_tasks  # noqa: F401
 
-#: entropy word of the held-out test-task generator (ASCII "TEST")
-TEST_TASK_STREAM = 0x54455354
 #: entropy word of the protocol's rollout stream (ASCII "ROLL")
 ROLLOUT_STREAM = 0x524F4C4C
 #: entropy word of the random-initialisation seed (ASCII "RAND")
@@ -94,37 +94,6 @@ def _check_int(name: str, v: Any, low: int) -> int:
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
         raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
     return int(v)
-
-
-# -- tasks -----------------------------------------------------------------------------------
-def held_out_tasks(family: str, num_tasks: int, seed: int = 0, env: Any = None) -> list[Task]:
-    """``num_tasks`` test tasks of ``family`` from the dedicated test-task generator.
-
-    ``env`` (a :class:`~aedist_ros.sim.base.TaskEnv` of the family, e.g. built with the run's
-    env kwargs) draws them; default: a fresh env of the family. ``ant_direction`` gives
-    alternating +1 / -1 directions and needs an even ``num_tasks``.
-    """
-    if family not in FAMILIES:
-        raise ValueError(f"unknown task family {family!r}; allowed: "
-                         f"{', '.join(sorted(FAMILIES))}")
-    n = _check_int("num_tasks", num_tasks, 1)
-    _check_int("seed", seed, 0)
-    if family == "ant_direction":
-        if n % 2:
-            raise ValueError(f"ant_direction needs an even number of test tasks so that both "
-                             f"directions (+1, -1) are balanced, got {n}")
-        return [Task.make("ant_direction", direction=(1.0 if i % 2 == 0 else -1.0))
-                for i in range(n)]
-    own = env is None
-    if own:
-        from aedist_ros.sim import make_env
-        env = make_env(family)
-    try:
-        rng = np.random.default_rng(np.random.SeedSequence([TEST_TASK_STREAM, int(seed)]))
-        return env.sample_tasks(n, rng)
-    finally:
-        if own:
-            env.close()
 
 
 # -- results ---------------------------------------------------------------------------------

@@ -75,6 +75,11 @@ def rng_from_array(arr: np.ndarray) -> np.random.Generator:
 
 
 # -- file format -------------------------------------------------------------------------------
+#: ``state['kind']`` -> the config spec its checkpoints hold (a module that writes another kind
+#: registers it, e.g. ``learn.experts``: 'expert' -> ExpertConfig); any other: MAMLConfig
+CONFIG_KINDS: dict = {}
+
+
 @dataclass
 class Checkpoint:
     """Contents of a checkpoint file."""
@@ -98,10 +103,7 @@ class Checkpoint:
         :class:`~aedist_ros.learn.config.MAMLConfig`. A checkpoint without a config gives None
         when ``missing_ok``; otherwise, and for an invalid config, :class:`CheckpointError`."""
         from aedist_ros.learn.config import ConfigError, MAMLConfig
-        if self.state.get("kind") == "expert":
-            from aedist_ros.learn.experts import ExpertConfig as cls
-        else:
-            cls = MAMLConfig
+        cls = CONFIG_KINDS.get(self.state.get("kind"), MAMLConfig)
         if not self.config:
             if missing_ok:
                 return None

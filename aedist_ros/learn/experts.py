@@ -75,8 +75,8 @@ import numpy as np
 import torch
 import yaml
 
-from aedist_ros.graph_tasks import split_top_level
-from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from aedist_ros.learn.checkpoint import (CONFIG_KINDS, CheckpointError, load_checkpoint,
+                                         save_checkpoint)
 from aedist_ros.learn.config import (ConfigError, ConfigTypeError, PolicyTRPOSpec,
                                      parse_overrides)
 from aedist_ros.learn.maml import MAMLTRPO
@@ -84,6 +84,8 @@ from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch
 from aedist_ros.seeding import make_rng
 from aedist_ros.sim import FAMILIES, Task
+from aedist_ros.sim.families import RECORDS, held_out_tasks
+from aedist_ros.sim.grammar import is_task_text, parse_task
 
 #: ``state['kind']`` of an expert checkpoint
 EXPERT_KIND = "expert"
@@ -167,6 +169,8 @@ class ExpertConfig(PolicyTRPOSpec):
         return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
+CONFIG_KINDS[EXPERT_KIND] = ExpertConfig   # an expert checkpoint loads back as ExpertConfig
+
 #: fields of :class:`ExpertConfig` that enter the cache key (everything that changes training)
 HASHED_FIELDS = ("family", "env_kwargs", "iterations", "trajs_per_task", "horizon", "gamma",
                  "gae_lambda", "baseline_reg", "normalize_advantages", "max_kl", "cg_iters",
@@ -211,14 +215,8 @@ def load_expert_config(preset: Union[str, os.PathLike, None] = None,
 
 # -- grids and lookup ------------------------------------------------------------------------
 #: default expert grid of each family (see :attr:`ExpertConfig.grid` for the syntax)
-DEFAULT_GRIDS: dict[str, dict[str, Any]] = {
-    "point_goal": {"goal": {"product": [[-0.4, -0.2, 0.0, 0.2, 0.4]] * 2}},
-    "ant_direction": {"direction": [-1.0, 1.0]},
-    "ant_velocity": {"velocity": [0.25 * i for i in range(13)]},
-    "ant_goal": {"goal": {"product": [[-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0]] * 2}},
-    "tensegrity_incline": {"incline": [-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0],
-                           "heading": [0.0]},
-}
+DEFAULT_GRIDS: dict[str, dict[str, Any]] = {name: dict(r.expert_grid)
+                                            for name, r in RECORDS.items()}
 
 
 def _grid_values(name: str, spec: Any) -> list:
@@ -330,46 +328,25 @@ def task_slug(task: Task) -> str:
 
 
 # -- task specs ------------------------------------------------------------------------------
-_NAME_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\[(.*)\]\s*$")
+#: inverse of ``Task.name`` (the one task grammar's parser, :mod:`aedist_ros.sim.grammar`)
+parse_task_name = parse_task
 
 
-def parse_task_name(name: str) -> Task:
-    """Inverse of ``Task.name``: ``'point_goal[goal=(0.1,-0.2)]'`` -> Task."""
-    m = _NAME_RE.match(name)
-    if not m:
-        raise ValueError(f"{name!r} is not a task name like 'ant_velocity[velocity=1.5]'")
-    params: dict[str, Any] = {}
-    for item in split_top_level(m.group(2)):
-        key, sep, raw = item.partition("=")
-        if not sep:
-            raise ValueError(f"task name {name!r}: parameter {item!r} must look like key=value")
-        raw = raw.strip()
-        try:
-            if raw.startswith("("):
-                params[key.strip()] = tuple(float(x) for x in raw.strip("()").split(","))
-            else:
-                params[key.strip()] = float(raw)
-        except ValueError:
-            raise ValueError(f"task name {name!r}: value {raw!r} is not a number or a tuple "
-                             "of numbers") from None
-    return Task.make(m.group(1), **params)
-
-
-def parse_task_spec(family: str, spec: str, grid: Sequence[Task], env: Any = None
+def parse_tasks_arg(family: str, spec: str, grid: Sequence[Task], env: Any = None
                     ) -> list[Task]:
     """Tasks named by a CLI spec: ``all``/``grid``; ``heldout:N[:SEED]`` (the adaptation
     protocol's ``N`` held-out test tasks for ``SEED``, see
-    :func:`aedist_ros.learn.adapt.held_out_tasks`); task names (``;``-separated); or YAML (a
+    :func:`aedist_ros.sim.families.held_out_tasks`); tasks in the task grammar
+    (``ant_velocity[velocity=1.5]`` or ``ant_velocity:velocity=1.5``, ``;``-separated); or YAML (a
     parameter mapping, a task dict, or a list of those). Validated by ``env`` when given."""
     s = str(spec).strip()
     if s in ("all", "grid"):
         return list(grid)
     m = re.match(r"^held_?out:(\d+)(?::(\d+))?$", s)
-    if m:   # the adaptation protocol's held-out test tasks (aedist_ros.learn.adapt)
-        from aedist_ros.learn.adapt import held_out_tasks
+    if m:   # the adaptation protocol's held-out test tasks (the family record's)
         return held_out_tasks(family, int(m.group(1)), int(m.group(2) or 0), env)
-    if _NAME_RE.match(s.split(";")[0]):
-        tasks = [parse_task_name(part) for part in s.split(";") if part.strip()]
+    if is_task_text(s.split(";")[0]) and not s.lstrip().startswith(("{", "[")):
+        tasks = [parse_task(part) for part in s.split(";") if part.strip()]
     else:
         try:
             data = yaml.safe_load(s)
@@ -847,7 +824,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         retrain = "all" if args.retrain_all else ("corrupt" if args.retrain else "none")
         lib = ExpertLibrary(args.family, args.cache, config, retrain=retrain,
                             progress=not args.no_progress)
-        tasks = parse_task_spec(args.family, args.tasks, lib.grid(), lib._env)
+        tasks = parse_tasks_arg(args.family, args.tasks, lib.grid(), lib._env)
         targets = list(OrderedDict((lib.resolve(t).name, lib.resolve(t)) for t in tasks).values())
         print(f"train_experts: {len(tasks)} task(s) -> {len(targets)} expert(s), config "
               f"{lib.config_hash}, cache {str(lib.root)!r}", file=sys.stderr)

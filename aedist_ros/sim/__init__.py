@@ -6,21 +6,12 @@ batch of them. Importing this package registers the Gymnasium ids ``aedist_ros/T
 """
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
 import gymnasium as gym
 
 from aedist_ros.sim.base import Task, TaskEnv, VectorTaskEnv
-
-#: task family -> "module:Class" of the environment that hosts it
-FAMILIES: dict[str, str] = {
-    "point_goal": "aedist_ros.sim.point:PointEnv",
-    "ant_direction": "aedist_ros.sim.ant:AntEnv",
-    "ant_velocity": "aedist_ros.sim.ant:AntEnv",
-    "ant_goal": "aedist_ros.sim.ant:AntEnv",
-    "tensegrity_incline": "aedist_ros.sim.tensegrity:TensegrityEnv",
-}
+from aedist_ros.sim.families import FAMILIES, family as family_record
 
 #: Gymnasium id -> entry point
 GYM_IDS: dict[str, str] = {
@@ -32,10 +23,7 @@ GYM_IDS: dict[str, str] = {
 
 def env_class(family: str) -> type:
     """The environment class hosting ``family`` (ValueError for an unknown family)."""
-    if family not in FAMILIES:
-        raise ValueError(f"unknown task family {family!r}; allowed: {', '.join(sorted(FAMILIES))}")
-    module, cls = FAMILIES[family].split(":")
-    return getattr(importlib.import_module(module), cls)
+    return family_record(family).env_class()
 
 
 def make_env(family: str, **kwargs: Any) -> TaskEnv:
@@ -58,5 +46,5 @@ def register_envs() -> None:
 
 register_envs()
 
-__all__ = ["FAMILIES", "GYM_IDS", "Task", "TaskEnv", "VectorTaskEnv", "env_class", "make_env",
-           "make_vector_env", "register_envs"]
+__all__ = ["FAMILIES", "GYM_IDS", "Task", "TaskEnv", "VectorTaskEnv", "env_class",
+           "family_record", "make_env", "make_vector_env", "register_envs"]
