@@ -31,7 +31,8 @@ from typing import Any, ClassVar, Mapping, Optional, Sequence, Union
 
 import yaml
 
-__all__ = ["Spec", "SpecError", "SpecTypeError", "parse_set_items", "nearest", "jsonable"]
+__all__ = ["Spec", "SpecError", "SpecTypeError", "parse_set_items", "nearest", "jsonable",
+           "is_int", "is_number"]
 
 
 class SpecError(ValueError):
@@ -63,13 +64,15 @@ def parse_set_items(items: Sequence[str], error: type = SpecError) -> dict[str, 
     return out
 
 
-def _is_int(v: Any) -> bool:
+def is_int(v: Any) -> bool:
+    """True for an integer (Python or numpy scalar), not a boolean."""
     return isinstance(v, int) and not isinstance(v, bool) or type(v).__module__ == "numpy" \
         and hasattr(v, "dtype") and v.dtype.kind in "iu" and getattr(v, "ndim", 1) == 0
 
 
-def _is_num(v: Any) -> bool:
-    return _is_int(v) or isinstance(v, float) or type(v).__module__ == "numpy" \
+def is_number(v: Any) -> bool:
+    """True for an integer or a float (Python or numpy scalar), not a boolean."""
+    return is_int(v) or isinstance(v, float) or type(v).__module__ == "numpy" \
         and hasattr(v, "dtype") and v.dtype.kind == "f" and getattr(v, "ndim", 1) == 0
 
 
@@ -170,11 +173,11 @@ class Spec:
                 raise bad
             return bool(v)
         if tp is int:
-            if not _is_int(v):
+            if not is_int(v):
                 raise bad
             return int(v)
         if tp is float:
-            if not _is_num(v):
+            if not is_number(v):
                 raise bad
             return float(v)   # finiteness and ranges: check()
         if tp is str:

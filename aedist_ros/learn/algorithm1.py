@@ -46,11 +46,12 @@ from typing import Any, Callable, ClassVar, Mapping, Optional, Sequence, Union
 import numpy as np
 
 from aedist_ros.learn.config import ConfigError, ConfigTypeError
-from aedist_ros.spec import Spec
+from aedist_ros.spec import Spec, is_number
 from aedist_ros.learn.hooks import MetaHook
 from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch
 from aedist_ros.learn.transfer import transfer_loss
-from aedist_ros.metric.base import DistanceResult, load_metric, make_metric, metric_kinds
+from aedist_ros.metric.base import (DistanceResult, check_int, load_metric, make_metric,
+                                    metric_kinds)
 from aedist_ros.metric.data import TransitionSet
 from aedist_ros.metric.weights import (AEDIST_NORMALISATIONS, TRANSFER_RULES, RunningReference,
                                        aedist_task_weights, sample_weights_for,
@@ -76,13 +77,7 @@ ExpertRollouts = Callable[[Any], Union[TransitionSet, EpisodeBatch]]
 
 
 # --------------------------------------------------------------------------- configuration
-def _num(v: Any) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(
-        v, (bool, np.bool_))
-
-
-def _int(v: Any) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+_num = is_number   # the spine's type test
 
 
 def _choice(name: str, v: Any, allowed: Sequence[str]) -> None:
@@ -97,11 +92,7 @@ def _positive(name: str, v: Any, why: str = "") -> None:
 
 
 def _int_at_least(name: str, v: Any, low: int, allow_none: bool = False) -> None:
-    if v is None and allow_none:
-        return
-    if not _int(v) or v < low:
-        extra = " or null" if allow_none else ""
-        raise ConfigError(f"{name} must be an integer >= {low}{extra}, got {v!r}")
+    check_int(name, v, low, allow_none, error=ConfigError, none_word="null")
 
 
 @dataclass

@@ -39,7 +39,7 @@ import torch
 from torch import nn
 
 from aedist_ros.seeding import spawn_seeds
-from aedist_ros.spec import Spec
+from aedist_ros.spec import Spec, is_int, is_number
 from aedist_ros.metric.data import RngLike, Standardizer, TransitionSet
 
 __all__ = ["TransferMetric", "DistanceResult", "MetricConfig", "NotFittedError",
@@ -107,22 +107,17 @@ class DistanceResult:
 
 
 # --------------------------------------------------------------------------- configs
-def _is_int(v: Any) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+_is_int, _is_num = is_int, is_number   # the spine's type tests
 
 
-def _is_num(v: Any) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(
-        v, (bool, np.bool_))
-
-
-def check_int(name: str, v: Any, lo: int, allow_none: bool = False) -> None:
-    """Raise unless ``v`` is an int >= ``lo`` (or None when allowed)."""
+def check_int(name: str, v: Any, lo: int, allow_none: bool = False, error: type = ValueError,
+              none_word: str = "None") -> None:
+    """Raise ``error`` unless ``v`` is an int >= ``lo`` (or None when allowed)."""
     if v is None and allow_none:
         return
     if not _is_int(v) or v < lo:
-        extra = " or None" if allow_none else ""
-        raise ValueError(f"{name} must be an integer >= {lo}{extra}, got {v!r}")
+        extra = f" or {none_word}" if allow_none else ""
+        raise error(f"{name} must be an integer >= {lo}{extra}, got {v!r}")
 
 
 def check_float(name: str, v: Any, lo: float, hi: float = math.inf,
