@@ -99,99 +99,92 @@ def _md_protocol(report: Mapping[str, Any]) -> list:
         "are below.\n"
         "* Metric hyperparameters (everything else at the kind's defaults): "
         + "; ".join(f"`{k}` {v}" for k, v in b["metric_configs"].items()) + ".\n")
-
     return out
 
 
-def _md_tensegrity(report: Mapping[str, Any]) -> list:
-    """The tensegrity incline sweep tables."""
+def _md_tensegrity(report: Mapping[str, Any], pname: str, e: Mapping[str, Any]) -> list:
+    """The tensegrity incline sweep tables of behaviour ``pname``."""
     out: list = []
-    for pname, e in report["tensegrity"].items():
-        out.append(f"## Tensegrity incline sweep, `{pname}` behaviour\n")
-        labels = e["labels"]
-        speeds = [report["collections"][f"tensegrity/{pname}/{lab}/eval"]["speed"]["mean"]
-                  for lab in labels]
-        spreads = [report["collections"][f"tensegrity/{pname}/{lab}/eval"]["speed"]["std"]
-                   for lab in labels]
-        out.append("Centre-of-mass velocity along the heading over the eval sets' steps (m/s; "
-                   "positive = uphill):\n")
-        out.append(_table(["incline"] + labels, [["com_vx mean"] + speeds,
-                                                 ["com_vx std"] + spreads]))
-        mat = e["matrix"]["ae"]
-        out.append("\n`ae` matrix, rows = source (train set), columns = target (eval set):\n")
-        out.append(to_markdown(np.array(mat["matrix"], dtype=float), labels))
-        out.append("\nPer source row: Spearman correlation of AEDist with |incline difference|, "
-                   "whether it increases strictly on both sides of the source, and whether the "
-                   "held-out diagonal is the row minimum:\n")
-        out.append(_table(["source", "Spearman", "monotone both sides", "diagonal = row min"],
-                          [[k, v["spearman_abs_diff"], v["monotone_both_sides"],
-                            v["diagonal_is_row_min"]] for k, v in e["matrix_rows"].items()]))
-        beaten = []
-        m = np.array(mat["matrix"], dtype=float)
-        for i, s_lab in enumerate(mat["sources"]):
-            j = int(np.argmin(m[i]))
-            if j != i:
-                beaten.append(f"{s_lab} -> {labels[j]} {m[i, j]:.4g} < {s_lab} -> {s_lab} "
-                              f"{m[i, i]:.4g}")
-        if beaten:
-            out.append("\nObservation (not a requirement): in some rows another target scores "
-                       "below the held-out self distance: " + "; ".join(beaten) + ". AEDist is "
-                       "not symmetric: a source whose tuples spread wider (see the com_vx std "
-                       "above: on steep inclines the robot slides and rolls downhill over a "
-                       "wide range of speeds) can reconstruct a narrower target about as well "
-                       "as its own held-out episodes, while the narrow source does not "
-                       "reconstruct the wide target (compare the two cells across the "
-                       "diagonal); these cells are consistent with that asymmetry.\n")
-        pos = [lab for lab, inc in zip(labels, e["inclines"]) if inc >= 0]
-        out.append(f"\nSource {e['source']}, every metric kind (targets = eval sets):\n")
-        rows = []
-        for kind, r in e["row0"].items():
-            vals = [r["values"][lab] for lab in labels]
-            rows.append([kind] + vals + [is_increasing([r["values"][lab] for lab in pos])])
-        out.append(_table(["kind"] + labels + ["0->0..30 increasing"], rows))
-        spread = e.get("ae_row0_metric_seeds") or {}
-        if len(spread) > 1:
-            out.append(f"\n`ae` on the {e['source']} row with {len(spread)} metric seeds "
-                       "(initialisation, held-out split, minibatch order; same data):\n")
-            out.append(_table(["metric seed"] + labels + ["0->0..30 increasing"],
-                              [[k] + [v[lab] for lab in labels]
-                               + [is_increasing([v[lab] for lab in pos])]
-                               for k, v in spread.items()]))
-        cell = e["row0"]["ae"]["cells"][_label(30.0)]
-        out.append("\nLargest per-dimension errors of `ae` 0 -> 30: "
-                   + ", ".join(f"`{nm}` {v:.3g}" for nm, v in cell["top_dims"]) + ".\n")
-
+    out.append(f"## Tensegrity incline sweep, `{pname}` behaviour\n")
+    labels = e["labels"]
+    speeds = [report["collections"][f"tensegrity/{pname}/{lab}/eval"]["speed"]["mean"]
+              for lab in labels]
+    spreads = [report["collections"][f"tensegrity/{pname}/{lab}/eval"]["speed"]["std"]
+               for lab in labels]
+    out.append("Centre-of-mass velocity along the heading over the eval sets' steps (m/s; "
+               "positive = uphill):\n")
+    out.append(_table(["incline"] + labels, [["com_vx mean"] + speeds,
+                                             ["com_vx std"] + spreads]))
+    mat = e["matrix"]["ae"]
+    out.append("\n`ae` matrix, rows = source (train set), columns = target (eval set):\n")
+    out.append(to_markdown(np.array(mat["matrix"], dtype=float), labels))
+    out.append("\nPer source row: Spearman correlation of AEDist with |incline difference|, "
+               "whether it increases strictly on both sides of the source, and whether the "
+               "held-out diagonal is the row minimum:\n")
+    out.append(_table(["source", "Spearman", "monotone both sides", "diagonal = row min"],
+                      [[k, v["spearman_abs_diff"], v["monotone_both_sides"],
+                        v["diagonal_is_row_min"]] for k, v in e["matrix_rows"].items()]))
+    beaten = []
+    m = np.array(mat["matrix"], dtype=float)
+    for i, s_lab in enumerate(mat["sources"]):
+        j = int(np.argmin(m[i]))
+        if j != i:
+            beaten.append(f"{s_lab} -> {labels[j]} {m[i, j]:.4g} < {s_lab} -> {s_lab} "
+                          f"{m[i, i]:.4g}")
+    if beaten:
+        out.append("\nObservation (not a requirement): in some rows another target scores "
+                   "below the held-out self distance: " + "; ".join(beaten) + ". AEDist is "
+                   "not symmetric: a source whose tuples spread wider (see the com_vx std "
+                   "above: on steep inclines the robot slides and rolls downhill over a "
+                   "wide range of speeds) can reconstruct a narrower target about as well "
+                   "as its own held-out episodes, while the narrow source does not "
+                   "reconstruct the wide target (compare the two cells across the "
+                   "diagonal); these cells are consistent with that asymmetry.\n")
+    pos = [lab for lab, inc in zip(labels, e["inclines"]) if inc >= 0]
+    out.append(f"\nSource {e['source']}, every metric kind (targets = eval sets):\n")
+    rows = []
+    for kind, r in e["row0"].items():
+        vals = [r["values"][lab] for lab in labels]
+        rows.append([kind] + vals + [is_increasing([r["values"][lab] for lab in pos])])
+    out.append(_table(["kind"] + labels + ["0->0..30 increasing"], rows))
+    spread = e.get("ae_row0_metric_seeds") or {}
+    if len(spread) > 1:
+        out.append(f"\n`ae` on the {e['source']} row with {len(spread)} metric seeds "
+                   "(initialisation, held-out split, minibatch order; same data):\n")
+        out.append(_table(["metric seed"] + labels + ["0->0..30 increasing"],
+                          [[k] + [v[lab] for lab in labels]
+                           + [is_increasing([v[lab] for lab in pos])]
+                           for k, v in spread.items()]))
+    cell = e["row0"]["ae"]["cells"][_label(30.0)]
+    out.append("\nLargest per-dimension errors of `ae` 0 -> 30: "
+               + ", ".join(f"`{nm}` {v:.3g}" for nm, v in cell["top_dims"]) + ".\n")
     return out
 
 
-def _md_ant(report: Mapping[str, Any]) -> list:
-    """The Ant forward vs backward tables."""
+def _md_ant(report: Mapping[str, Any], bname: str, e: Mapping[str, Any]) -> list:
+    """The Ant forward vs backward tables of behaviour ``bname``."""
     out: list = []
-    for bname, e in report["ant"].items():
-        out.append(f"## Ant forward vs backward, `{bname}`\n")
-        sp = e["speed"]
-        out.append("Torso forward velocity `torso_vx` of the eval sets (m/s; mean, and the "
-                   "range of the per-episode means):\n")
-        out.append(_table(["behaviour", "mean", "episode min", "episode max"],
-                          [[k, v["mean"], v["episode_min"], v["episode_max"]]
-                           for k, v in sp.items()]))
-        out.append("\nAEDist 2x2 matrices (rows = source train set, columns = target eval set; "
-                   "`ae_no_position` drops `torso_x`, `torso_y`, the absolute position that "
-                   "drifts in opposite directions, from s and s'):\n")
-        rows = []
-        mats = list(e["matrix"].items()) + [("ae_no_position", e["no_position"]["ae"])]
-        for kind, mat in mats:
-            m = mat["matrix"]
-            rows.append([kind, m[0][0], m[0][1], m[1][0], m[1][1],
-                         m[0][1] / m[0][0], m[1][0] / m[1][1]])
-        out.append(_table(["kind", "fwd->fwd", "fwd->bwd", "bwd->fwd", "bwd->bwd",
-                           "fwd row ratio", "bwd row ratio"], rows))
-        cell = e["matrix"]["ae"]["cells"]["fwd"]["bwd"]
-        out.append("\nLargest per-dimension errors of `ae` fwd -> bwd: "
-                   + ", ".join(f"`{nm}` {v:.3g}" for nm, v in cell["top_dims"]) + ".\n")
-    if "ant_experts" in report:
-        out.append(f"\nAnt experts: {report['ant_experts']}\n")
-
+    out.append(f"## Ant forward vs backward, `{bname}`\n")
+    sp = e["speed"]
+    out.append("Torso forward velocity `torso_vx` of the eval sets (m/s; mean, and the "
+               "range of the per-episode means):\n")
+    out.append(_table(["behaviour", "mean", "episode min", "episode max"],
+                      [[k, v["mean"], v["episode_min"], v["episode_max"]]
+                       for k, v in sp.items()]))
+    out.append("\nAEDist 2x2 matrices (rows = source train set, columns = target eval set; "
+               "`ae_no_position` drops `torso_x`, `torso_y`, the absolute position that "
+               "drifts in opposite directions, from s and s'):\n")
+    rows = []
+    mats = list(e["matrix"].items()) + [("ae_no_position", e["no_position"]["ae"])]
+    for kind, mat in mats:
+        m = mat["matrix"]
+        rows.append([kind, m[0][0], m[0][1], m[1][0], m[1][1],
+                     m[0][1] / m[0][0], m[1][0] / m[1][1]])
+    out.append(_table(["kind", "fwd->fwd", "fwd->bwd", "bwd->fwd", "bwd->bwd",
+                       "fwd row ratio", "bwd row ratio"], rows))
+    cell = e["matrix"]["ae"]["cells"]["fwd"]["bwd"]
+    out.append("\nLargest per-dimension errors of `ae` fwd -> bwd: "
+               + ", ".join(f"`{nm}` {v:.3g}" for nm, v in cell["top_dims"]) + ".\n")
     return out
 
 
@@ -211,7 +204,6 @@ def _md_order(report: Mapping[str, Any]) -> list:
                    "row order, so `fit_metric` sorts the source by (task, episode, step) "
                    "first. Scoring is order independent by construction (exactly rounded "
                    "mean).\n")
-
     return out
 
 
@@ -245,8 +237,14 @@ def _md_data(report: Mapping[str, Any]) -> list:
 def render_markdown(report: Mapping[str, Any], command: Optional[str] = None) -> str:
     """The Markdown report (tables of every measured value) of a :func:`run_sanity` report."""
     out = _md_head(report, command)
-    for section in (_md_summary, _md_protocol, _md_tensegrity, _md_ant, _md_order, _md_checks,
-                    _md_data):
+    out += _md_summary(report) + _md_protocol(report)
+    for pname, e in report["tensegrity"].items():
+        out += _md_tensegrity(report, pname, e)
+    for bname, e in report["ant"].items():
+        out += _md_ant(report, bname, e)
+    if "ant_experts" in report:
+        out.append(f"\nAnt experts: {report['ant_experts']}\n")
+    for section in (_md_order, _md_checks, _md_data):
         out += section(report)
     return "\n".join(out)
 
