@@ -56,7 +56,7 @@ CONSOLE_SCRIPTS = [
     "reproduce = aedist_ros.experiments.reproduce:main",
     "study = aedist_ros.experiments.study.cli:main",
     "tensegrity_demo = aedist_ros.sim.gait:main",
-    "render_tensegrity = aedist_ros.sim.render:main",
+    "render_tensegrity = aedist_ros.sim.render_gait:main",
     "main_job = aedist_ros.tools.main_job:main",
 ]
 

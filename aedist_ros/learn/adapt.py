@@ -60,16 +60,16 @@ import numpy as np
 import torch
 
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
-from aedist_ros.learn.config import ConfigError, MAMLConfig
+from aedist_ros.learn.config import MAMLConfig
 from aedist_ros.learn.maml import adapt_stacked
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler
 from aedist_ros.seeding import make_rng
 from aedist_ros.sim import FAMILIES, Task
 from aedist_ros.sim.parallel import resolve_num_workers
+# the held-out test tasks are the family record's (re-exported here: the protocol's tasks)
+from aedist_ros.sim.families import TEST_TASK_STREAM, held_out_tasks  # noqa: F401
 
-#: entropy word of the held-out test-task generator (ASCII "TEST")
-TEST_TASK_STREAM = 0x54455354
 #: entropy word of the protocol's rollout stream (ASCII "ROLL")
 ROLLOUT_STREAM = 0x524F4C4C
 #: entropy word of the random-initialisation seed (ASCII "RAND")
@@ -95,37 +95,6 @@ def _check_int(name: str, v: Any, low: int) -> int:
     if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
         raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
     return int(v)
-
-
-# -- tasks -----------------------------------------------------------------------------------
-def held_out_tasks(family: str, num_tasks: int, seed: int = 0, env: Any = None) -> list[Task]:
-    """``num_tasks`` test tasks of ``family`` from the dedicated test-task generator.
-
-    ``env`` (a :class:`~aedist_ros.sim.base.TaskEnv` of the family, e.g. built with the run's
-    env kwargs) draws them; default: a fresh env of the family. ``ant_direction`` gives
-    alternating +1 / -1 directions and needs an even ``num_tasks``.
-    """
-    if family not in FAMILIES:
-        raise ValueError(f"unknown task family {family!r}; allowed: "
-                         f"{', '.join(sorted(FAMILIES))}")
-    n = _check_int("num_tasks", num_tasks, 1)
-    _check_int("seed", seed, 0)
-    if family == "ant_direction":
-        if n % 2:
-            raise ValueError(f"ant_direction needs an even number of test tasks so that both "
-                             f"directions (+1, -1) are balanced, got {n}")
-        return [Task.make("ant_direction", direction=(1.0 if i % 2 == 0 else -1.0))
-                for i in range(n)]
-    own = env is None
-    if own:
-        from aedist_ros.sim import make_env
-        env = make_env(family)
-    try:
-        rng = np.random.default_rng(np.random.SeedSequence([TEST_TASK_STREAM, int(seed)]))
-        return env.sample_tasks(n, rng)
-    finally:
-        if own:
-            env.close()
 
 
 # -- results ---------------------------------------------------------------------------------
@@ -421,16 +390,13 @@ def adaptation_returns(policy: GaussianMLPPolicy, sampler: BatchSampler, tasks: 
 def _load_run_checkpoint(path: Union[str, os.PathLike], role: str):
     """(policy, MAMLConfig, checkpoint) of a ``train_maml`` checkpoint; CheckpointError else."""
     ckpt = load_checkpoint(path)
-    where = repr(str(path))
-    if not ckpt.config:
-        raise CheckpointError(f"{role} checkpoint {where} carries no training config (family, "
-                              "horizon, ...); only checkpoints written by train_maml can be "
-                              "evaluated")
     try:
-        cfg = MAMLConfig.from_dict(ckpt.config)
-    except (ConfigError, TypeError) as exc:
-        raise CheckpointError(f"{role} checkpoint {where} is not a train_maml checkpoint: its "
-                              f"config is invalid ({exc})") from None
+        cfg = ckpt.typed_config()
+    except CheckpointError as exc:
+        raise CheckpointError(f"{role} {exc}; only train_maml checkpoints can be "
+                              "evaluated") from None
+    if not isinstance(cfg, MAMLConfig):
+        raise CheckpointError(f"{role} checkpoint {str(path)!r} is not a train_maml checkpoint")
     return ckpt.make_policy(), cfg, ckpt
 
 

@@ -39,6 +39,7 @@ import torch
 from torch import nn
 
 from aedist_ros.seeding import spawn_seeds
+from aedist_ros.spec import Spec, is_int, is_number
 from aedist_ros.metric.data import RngLike, Standardizer, TransitionSet
 
 __all__ = ["TransferMetric", "DistanceResult", "MetricConfig", "NotFittedError",
@@ -110,22 +111,17 @@ class DistanceResult:
 
 
 # --------------------------------------------------------------------------- configs
-def _is_int(v: Any) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+_is_int, _is_num = is_int, is_number   # the spine's type tests
 
 
-def _is_num(v: Any) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(
-        v, (bool, np.bool_))
-
-
-def check_int(name: str, v: Any, lo: int, allow_none: bool = False) -> None:
-    """Raise unless ``v`` is an int >= ``lo`` (or None when allowed)."""
+def check_int(name: str, v: Any, lo: int, allow_none: bool = False, error: type = ValueError,
+              none_word: str = "None") -> None:
+    """Raise ``error`` unless ``v`` is an int >= ``lo`` (or None when allowed)."""
     if v is None and allow_none:
         return
     if not _is_int(v) or v < lo:
-        extra = " or None" if allow_none else ""
-        raise ValueError(f"{name} must be an integer >= {lo}{extra}, got {v!r}")
+        extra = f" or {none_word}" if allow_none else ""
+        raise error(f"{name} must be an integer >= {lo}{extra}, got {v!r}")
 
 
 def check_float(name: str, v: Any, lo: float, hi: float = math.inf,
@@ -147,8 +143,11 @@ def check_choice(name: str, v: Any, allowed: tuple) -> None:
 
 
 @dataclass
-class MetricConfig:
+class MetricConfig(Spec):
     """Hyperparameters shared by every metric (subclasses add their own)."""
+
+    what: ClassVar[str] = "metric config"
+    strict_types: ClassVar[bool] = False   # check() names type and range in one message
 
     epochs: int = 100
     """Maximum training epochs per ``fit`` call (early stopping may end sooner)."""
@@ -175,7 +174,8 @@ class MetricConfig:
     device: str = "cpu"
     """Torch device for training and scoring ('cpu', 'cuda', 'cuda:0', ...)."""
 
-    def __post_init__(self) -> None:
+    def check(self, where: str = "") -> None:
+        """Check every field (ValueError naming the field and what is allowed)."""
         check_int("epochs", self.epochs, 1)
         check_int("batch_size", self.batch_size, 1)
         check_float("lr", self.lr, 0.0, lo_open=True)
@@ -206,22 +206,18 @@ def make_config(cls: type, kind: str, config: Any = None, overrides: Optional[di
     values: dict = {}
     if config is not None:
         if isinstance(config, cls):
-            values = dataclasses.asdict(config)
+            values = config.to_dict()
         elif isinstance(config, dict):
             values = dict(config)
         else:
             raise TypeError(f"config for {kind!r} must be a {cls.__name__} or a dict, "
                             f"got {type(config)!r}")
     values.update(overrides or {})
-    allowed = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(values) - set(allowed))
+    unknown = sorted(set(values) - set(cls.field_names()))
     if unknown:
         raise ValueError(f"unknown config key(s) {unknown} for metric kind {kind!r}; "
-                         f"allowed keys: {allowed}")
-    for f in dataclasses.fields(cls):
-        if f.name in values and isinstance(values[f.name], list):
-            values[f.name] = tuple(values[f.name])
-    return cls(**values)
+                         f"allowed keys: {cls.field_names()}")
+    return cls.from_dict(values)
 
 
 # --------------------------------------------------------------------------- helpers

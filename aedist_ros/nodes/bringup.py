@@ -63,7 +63,8 @@ def _checkpoint_env_kwargs(checkpoint: str, params_file: str, ros_args=()):
 
     from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
     try:
-        trained = (load_checkpoint(checkpoint).config or {}).get("env_kwargs") or {}
+        cfg = load_checkpoint(checkpoint).typed_config(missing_ok=True)
+        trained = cfg.env_kwargs if cfg is not None else {}
     except (CheckpointError, OSError):
         return None   # the policy node reports the unreadable checkpoint
     ros = P.parse_ros_args(["--ros-args", "--params-file", params_file, *ros_args])

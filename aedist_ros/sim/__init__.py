@@ -8,31 +8,16 @@ batch of them. The Gymnasium ids ``aedist_ros/Tensegrity-v0``,
 """
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
 from aedist_ros.gym_ids import GYM_IDS, register_envs
 from aedist_ros.sim.base import Task, TaskEnv, VectorTaskEnv
-
-#: task family -> "module:Class" of the environment that hosts it
-FAMILIES: dict[str, str] = {
-    "point_goal": "aedist_ros.sim.point:PointEnv",
-    "ant_direction": "aedist_ros.sim.ant:AntEnv",
-    "ant_velocity": "aedist_ros.sim.ant:AntEnv",
-    "ant_goal": "aedist_ros.sim.ant:AntEnv",
-    "ant_direction_rllab": "aedist_ros.sim.ant_rllab:AntRllabEnv",
-    "ant_velocity_rllab": "aedist_ros.sim.ant_rllab:AntRllabEnv",
-    "ant_goal_rllab": "aedist_ros.sim.ant_rllab:AntRllabEnv",
-    "tensegrity_incline": "aedist_ros.sim.tensegrity_locomotion:TensegrityLocomotionEnv",
-}
+from aedist_ros.sim.families import FAMILIES, family as family_record
 
 
 def env_class(family: str) -> type:
     """The environment class hosting ``family`` (ValueError for an unknown family)."""
-    if family not in FAMILIES:
-        raise ValueError(f"unknown task family {family!r}; allowed: {', '.join(sorted(FAMILIES))}")
-    module, cls = FAMILIES[family].split(":")
-    return getattr(importlib.import_module(module), cls)
+    return family_record(family).env_class()
 
 
 def make_env(family: str, **kwargs: Any) -> TaskEnv:
@@ -48,5 +33,5 @@ def make_vector_env(family: str, num_envs: int, **kwargs: Any) -> VectorTaskEnv:
 
 register_envs()
 
-__all__ = ["FAMILIES", "GYM_IDS", "Task", "TaskEnv", "VectorTaskEnv", "env_class", "make_env",
-           "make_vector_env", "register_envs"]
+__all__ = ["FAMILIES", "GYM_IDS", "Task", "TaskEnv", "VectorTaskEnv", "env_class",
+           "family_record", "make_env", "make_vector_env", "register_envs"]

@@ -93,6 +93,9 @@ SURVIVE_REWARD = ant.SURVIVE_REWARD
 VELOCITY_BONUS = ant.VELOCITY_BONUS
 GOAL_BONUS = ant.GOAL_BONUS
 HEALTHY_Z_RANGE = ant.HEALTHY_Z_RANGE
+#: task parameter ranges: the same task spaces as the project's Ant (family records read them)
+VELOCITY_RANGE = ant.VELOCITY_RANGE
+GOAL_RANGE = ant.GOAL_RANGE
 TORSO_BODY = "torso"
 ROOT_JOINT = "root"
 

@@ -65,6 +65,7 @@ from gymnasium import spaces
 
 from aedist_ros.sim.base import reward_info
 from aedist_ros.sim.tensegrity import ENDS, FAMILY, TensegrityEnv, _check_weight
+from aedist_ros.sim.tensegrity import HEADING_RANGE, INCLINE_RANGE  # noqa: F401 (records)
 
 #: Control modes (``control=``) and what each means.
 CONTROLS = {"cable": "24 cable rest lengths per 50 ms step (plain per-step policy)",
