@@ -40,7 +40,7 @@ def _mean_ci(x: np.ndarray, n_boot: int, seed: int) -> dict:
 
 def analyse_arm_a(inputs: Mapping[str, Any], deps: Mapping[str, Any]) -> dict:
     """Every number of arm A's report from the finetune and metric job results in ``deps``."""
-    from aedist_ros.experiments.study.arm_a import region_distance
+    from aedist_ros.experiments.study.region import region_distance
     targets = inputs["targets"]
     seeds = list(inputs["seeds"])
     kinds = list(inputs["kinds"])

@@ -50,13 +50,13 @@ import numpy as np
 import torch
 
 from aedist_ros.experiments.study.graph import Job
+from aedist_ros.experiments.study.region import REGION, region_distance  # noqa: F401
 
 HERE = "aedist_ros.experiments.study.arm_a"
 #: job-function versions: bump when what a job computes changes (they are part of the keys)
 TRAIN_VERSION = 1
 VERSION = 2
-#: the meta-training region (per coordinate) and the outside targets' largest distance
-REGION = (-0.5, 0.5)
+#: the outside targets' largest distance from the meta-training region (region.REGION)
 MAX_DISTANCE = 3.0
 METRIC_KINDS = ("ae", "vae", "recurrent", "rbm")
 #: std of the oracle's action noise in the seed's (expert-rollout) variant, per coordinate
@@ -88,12 +88,6 @@ def stream_seed(*words: int) -> int:
 
 
 # -- targets ---------------------------------------------------------------------------------
-def region_distance(goal) -> float:
-    """Euclidean distance of ``goal`` from the meta-training square (0 inside it)."""
-    g = np.asarray(goal, dtype=np.float64)
-    return float(np.linalg.norm(g - np.clip(g, *REGION)))
-
-
 def make_targets(n_inside: int, n_outside: int, max_distance: float = MAX_DISTANCE,
                  seed: int = 0) -> list:
     """Target goals: ``n_inside`` uniform in the region, ``n_outside`` at distances evenly
