@@ -340,10 +340,18 @@ def env_kwargs_error(family: str, kwargs: dict) -> Optional[str]:
     import inspect
 
     from aedist_ros.sim import env_class
-    params = inspect.signature(env_class(family).__init__).parameters
-    if any(p.kind == p.VAR_KEYWORD for p in params.values()):
+    names: set = set()
+    for klass in env_class(family).__mro__:   # a subclass passing **kwargs on: its bases too
+        if "__init__" not in vars(klass):
+            continue
+        params = inspect.signature(vars(klass)["__init__"]).parameters
+        names.update(k for k, p in params.items()
+                     if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL))
+        if not any(p.kind == p.VAR_KEYWORD for p in params.values()):
+            break
+    else:
         return None
-    allowed = sorted(k for k in params if k not in ("self", "family", "task", "horizon"))
+    allowed = sorted(k for k in names if k not in ("self", "family", "task", "horizon"))
     unknown = sorted(set(kwargs) - set(allowed))
     if unknown:
         return f"has key(s) {unknown} that {family} envs do not take; allowed: {allowed}"
