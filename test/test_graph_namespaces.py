@@ -185,13 +185,14 @@ def test_diagnostics_one_status_per_node_and_task():
         ae = g.add(AEDistNode(context=g.context, namespace="/dg", parameter_overrides=[
             Parameter("source", value="a"), Parameter("min_source_samples", value=20),
             Parameter("min_target_samples", value=10), Parameter("score_on_timer", value=False),
+            Parameter("score_unannounced", value=True),
             Parameter("metric_config", value=json.dumps({"epochs": 2}))]))
         rng = np.random.default_rng(0)
         for task, n in (("a", 40), ("b", 5)):
             for k in range(n):
-                ae.buffers.add(codec.Transition(task, k // 10, k % 10, 0.0, 0.0, k % 10 == 9,
-                                                rng.normal(size=2), rng.normal(size=2),
-                                                rng.normal(size=2), "meta"))
+                ae.intake.add(codec.Transition(task, k // 10, k % 10, 0.0, 0.0, k % 10 == 9,
+                                               rng.normal(size=2), rng.normal(size=2),
+                                               rng.normal(size=2), "meta"))
         ae.score_round()
         names = {"dg/sim_node: a", "dg/sim_node: b", "dg/sim_node: summary",
                  "dg/aedist_node: a", "dg/aedist_node: b", "dg/aedist_node: summary"}
