@@ -185,7 +185,9 @@ def test_interface_allow_list_is_the_interface_dependencies_of_package_xml():
     root = ET.parse(os.path.join(os.path.dirname(__file__), "..", "package.xml")).getroot()
     deps = {e.text.strip() for e in root if e.tag.endswith("depend") and e.text}
     interfaces = {d for d in deps if d.endswith(("_msgs", "_srvs", "_interfaces"))}
-    assert set(T.INTERFACE_PACKAGES) == interfaces
+    # rcl_interfaces: the nodes' parameter descriptors; its topics (/rosout,
+    # /parameter_events) are never recorded or replayed, so its types stay off the list
+    assert set(T.INTERFACE_PACKAGES) == interfaces - {"rcl_interfaces"}
 
 
 def test_subscribers_of_per_step_topics_keep_all():

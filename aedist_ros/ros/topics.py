@@ -49,9 +49,10 @@ QOS = {
 SUBSCRIBER_KEEP_ALL = frozenset({"reliable_deep", "task_list"})
 
 #: interface packages whose message types may be resolved (imported) by name: the interface
-#: dependencies in package.xml (a test checks they agree); see :func:`check_type_name`
-INTERFACE_PACKAGES = ("builtin_interfaces", "diagnostic_msgs", "rcl_interfaces", "rosgraph_msgs",
-                      "std_msgs", "std_srvs")
+#: dependencies in package.xml but rcl_interfaces (a test checks they agree); see
+#: :func:`check_type_name`
+INTERFACE_PACKAGES = ("builtin_interfaces", "diagnostic_msgs", "rosgraph_msgs", "std_msgs",
+                      "std_srvs")
 _TYPE_NAME = re.compile(r"^([a-z][a-z0-9_]*)/msg/([A-Z][A-Za-z0-9]*)$")
 
 OBSERVATION = f"{NAMESPACE}/observation"
