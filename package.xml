@@ -41,7 +41,8 @@
   <exec_depend>python3-mujoco-pip</exec_depend>
   <exec_depend>python3-gymnasium-pip</exec_depend>
   <!-- pip-only with no rosdep key at all: mcap (PyPI mcap, which brings lz4), mcap_ros2 (PyPI
-       mcap-ros2-support) and safetensors. rosdep cannot install them: use
+       mcap-ros2-support), safetensors and ray (the study's job graph). rosdep cannot install
+       them: use
        `pip install -r requirements.txt` (or `pip install .`, which declares every runtime
        requirement; test/test_package_requirements.py checks that they cover every import). -->
 

@@ -30,7 +30,7 @@ ROSDEP = {
     "gymnasium": "python3-gymnasium-pip",
 }
 #: modules with no rosdep key at all (package.xml must say so in a comment)
-PIP_ONLY = {"mcap", "mcap_ros2", "safetensors", "lz4"}   # lz4: a requirement of mcap
+PIP_ONLY = {"mcap", "mcap_ros2", "safetensors", "lz4", "ray"}   # lz4: a requirement of mcap
 
 
 def _setup_kwargs() -> dict:
