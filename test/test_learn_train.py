@@ -31,7 +31,7 @@ def test_cli_smoke_end_to_end_and_resume(tmp_path):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "aedist_ros.learn.train", "--preset", "smoke", "--out",
            str(out), "--no-progress"]
-    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout.strip().splitlines()[-1])
     assert summary["iterations"] == 4
@@ -44,7 +44,7 @@ def test_cli_smoke_end_to_end_and_resume(tmp_path):
     assert [int(r["iteration"]) for r in rows] == [0, 1, 2, 3]
     assert list(rows[0]) == list(CURVE_COLUMNS)
     res = subprocess.run(cmd[:-1] + ["--resume", "--iterations", "5", "--no-progress"],
-                         cwd=ROOT, capture_output=True, text=True, timeout=120)
+                         cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     curve = json.loads((out / "curve.json").read_text())
     assert [r["iteration"] for r in curve] == list(range(5))

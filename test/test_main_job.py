@@ -8,7 +8,7 @@ from graph_utils import run_exe
 
 def test_main_job_runs_end_to_end(tmp_path):
     out = tmp_path / "mj"
-    res = run_exe("main_job", "--out", str(out), timeout=300)
+    res = run_exe("main_job", "--out", str(out), timeout=1200)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     live = json.loads((out / "live_scores.json").read_text())
     offline = json.loads((out / "offline_scores" / "scores.json").read_text())

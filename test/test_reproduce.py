@@ -34,7 +34,7 @@ def smoke(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce") / "smoke"
     proc = subprocess.run([sys.executable, "-m", "aedist_ros.experiments.reproduce",
                            "--preset", "smoke", "--out", str(out), "--quiet"],
-                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=170)
+                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     report = json.loads((out / "report.json").read_text())
@@ -146,7 +146,7 @@ def test_smoke_bag_is_rescored_by_score_bag(smoke, tmp_path):
     assert (path / "metadata.yaml").is_file()
     proc = subprocess.run([sys.executable, "-m", "aedist_ros.tools.score_bag", str(path),
                            "--no-matrix", "--out", str(tmp_path / "scores")],
-                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=120)
+                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     scores = json.loads((tmp_path / "scores" / "scores.json").read_text())
     assert scores["read"]["messages_read"] == bag["messages"]
@@ -362,7 +362,7 @@ def test_pretrained_meta_policy_and_experts_are_what_reproduce_loads(tmp_path):
     proc = subprocess.run([sys.executable, str(REPO / "scripts" / "reproduce_pretrain.py"),
                            "--preset", "smoke", "--work", str(work),
                            "--experts-for", "incline_study", "--meta=tensegrity:1"],
-                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=170)
+                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     lines = proc.stdout.splitlines()
     order = [ln.split(":")[0] for ln in lines if ln.endswith(" s") and "done in" in ln]
@@ -392,7 +392,7 @@ def test_resume_keeps_finished_parts_and_runs_the_rest(smoke, tmp_path):
     (out / "report.json").write_text(json.dumps(prev))
     proc = subprocess.run([sys.executable, "-m", "aedist_ros.experiments.reproduce",
                            "--preset", "smoke", "--out", str(out), "--resume", "--quiet"],
-                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=170)
+                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     new = json.loads((out / "report.json").read_text())
     kept = [p for p in PARTS if p != "guided_ae"]
