@@ -7,8 +7,9 @@
 The nodes, their start order and their parameter overrides are bringup's
 (:func:`aedist_ros.nodes.bringup.graph_plan`): the policy, aedist_node and (with ``bag``) the
 recorder, then the sim, which waits until aedist_node (and the recorder) subscribe to its
-transitions and the policy to its observations (``min_subscribers``) plus ``start_delay_s``
-before it steps, as in bringup. ``namespace`` moves every node and topic; ``use_sim_time``
+transitions, the policy to its observations (``min_subscribers``) and the policy's action
+writer is matched (``min_action_publishers``), plus ``start_delay_s`` before it steps, as in
+bringup. ``namespace`` moves every node and topic; ``use_sim_time``
 sets it on every node. The same graph runs without launch through the ``bringup`` executable
 (one process), which is the tested way on this project's machines; the structure of this
 file is tested against bringup's plan (test/test_launch_file.py).

@@ -21,6 +21,19 @@ def _call(node, srv_type, name, request, timeout=10):
     return fut.result()
 
 
+def _reader_of_states(g, name, got):
+    """A node reading the sim's observations (into ``got``) and transitions, acting never."""
+    from std_msgs.msg import Float64MultiArray
+    from aedist_ros.nodes.common import qos
+    from aedist_ros.ros import topics as T
+
+    node = g.node(name)
+    node.create_subscription(Float64MultiArray, T.OBSERVATION, got.append, qos("reliable_deep"))
+    node.create_subscription(Float64MultiArray, T.TRANSITION, lambda m: None,
+                             qos("reliable_deep"))
+    return node
+
+
 def test_free_mode_pause_and_reset_services():
     from std_srvs.srv import SetBool, Trigger
     from aedist_ros.nodes.sim_node import SimNode
@@ -57,11 +70,7 @@ def test_lockstep_timeout_applies_the_fallback_and_counts_it():
             Parameter("action_timeout_s", value=0.1), Parameter("fallback", value="zero"),
             Parameter("min_subscribers", value=1)]))
         got = []
-        listener = g.node("silent_policy")
-        listener.create_subscription(Float64MultiArray, T.OBSERVATION, got.append,
-                                     qos("reliable_deep"))
-        listener.create_subscription(Float64MultiArray, T.TRANSITION, lambda m: None,
-                                     qos("reliable_deep"))
+        listener = _reader_of_states(g, "silent_policy", got)
         wait_for(lambda: sim.counters["lockstep_timeouts"] >= 3, 20, what="timeouts")
         trs = []
         listener.create_subscription(Float64MultiArray, T.TRANSITION,
@@ -69,6 +78,29 @@ def test_lockstep_timeout_applies_the_fallback_and_counts_it():
                                      qos("reliable_deep"))
         wait_for(lambda: len(trs) >= 2, 20, what="fallback transitions")
         assert all(t.policy == "fallback" and not t.a.any() for t in trs)
+
+
+def test_lockstep_waits_for_the_policys_action_writer_before_the_first_state():
+    """min_action_publishers: readers of the observations and transitions are not enough; the
+    sim starts once a writer of actions is matched, so no first action is lost."""
+    from std_msgs.msg import Float64MultiArray
+    from aedist_ros.nodes.common import qos
+    from aedist_ros.nodes.sim_node import SimNode
+    from aedist_ros.ros import topics as T
+
+    with ros_graph() as g:
+        sim = g.add(SimNode(context=g.context, parameter_overrides=[
+            Parameter("task_ids", value=["a"]), Parameter("task_specs", value=POINT[:1]),
+            Parameter("min_subscribers", value=1), Parameter("min_action_publishers", value=1)]))
+        got = []
+        policy = _reader_of_states(g, "late_policy", got)
+        wait_for(lambda: sim.pubs["observation"].get_subscription_count() >= 1 and
+                 sim.pubs["transition"].get_subscription_count() >= 1, 20, what="readers")
+        with sim.lock:
+            assert not sim._ready() and not sim.started and not got
+        policy.create_publisher(Float64MultiArray, T.ACTION, qos("reliable_deep"))
+        wait_for(lambda: sim.started and got, 20, what="the first state after the writer")
+        assert sim.counters["lockstep_timeouts"] == 0
 
 
 def test_aedist_node_drops_malformed_and_mismatched_transitions_and_keeps_scoring():

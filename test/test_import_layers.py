@@ -10,7 +10,7 @@ from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "aedist_ros"
 #: the packages and modules that must import (every submodule) where rclpy cannot
-ROS_FREE = ("sim", "learn", "metric", "bag", "experiments", "spec")
+ROS_FREE = ("sim", "learn", "metric", "bag", "experiments", "spec", "lockstep", "scoring")
 
 _BLOCKED = r'''
 import importlib, pkgutil, sys

@@ -100,6 +100,7 @@ def test_declares_bringups_nodes_parameters_and_remappings(launch_module, tmp_pa
         assert "remappings" not in kw and "arguments" not in kw     # bringup remaps nothing
     sim = nodes[-1].kwargs["parameters"][1]
     assert sim["min_subscribers"] == (2 if bag else 1) and sim["start_delay_s"] > 0
+    assert sim["min_action_publishers"] == 1
     assert ("recorder_node" in [n.kwargs["executable"] for n in nodes]) == bool(bag)
 
 

@@ -133,15 +133,17 @@ def graph_plan(checkpoint: str, params_file: str, bag=None, ros_args=()) -> list
     """The nodes of the graph in start order with their parameter overrides (on top of the
     params file): ``[(executable, {name: value}), ...]``. bringup builds exactly these, and
     ``launch/aedist_graph.launch.py`` declares them. The sim starts stepping only once
-    aedist_node (and the recorder) subscribe to its transitions and the policy to its
-    observations (``min_subscribers``), then ``START_DELAY_S`` more. ``ros_args``: the
+    aedist_node (and the recorder) subscribe to its transitions, the policy to its
+    observations (``min_subscribers``) and the policy's action writer is matched
+    (``min_action_publishers``), then ``START_DELAY_S`` more. ``ros_args``: the
     command line's ROS arguments (they can set the sim's env_kwargs)."""
     plan = [("policy_node", {"checkpoint": os.path.abspath(checkpoint),
                              "convention": _sim_convention(params_file, ros_args)}),
             ("aedist_node", {})]
     if bag:
         plan.append(("recorder_node", {"output": os.path.abspath(bag)}))
-    sim = {"min_subscribers": 2 if bag else 1, "start_delay_s": START_DELAY_S}
+    sim = {"min_subscribers": 2 if bag else 1, "min_action_publishers": 1,
+           "start_delay_s": START_DELAY_S}
     env_kwargs = _checkpoint_env_kwargs(checkpoint, params_file, ros_args)
     if env_kwargs is not None:
         sim["env_kwargs"] = env_kwargs

@@ -21,7 +21,8 @@ from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
 from aedist_ros.learn.config import MAMLConfig
 from aedist_ros.learn.online import OnlineAdapter
 from aedist_ros.nodes.common import (StartupError, declare_and_read, hot_publisher,
-                                     hot_subscription, qos, run_nodes, status_array)
+                                     hot_subscription, qos, run_nodes, status_array,
+                                     steady_timer)
 from aedist_ros.ros import codec, params as P, topics as T
 from aedist_ros.sim.conventions import check_served
 
@@ -57,6 +58,10 @@ class PolicyNode(Node):
         self.served = 0
         self.pending: dict[str, tuple] = {}   # task -> (episode, step, obs, action) served
         self.pub_act = hot_publisher(self, Float64MultiArray, T.ACTION, "reliable_deep")
+        # actions wait here until the action writer has matched a reader (the sim's): a
+        # volatile writer drops what it publishes before discovery completes
+        self.unsent: list = []
+        steady_timer(self, 0.02, self._flush)
         self.pub_events = self.create_publisher(String, T.POLICY_EVENTS, qos("reliable_latched"))
         hot_subscription(self, Float64MultiArray, T.OBSERVATION, self._on_obs, "reliable_deep")
         self.pub_status = self.create_publisher(DiagnosticArray, T.POLICY_STATUS,
@@ -98,8 +103,16 @@ class PolicyNode(Node):
         a = self.adapter.act(o.task, o.obs)
         self.pending[o.task] = (o.episode, o.step, o.obs, a)
         act = codec.Action(o.task, o.episode, o.step, a, self.adapter.tag(o.task))
-        self.pub_act.publish(codec.to_msg(*codec.encode_action(act)))
+        self.unsent.append(codec.to_msg(*codec.encode_action(act)))
         self.served += 1
+        self._flush()
+
+    def _flush(self) -> None:
+        """Publish the waiting actions, in order, once the action writer has a reader."""
+        if self.unsent and self.pub_act.get_subscription_count() > 0:
+            for msg in self.unsent:
+                self.pub_act.publish(msg)
+            self.unsent.clear()
 
     def _publish_event(self, event: dict) -> None:
         self.pub_events.publish(String(data=json.dumps(event)))

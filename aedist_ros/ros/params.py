@@ -210,6 +210,9 @@ SIM = (
     ParamSpec("min_subscribers", 0, "lockstep: start once /aedist/observation has a subscriber "
               "(the policy) and /aedist/transition has this many (aedist_node, recorder)",
               _non_negative, lo=0, hi=1000),
+    ParamSpec("min_action_publishers", 0, "lockstep: start once /aedist/action has this many "
+              "matched publishers (the policy's writer: its first actions are not lost to "
+              "discovery)", _non_negative, lo=0, hi=1000),
     ParamSpec("start_delay_s", 0.0, "lockstep: extra seconds to wait once subscribers are "
               "there (lets a recorder finish subscribing to every topic)", _non_negative,
               lo=0.0, hi=3600.0),
