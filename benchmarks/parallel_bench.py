@@ -111,7 +111,10 @@ class ThreadedVectorEnv:
 
 
 def _gym_async(family: str, env_kwargs: dict, n: int = 2):
-    return gym.vector.AsyncVectorEnv([_make(family, env_kwargs)] * n, shared_memory=True)
+    # spawned workers: forking a process that holds a meta-iteration's rollouts fails with
+    # ENOMEM under the kernel's overcommit heuristic (bench_learn after the Ant iteration)
+    return gym.vector.AsyncVectorEnv([_make(family, env_kwargs)] * n, shared_memory=True,
+                                     context="spawn")
 
 
 def _round_async(venv, tasks: Sequence[Any], trajs: int, horizon: int, seed: int,

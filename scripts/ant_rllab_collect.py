@@ -79,11 +79,32 @@ def _oracle_row(hash_dir: Path, slug: str, done: bool) -> dict:
         st = json.loads((hash_dir / f"{slug}.partial.json").read_text())
         r_expert = None
     curve = st["curve"]
+    best = hash_dir / (f"{slug}.safetensors" if done else f"{slug}.partial.best.safetensors")
+    ev = _evaluate_oracle(best, st.get("task_name", slug)) if best.is_file() else {}
+    if r_expert is None:
+        r_expert = ev.get("sampled")
     return {"task": st.get("task_name", slug), "finished": done, "iterations": len(curve),
             "env_steps": int(st["env_steps"][-1]) if st["env_steps"] else 0,
             "best_training_return": float(max(curve)) if curve else None,
             "last10_training_return": float(np.mean(curve[-10:])) if curve else None,
-            "expert_return": r_expert, "curve": [round(c, 3) for c in curve]}
+            "expert_return": r_expert, "expert_return_mean_action": ev.get("mean_action"),
+            "eval_episodes": ev.get("episodes"), "curve": [round(c, 3) for c in curve]}
+
+
+#: episodes of the oracles' evaluation (seed 0; sampled actions, as the reference's returns,
+#: and the deterministic mean action)
+EVAL_EPISODES = 20
+
+
+def _evaluate_oracle(checkpoint: Path, task_name: str) -> dict:
+    """R_expert of a direction's best policy: mean return over EVAL_EPISODES episodes of
+    evaluate_policy (seed 0), sampled and mean-action."""
+    from aedist_ros.learn.evaluate import evaluate
+    from aedist_ros.sim.grammar import format_task, parse_task
+    res = evaluate(str(checkpoint), "aedist_ros/AntRllab-v0", format_task(parse_task(task_name)),
+                   episodes=EVAL_EPISODES, seed=0)
+    return {"sampled": float(res["sampled"]["mean"]["return"]),
+            "mean_action": float(res["mean"]["return"]), "episodes": EVAL_EPISODES}
 
 
 def _plot_oracles(rows: list[dict], path: Path) -> None:
@@ -228,11 +249,17 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
                      f"{_f(r['post_return_last'])} |")
     lines += ["", "## Oracles (single-task TRPO per direction, 100 trajectories per iteration)",
               "", "| task | finished | iterations | env steps | best training return | "
-              "mean of last 10 | R_expert |", "|---|---|---|---|---|---|---|"]
+              "mean of last 10 | R_expert sampled | R_expert mean action |",
+              "|---|---|---|---|---|---|---|---|"]
     for r in s["oracle_training"]:
         lines.append(f"| {r['task']} | {r['finished']} | {r['iterations']} | "
                      f"{r['env_steps']:,} | {_f(r['best_training_return'])} | "
-                     f"{_f(r['last10_training_return'])} | {_f(r['expert_return'])} |")
+                     f"{_f(r['last10_training_return'])} | {_f(r['expert_return'])} | "
+                     f"{_f(r.get('expert_return_mean_action'))} |")
+    lines += ["", f"R_expert: the best-so-far policy of each direction (the partial run's "
+              f"best iteration while unfinished), {EVAL_EPISODES} episodes of "
+              "`evaluate_policy` (seed 0), sampled actions (as the reference's returns; the "
+              "'ours oracle' row) and the deterministic mean action."]
     lines += ["", "Curves: `oracles/curve.png`, `maml_*/curve.png`.", ""]
     lines += _checks_lines(checks or {})
     lines += ["## Notes", "",
