@@ -151,6 +151,23 @@ def test_expert_trainer_smoke_with_gait_residual():
     assert isinstance(pol, GaitResidualPolicy) and len(info["curve"]) == 1
 
 
+def test_expert_partial_run_keeps_the_best_gait_residual(tmp_path, monkeypatch):
+    """The resumable state of an unfinished run (keep_best: the best iteration's parameters in a
+    policy of the same class) is written for a gait-residual expert too (kept here: a finished
+    run removes it)."""
+    from aedist_ros.learn import experts
+    from aedist_ros.learn.checkpoint import load_checkpoint
+    monkeypatch.setattr(experts._PartialRun, "remove", lambda self: None)
+    cfg = ExpertConfig(family="tensegrity_incline", env_kwargs=SHORT,
+                       policy_class="gait_residual", iterations=3, trajs_per_task=2, horizon=3,
+                       hidden_sizes=(8,), activation="tanh", init_std=0.3, keep_best=True)
+    partial = tmp_path / "e.partial.safetensors"
+    train_expert(make_task(5.0), cfg, partial=partial, save_every=1)
+    best = load_checkpoint(tmp_path / "e.partial.best.safetensors")
+    assert best.policy_spec["policy_class"] == "gait_residual"
+    assert isinstance(best.make_policy(), GaitResidualPolicy)
+
+
 @pytest.fixture(scope="module")
 def ckpt(tmp_path_factory):
     torch.manual_seed(0)

@@ -61,6 +61,7 @@ import torch
 
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
 from aedist_ros.learn.config import MAMLConfig
+from aedist_ros.learn.gait_policy import policy_from_spec
 from aedist_ros.learn.maml import adapt_stacked
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler
@@ -493,7 +494,7 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
     if random_init:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(random_seed)
-            r_policy = GaussianMLPPolicy(**main_policy.spec()).to(main_policy.dtype)
+            r_policy = policy_from_spec(main_policy.spec()).to(main_policy.dtype)
         starts.append(("random", r_policy, f"random init (torch seed {random_seed})", {}))
 
     h = cfg.horizon if horizon is None else _check_int("horizon", horizon, 1)

@@ -79,7 +79,7 @@ from aedist_ros.learn.checkpoint import (CONFIG_KINDS, CheckpointError, load_che
                                          save_checkpoint)
 from aedist_ros.learn.config import (ConfigError, ConfigTypeError, PolicyTRPOSpec,
                                      parse_overrides)
-from aedist_ros.learn.gait_policy import make_policy
+from aedist_ros.learn.gait_policy import make_policy, policy_from_spec
 from aedist_ros.learn.maml import MAMLTRPO
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch
@@ -493,7 +493,7 @@ class _PartialRun:
                  "config_hash": self.config_hash, "iteration": it, "curve": curve,
                  "env_steps": steps, "best_return": best, "best_iteration": best_it}
         if best_params is not None:
-            holder = GaussianMLPPolicy(**policy.spec()).to(best_params[0].dtype)
+            holder = policy_from_spec(policy.spec()).to(best_params[0].dtype)
             with torch.no_grad():
                 for p, v in zip(holder.parameters(), best_params):
                     p.copy_(v)

@@ -34,7 +34,7 @@ def transfer_block(run: Run, label: str, seed: int, meta: MetaPolicy, family: st
     """
     import torch
     from aedist_ros.learn.adapt import (MethodResult, ProtocolResult, adaptation_returns)
-    from aedist_ros.learn.policy import GaussianMLPPolicy
+    from aedist_ros.learn.gait_policy import policy_from_spec
     from aedist_ros.seeding import make_rng
     tc = run.cfg.transfer
     tasks = list(tasks)
@@ -43,7 +43,7 @@ def transfer_block(run: Run, label: str, seed: int, meta: MetaPolicy, family: st
     init_seed = derive_seed(seed, label, "random_init")
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(init_seed)
-        rnd = GaussianMLPPolicy(**meta.policy.spec()).to(meta.policy.dtype)
+        rnd = policy_from_spec(meta.policy.spec()).to(meta.policy.dtype)
     keep = None if run.cfg.bags.learner_steps == "all" else [0, steps]
     methods: "OrderedDict[str, Any]" = OrderedDict()
     episodes: dict = {}
