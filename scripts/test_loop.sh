@@ -12,7 +12,8 @@ out=${3:-loop.tsv}
 #: the files that start nodes over DDS (rclpy in process or node executables)
 DDS=(test/test_graph_e2e.py test/test_graph_namespaces.py test/test_graph_nodes.py
      test/test_graph_recorder.py test/test_graph_replay.py test/test_bad_input.py
-     test/test_ant_rllab_serving.py test/test_params_rcl.py test/test_bag_qos.py)
+     test/test_ant_rllab_serving.py test/test_params_rcl.py test/test_bag_qos.py
+     test/test_graph_locomotion.py)
 case "$which" in
   all) files=() ;;
   dds) files=("${DDS[@]}") ;;
