@@ -84,7 +84,8 @@ from aedist_ros.experiments.reproduce.runstate import (meta_run_dir,
                                                        TapSampler, MetaPolicy, Run,
                                                        load_meta_checkpoint, RUN_TAG_FILE,
                                                        VANILLA_TAG, run_tag, read_run_tag,
-                                                       write_run_tag, train_meta, previous_report)
+                                                       write_run_tag, train_meta)
+from aedist_ros.experiments.reproduce.resume import previous_report
 from aedist_ros.experiments.reproduce.statistics import (spearman_bootstrap)
 from aedist_ros.experiments.reproduce.plots import (plot_transfer_curves, plot_guided_curves,
                                                     plot_scatter)
@@ -93,6 +94,7 @@ from aedist_ros.experiments.reproduce.parts import (transfer_block, transfer_rep
                                                     vanilla_scores, part_tables, seed_comparison,
                                                     part_guided_maml)
 from aedist_ros.experiments.reproduce.parts_beyond import (part_many_tasks, part_incline_study)
+from aedist_ros.experiments.reproduce.jobs import build_jobs
 from aedist_ros.experiments.reproduce.cli import (run_reproduce, build_parser, main)
 
 __all__ = [
@@ -108,5 +110,5 @@ __all__ = [
     "plot_transfer_curves", "plot_guided_curves", "plot_scatter", "SEED_TABLES", "failed_parts",
     "render_markdown", "transfer_block", "transfer_reports", "vanilla_scores", "part_tables",
     "seed_comparison", "part_guided_maml", "part_many_tasks", "part_incline_study",
-    "run_reproduce", "build_parser", "main"
+    "build_jobs", "run_reproduce", "build_parser", "main"
 ]

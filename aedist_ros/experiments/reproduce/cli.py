@@ -4,11 +4,12 @@
 from __future__ import annotations
 
 import argparse
+import copy
 import json
+import os
 import shlex
 import sys
 import time
-from collections import OrderedDict
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, Union
 
@@ -16,30 +17,39 @@ import yaml
 
 from aedist_ros.experiments.reproduce.presets import (PARTS, REPORT_FORMAT, ReproduceConfig,
                                                       ReproduceConfigError, load_reproduce_config)
-from aedist_ros.experiments.reproduce.runstate import (Run, _checkpoint_digests, _finished_part,
-                                                       previous_report)
-from aedist_ros.experiments.reproduce.report import _machine, _write_report, failed_parts
-from aedist_ros.experiments.reproduce.parts import part_guided_maml, part_tables
-from aedist_ros.experiments.reproduce.parts_beyond import part_incline_study, part_many_tasks
+from aedist_ros.experiments.reproduce.resume import (checkpoint_digests, finished_part,
+                                                     previous_report)
+from aedist_ros.experiments.reproduce.runstate import rel_to
+from aedist_ros.experiments.reproduce.report import (Ledger, _machine, _write_report,
+                                                     failed_parts)
+from aedist_ros.experiments.reproduce.jobs import build_jobs, part_job_name
+from aedist_ros.experiments.study.graph import (EXECUTORS, GraphError, job_keys, preflight,
+                                                record_path, run_graph, write_json_atomic)
 
 
 def run_reproduce(config: ReproduceConfig, out: Union[str, Path],
                   work: Union[str, Path, None] = None, checkpoints: Sequence[str] = (),
                   tensegrity_checkpoints: Sequence[str] = (),
                   experts_dir: Optional[str] = None, progress: bool = True,
-                  command: str = "", resume: bool = False) -> dict:
-    """Run every part of ``config`` and write report.json, REPORT.md and the figures into
-    ``out``; returns the report dict. A part that raises is recorded (``error``, with the
-    traceback's last line) and the remaining parts still run; report.json and REPORT.md are
-    rewritten after every part.
+                  command: str = "", resume: bool = False, executor: str = "ray",
+                  address: Optional[str] = None, num_cpus: Optional[int] = None) -> dict:
+    """Run every part of ``config`` as a job graph (:mod:`.jobs`) and write report.json,
+    REPORT.md and the figures into ``out`` (and the graph's summary into ``jobs.json``);
+    returns the report dict. A part whose job fails twice, or whose trainings failed, is
+    recorded (``error``) and the other parts still run; report.json and REPORT.md are
+    rewritten whenever a part finishes.
 
+    ``executor``: 'ray' (a local Ray with ``num_cpus`` CPUs, or the cluster at ``address``)
+    or 'direct' (every job in this process). Trainings (meta-policies, experts) are cached by
+    content in ``<work>/jobs`` and their run directories, so a rerun loads what is done.
     ``resume``: keep the parts an earlier run with the same configuration finished in ``out``
-    (see :func:`previous_report`), with their budgets and bags, and run only the others; MAML
-    runs in ``work`` continue from their checkpoints either way (:func:`train_meta`)."""
+    (see :func:`previous_report`), with their budgets and bags, and run only the others
+    (parts whose jobs finished but were not yet reported included)."""
     import torch
     config.validate()
+    preflight(executor, address)
     out = Path(out)
-    digests = _checkpoint_digests(checkpoints, tensegrity_checkpoints)
+    digests = checkpoint_digests(checkpoints, tensegrity_checkpoints)
     prev = previous_report(out, config, checkpoints, tensegrity_checkpoints,
                            digests) if resume else None
     out.mkdir(parents=True, exist_ok=True)
@@ -47,29 +57,71 @@ def run_reproduce(config: ReproduceConfig, out: Union[str, Path],
     work.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(config.torch_threads)
     t_all = time.perf_counter()
-    run = Run(config, out, work, checkpoints, tensegrity_checkpoints, experts_dir, progress,
-              command)
     report: dict = {"format": REPORT_FORMAT, "preset": config.preset, "smoke": config.smoke,
                     "expected_wall_time": config.expected_wall_time,
                     "command": command, "config": config.to_dict(), "machine": _machine(),
                     "seeds": list(config.seeds), "checkpoints": list(checkpoints),
                     "tensegrity_checkpoints": list(tensegrity_checkpoints),
                     "checkpoint_digests": digests}
-    funcs = {"vanilla": lambda: part_tables(run, "vanilla"),
-             "guided_ae": lambda: part_tables(run, "guided_ae"),
-             "guided_maml": lambda: part_guided_maml(run),
-             "many_tasks": lambda: part_many_tasks(run),
-             "incline_study": lambda: part_incline_study(run)}
     todo = _selected_parts(config, report)
-    reused = _keep_finished_parts(run, report, prev)
-    try:
-        for part in todo:
-            if part not in reused:
-                _run_part(run, report, part, funcs[part])
-                _write_report(run, report, t_all, final=False)
-    finally:
-        run.close()
-    return _write_report(run, report, t_all, final=True)
+    base = Ledger(out, rel_to(out, work))
+    reused = _keep_finished_parts(base, report, prev)
+    parts = [p for p in todo if p not in reused]
+    jobs = build_jobs(config, parts, checkpoints, tensegrity_checkpoints, experts_dir, work,
+                      base.used, digests)
+    if not resume:
+        _forget_parts(jobs, work)
+    results: dict = {}
+
+    def on_result(name: str, result: dict) -> None:
+        if name.startswith("part/"):
+            results[result["part"]] = result
+            _write_report(_gathered(base, report, results), report, t_all, final=False)
+
+    context = {"out": str(out), "work": str(work), "cwd": os.getcwd(),
+               "progress": bool(progress) and executor == "direct"}
+    res = run_graph(jobs, work, executor=executor, address=address, num_cpus=num_cpus,
+                    progress=sys.stderr if progress else None, context=context,
+                    on_result=on_result, label="reproduce")
+    by_name = {j.name: j for j in jobs}
+    for part in parts:
+        if part not in results:
+            report[part] = _missing(by_name[part_job_name(part)], res)
+    write_json_atomic(out / "jobs.json", {"format": "aedist_ros.reproduce.jobs/1",
+                                          **res.summary()})
+    return _write_report(_gathered(base, report, results), report, t_all, final=True)
+
+
+def _gathered(base: Ledger, report: dict, results: Mapping[str, dict]) -> Ledger:
+    """``base`` (the kept parts) plus the finished parts' results, in PARTS order; their
+    sections go into ``report``."""
+    led = copy.deepcopy(base)
+    for part in PARTS:
+        if part in results:
+            report[part] = results[part]["section"]
+            led.add(results[part])
+    return led
+
+
+def _missing(job: Any, res: Any) -> dict:
+    """The report section of a part whose job failed (twice) or could not run."""
+    if job.name in res.failed:
+        err = res.failed[job.name]["error"]
+        return {"skipped": True, "reason": f"failed: {err}", "error": err,
+                "attempts": res.failed[job.name]["attempts"]}
+    why = res.skipped.get(job.name, "did not run")
+    causes = [f"{d}: {res.failed[d]['error']}" for d in job.deps if d in res.failed]
+    return {"skipped": True, "reason": f"not run: {why}",
+            "error": "; ".join(causes) or why}
+
+
+def _forget_parts(jobs: Sequence[Any], work: Path) -> None:
+    """Drop the cached results of the part jobs (without --resume every part runs again;
+    trainings stay cached, as their run directories and the expert cache always did)."""
+    keys = job_keys(jobs)
+    for j in jobs:
+        if j.name.startswith("part/"):
+            record_path(work, keys[j.name]).unlink(missing_ok=True)
 
 
 def _selected_parts(config: ReproduceConfig, report: dict) -> list:
@@ -88,45 +140,21 @@ def _selected_parts(config: ReproduceConfig, report: dict) -> list:
     return todo
 
 
-def _keep_finished_parts(run: Run, report: dict, prev: Optional[Mapping[str, Any]]) -> list:
+def _keep_finished_parts(base: Ledger, report: dict, prev: Optional[Mapping[str, Any]]
+                         ) -> list:
     """Every part the earlier run ``prev`` finished is kept (selected now or not), with its
     budget, bags, notes and experts; the names of the kept parts."""
-    reused = [p for p in PARTS if prev is not None and _finished_part(prev.get(p))]
+    reused = [p for p in PARTS if prev is not None and finished_part(prev.get(p))]
     if not reused:
         return reused
-    pb = prev.get("budget") or {}
     for part in reused:
         report[part] = prev[part]
-        run.env_steps[part] = int((pb.get("env_steps") or {}).get(part, 0))
-        run.wall[part] = float((pb.get("wall_s") or {}).get(part, 0.0))
-        run.bags += [b for b in prev.get("bags", [])
-                     if str(b.get("section", "")).split("/")[0] == part]
-    run.notes += list(prev.get("notes", []))
-    run.reused_meta_policies = dict(pb.get("meta_policies") or {})
-    for fam, e in (prev.get("experts") or {}).items():
-        run.used_experts.setdefault(fam, OrderedDict()).update((e or {}).get("used") or {})
+        base.keep(part, prev)
+    base.keep_run(prev)
     report["resumed_parts"] = reused
-    run.log(f"resuming: kept the finished parts {', '.join(reused)} of the earlier run")
+    print(f"reproduce: resuming: kept the finished parts {', '.join(reused)} of the earlier "
+          "run", file=sys.stderr)
     return reused
-
-
-def _run_part(run: Run, report: dict, part: str, func: Any) -> None:
-    """Run one part into ``report[part]``; an exception is recorded, not raised."""
-    import traceback
-    run.section = part
-    t0 = time.perf_counter()
-    run.log("start")
-    try:
-        report[part] = func()
-    except (KeyboardInterrupt, MemoryError):
-        raise
-    except Exception as exc:  # noqa: BLE001 - recorded, the other parts still run
-        tb = traceback.format_exc()
-        run.log(f"FAILED: {exc!r}")
-        report[part] = {"skipped": True, "reason": f"failed: {exc!r}",
-                        "error": repr(exc), "traceback": tb.splitlines()[-12:]}
-    run.wall[part] = round(time.perf_counter() - t0, 2)
-    run.log(f"done in {run.wall[part]:.1f} s")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -157,6 +185,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keep the parts an earlier run with the same preset and checkpoints "
                         "finished in --out and run the rest (MAML runs in --work continue "
                         "from their checkpoints in any case)")
+    p.add_argument("--executor", choices=EXECUTORS, default="ray",
+                   help="ray (default): the jobs on a local Ray, or on the cluster at "
+                        "--address; direct: one after another in this process")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster address host:port or ray://host:port (default: "
+                        "RAY_ADDRESS; unset: a local Ray); its nodes need this package")
+    p.add_argument("--num-cpus", type=int, default=None,
+                   help="CPUs of the local Ray (default: every core of this machine)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
 
@@ -192,10 +228,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         for c in list(args.checkpoint) + list(args.tensegrity_checkpoint):
             if not Path(c).is_file():
                 raise FileNotFoundError(f"checkpoint {c!r} does not exist")
+        if args.num_cpus is not None and args.num_cpus < 1:
+            raise GraphError(f"--num-cpus must be a positive integer, got {args.num_cpus}")
+        address = args.address or os.environ.get("RAY_ADDRESS") or None
+        if address and args.executor != "ray":
+            raise GraphError("--address (or RAY_ADDRESS) needs --executor ray")
         rep = run_reproduce(config, args.out, args.work, args.checkpoint,
                             args.tensegrity_checkpoint, args.experts, not args.quiet, command,
-                            resume=args.resume)
-    except (ReproduceConfigError, ConfigError, CheckpointError, FileNotFoundError) as exc:
+                            resume=args.resume, executor=args.executor, address=address,
+                            num_cpus=args.num_cpus)
+    except (ReproduceConfigError, ConfigError, CheckpointError, FileNotFoundError,
+            GraphError) as exc:
         msg = " ".join(str(exc).split())
         print(f"reproduce: error: {msg}", file=sys.stderr)
         return 2

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from contextlib import nullcontext
 from typing import TYPE_CHECKING, Any, Mapping, Optional, Sequence
 
 import numpy as np
@@ -210,7 +211,7 @@ def _guided_ae_scores(run: Run, out: dict, meta: MetaPolicy, tasks: Sequence[Any
     last = _LastRollouts()
     run.log(f"training MAML with guided_ae hooks ({mcfg.num_iterations} iterations)")
     gmeta = train_meta(mcfg, guided_run_dir(run.work, "guided_ae", seed), run,
-                       hooks + [last.hook], run_tag("guided_ae", a1.to_dict()))
+                       hooks + [last.hook], run_tag("guided_ae", a1.to_dict()), run.workers)
     run.__dict__.setdefault("_guided_runs", {})["guided_ae"] = gmeta
     same = _same_run_config(meta.config, mcfg) and \
         meta.config.num_iterations == mcfg.num_iterations and \
@@ -262,9 +263,12 @@ def part_tables(run: Run, mode: str) -> dict:
                  "trajs_per_task": cfg.transfer.trajs_per_task, "horizon": horizon}
     rec = run.bag(f"{mode}_s{seed}")
     base = run.__dict__.setdefault("_table_blocks", {})
-    if mode == "vanilla" or "vanilla" not in base:
-        if "vanilla" not in base:
-            run.log("learning curves with / without transfer (meta-policy vs random init)")
+    if "vanilla" not in base:
+        run.log("learning curves with / without transfer (meta-policy vs random init)")
+        # the vanilla part's job counts these curves when it runs too (a sequential run
+        # computed them once, there)
+        counted = mode == "vanilla" or not run.vanilla_elsewhere
+        with (nullcontext() if counted else run.uncounted()):
             base["vanilla"] = transfer_block(run, "tables", seed, meta, "ant_direction", tasks,
                                              cfg.transfer.steps, cfg.transfer.trajs_per_task,
                                              horizon)
@@ -368,7 +372,8 @@ def part_guided_maml(run: Run) -> dict:
         sources["vanilla"] = meta.source
     else:
         run.log(f"training a vanilla MAML baseline ({n_it} iterations)")
-        vm = train_meta(mcfg, guided_run_dir(run.work, "vanilla", seed, n_it), run)
+        vm = train_meta(mcfg, guided_run_dir(run.work, "vanilla", seed, n_it), run,
+                        workers=run.workers)
         runs["vanilla"] = _rows(vm.history, n_it)
         sources["vanilla"] = vm.source
     rec = run.bag(f"guided_maml_s{seed}")
@@ -382,7 +387,7 @@ def part_guided_maml(run: Run) -> dict:
         last = _LastRollouts()
         run.log(f"training MAML with {mode} hooks ({n_it} iterations)")
         gm = train_meta(mcfg, guided_run_dir(run.work, mode, seed), run,
-                        hooks + [last.hook], run_tag(mode, a1.to_dict()))
+                        hooks + [last.hook], run_tag(mode, a1.to_dict()), run.workers)
         runs[mode] = _rows(gm.history, n_it)
         sources[mode] = gm.source
         if rec is not None:

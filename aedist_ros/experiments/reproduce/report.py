@@ -8,11 +8,13 @@ import os
 import platform
 import time
 from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Mapping
 
 from aedist_ros.experiments.markdown import fmt
 from aedist_ros.experiments.reproduce.presets import PARTS, _jsonable
-from aedist_ros.experiments.reproduce.runstate import Run
+from aedist_ros.experiments.reproduce.runstate import with_used
 
 #: the seed paper's numbers (Tables 1-4): rows are the lower- and the higher-AEDist task
 SEED_TABLES = {
@@ -52,36 +54,87 @@ def _machine() -> dict:
             "load_average_at_start": load, "gpu": False}
 
 
-def _write_report(run: Run, report: dict, t_all: float, final: bool) -> dict:
+@dataclass
+class Ledger:
+    """The run-wide entries of a report (budget, bags, notes, experts), gathered from the
+    parts' jobs in PARTS order and from the parts kept from an earlier run."""
+
+    out: Path
+    work: str
+    """The work directory as the report names it (relative to ``out`` when inside it)."""
+    env_steps: dict = field(default_factory=OrderedDict)
+    wall: dict = field(default_factory=OrderedDict)
+    bags: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+    meta_policies: dict = field(default_factory=dict)
+    reused_meta_policies: dict = field(default_factory=dict)
+    experts: dict = field(default_factory=OrderedDict)
+    """family -> its report entry without the experts used (config, cache, proxy)."""
+    used: dict = field(default_factory=OrderedDict)
+    """family -> {expert task name: {trained_here, training_env_steps, cache}}."""
+
+    def keep(self, part: str, prev: Mapping[str, Any]) -> None:
+        """Take the budget and bags of ``part`` from the earlier report ``prev``."""
+        pb = prev.get("budget") or {}
+        self.env_steps[part] = int((pb.get("env_steps") or {}).get(part, 0))
+        self.wall[part] = float((pb.get("wall_s") or {}).get(part, 0.0))
+        self.bags += [b for b in prev.get("bags", [])
+                      if str(b.get("section", "")).split("/")[0] == part]
+
+    def keep_run(self, prev: Mapping[str, Any]) -> None:
+        """Take the notes, meta-policies and experts the earlier report ``prev`` lists."""
+        self.notes += list(prev.get("notes", []))
+        self.reused_meta_policies = dict((prev.get("budget") or {}).get("meta_policies") or {})
+        for fam, e in (prev.get("experts") or {}).items():
+            self.experts.setdefault(fam, {k: v for k, v in (e or {}).items() if k not in (
+                "used", "n_used", "n_trained_here", "training_env_steps_used")})
+            self.used.setdefault(fam, OrderedDict()).update((e or {}).get("used") or {})
+
+    def add(self, result: Mapping[str, Any]) -> None:
+        """Add one part job's result (:func:`~.jobs.part_job`)."""
+        for sec, n in result["env_steps"].items():
+            self.env_steps[sec] = self.env_steps.get(sec, 0) + int(n)
+        self.wall[result["part"]] = float(result["wall_s"])
+        self.bags += list(result["bags"])
+        self.notes += list(result["notes"])
+        self.meta_policies.update(result["meta_policies"])
+        for fam, info in result["experts"].items():
+            self.experts[fam] = {k: v for k, v in info.items() if k not in (
+                "used", "n_used", "n_trained_here", "training_env_steps_used")}
+            used = self.used.setdefault(fam, OrderedDict())
+            for name, entry in info["used"].items():
+                used.setdefault(name, entry)
+
+    def expert_report(self) -> dict:
+        """The report's ``experts``: per family its entry with every expert used."""
+        return {fam: with_used(info, self.used.get(fam, {}))
+                for fam, info in self.experts.items()}
+
+
+def _write_report(ledger: Ledger, report: dict, t_all: float, final: bool) -> dict:
     """Fill the budget, bags and experts of ``report`` and write report.json and REPORT.md
     (after every part, so an interrupted run keeps what it finished)."""
-    cfg = run.cfg
     report["complete"] = bool(final)
-    report["budget"] = {"env_steps": dict(run.env_steps),
-                        "env_steps_total": int(sum(run.env_steps.values())),
-                        "wall_s": dict(run.wall),
+    report["budget"] = {"env_steps": dict(ledger.env_steps),
+                        "env_steps_total": int(sum(ledger.env_steps.values())),
+                        "wall_s": dict(ledger.wall),
                         "wall_s_total": round(time.perf_counter() - t_all + sum(
-                            run.wall.get(p, 0.0) for p in report.get("resumed_parts", [])),
+                            ledger.wall.get(p, 0.0) for p in report.get("resumed_parts", [])),
                             2),
-                        "meta_policies": {**run.reused_meta_policies, **{
-                            f"{g}_seed{cfg.seeds[i]}": {
-                                "source": m.source, "training_env_steps": m.env_steps,
-                                **({"checkpoint_training": m.earlier} if m.earlier else {})}
-                            for (g, i), m in run._metas.items()}},
+                        "meta_policies": {**ledger.reused_meta_policies,
+                                          **ledger.meta_policies},
                         "notes": ["env steps count every sampled environment step (training, "
                                   "fine-tuning, AE data, expert training); the experts' "
                                   "return-evaluation rollouts are not counted"]}
-    report["bags"] = list(run.bags)
-    report["experts"] = {f: run.expert_info(f)
-                         for f in OrderedDict.fromkeys(list(run._libraries)
-                                                       + list(run.used_experts))}
-    report["notes"] = list(dict.fromkeys(run.notes))
-    report["work"] = run.rel(run.work)
+    report["bags"] = list(ledger.bags)
+    report["experts"] = ledger.expert_report()
+    report["notes"] = list(dict.fromkeys(ledger.notes))
+    report["work"] = ledger.work
     clean = _jsonable(report)
-    tmp = run.out / "report.json.tmp"
+    tmp = ledger.out / "report.json.tmp"
     tmp.write_text(json.dumps(clean, indent=1, allow_nan=False))
-    tmp.replace(run.out / "report.json")
-    (run.out / "REPORT.md").write_text(render_markdown(clean))
+    tmp.replace(ledger.out / "report.json")
+    (ledger.out / "REPORT.md").write_text(render_markdown(clean))
     return clean
 
 

@@ -10,12 +10,13 @@ import os
 import sys
 import time
 from collections import OrderedDict
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping, Optional, Sequence, Union
 
 from aedist_ros.sim.families import task_id as _task_id, task_label
-from aedist_ros.experiments.reproduce.presets import (GROUP_FAMILIES, REPORT_FORMAT,
+from aedist_ros.experiments.reproduce.presets import (GROUP_FAMILIES,
                                                       ReproduceConfig, ReproduceConfigError,
                                                       _jsonable)
 
@@ -25,8 +26,8 @@ if TYPE_CHECKING:  # the bag writer is ROS-side; only its type is named here
 
 def meta_run_dir(work: Union[str, Path], group: str, seed: int) -> Path:
     """``<work>/runs/<group>_vanilla_s<seed>``: where the vanilla meta-policy of ``group``
-    ('ant' or 'tensegrity') for study seed ``seed`` trains (reproduce and
-    scripts/reproduce_pretrain.py both use this)."""
+    ('ant' or 'tensegrity') for study seed ``seed`` trains (its ``meta/`` job, see
+    :mod:`.jobs`) and where the parts load it from."""
     return Path(work) / "runs" / f"{group}_vanilla_s{int(seed)}"
 
 
@@ -122,6 +123,24 @@ class MetaPolicy:
     earlier: Optional[dict] = None
     """For a checkpoint: its training run's env steps and wall seconds up to the checkpoint
     (from the run's curve.json), None when unknown."""
+    resumed_at: Optional[int] = None
+    """Trained here: the iteration an earlier session had reached (None: from scratch)."""
+
+
+def trained_source(rel: str, resumed_at: Optional[int]) -> str:
+    """The ``source`` of a meta-policy trained in ``rel`` (resumed at an iteration or not)."""
+    if resumed_at is None:
+        return f"trained here ({rel})"
+    return f"trained here ({rel}, resumed at iteration {resumed_at})"
+
+
+def with_workers(cfg: Any, workers: Optional[int]) -> Any:
+    """``cfg`` with ``num_workers=workers`` when it leaves the sampler workers open (None)
+    and ``workers`` is given: a job runs as many sampler workers as the CPUs it declared
+    (results do not depend on the number, see :mod:`aedist_ros.sim.parallel`)."""
+    if workers is None or getattr(cfg, "num_workers", 0) is not None:
+        return cfg
+    return cfg.replace(num_workers=int(workers))
 
 
 class Run:
@@ -152,6 +171,19 @@ class Run:
         this run used (with resume: also those of the kept parts)."""
         self.reused_meta_policies: dict = {}
         """Budget rows of the meta-policies of parts kept from an earlier run (resume)."""
+        self.workers: Optional[int] = None
+        """Sampler workers where a config leaves them open (None: every core)."""
+        self.job_metas: dict = {}
+        """(group, seed index) -> result of the ``meta/`` job that trained it (:mod:`.jobs`);
+        such a meta-policy is loaded from its run directory, not trained here."""
+        self.owned_metas: set = set()
+        """The (group, seed index) whose training steps this part's budget counts (the first
+        part in PARTS order that uses it, as when the parts ran one after the other)."""
+        self.job_experts: dict = {}
+        """(family, expert task name) -> result of the ``expert/`` job that trained it."""
+        self.vanilla_elsewhere = False
+        """The vanilla part runs in another job of this run: guided_ae recomputes its
+        transfer curves uncounted (its budget has them)."""
 
     # -- bookkeeping -------------------------------------------------------------------------
     def log(self, msg: str) -> None:
@@ -164,13 +196,19 @@ class Run:
         """Add ``n`` environment steps to the current section's budget."""
         self.env_steps[self.section] = self.env_steps.get(self.section, 0) + int(n)
 
+    @contextmanager
+    def uncounted(self) -> Iterator[None]:
+        """Steps sampled inside are left out of the budget (work another part counts)."""
+        section, self.section = self.section, "_uncounted"
+        try:
+            yield
+        finally:
+            self.env_steps.pop("_uncounted", None)
+            self.section = section
+
     def rel(self, p: Union[str, Path]) -> str:
         """``p`` relative to the output directory when inside it."""
-        p = Path(p)
-        try:
-            return str(p.resolve().relative_to(self.out.resolve()))
-        except ValueError:
-            return str(p)
+        return rel_to(self.out, p)
 
     def tap(self, family: str, meta_cfg: Any, trajs: int, horizon: int) -> TapSampler:
         """A counting sampler of ``family`` with the meta-policy's sampler settings."""
@@ -181,7 +219,8 @@ class Run:
                              baseline_reg=meta_cfg.baseline_reg,
                              normalize_advantages=meta_cfg.normalize_advantages,
                              max_envs=meta_cfg.max_envs,
-                             num_workers=resolve_num_workers(meta_cfg.num_workers))
+                             num_workers=resolve_num_workers(
+                                 with_workers(meta_cfg, self.workers).num_workers))
         return TapSampler(inner, self.count)
 
     # -- meta-policies -----------------------------------------------------------------------
@@ -198,13 +237,30 @@ class Run:
         if seed_index < len(ckpts):
             mp = load_meta_checkpoint(ckpts[seed_index], family)
             self.log(f"{group} meta-policy (seed {seed}) from {mp.source}")
+        elif key in self.job_metas:
+            mp = self._meta_from_job(group, seed_index, section.maml_config(seed, group))
         else:
             cfg = section.maml_config(seed, group)
             run_dir = meta_run_dir(self.work, group, seed)
             self.log(f"training the {group} meta-policy: MAML on {cfg.family}, "
                      f"{cfg.num_iterations} iterations, seed {seed}")
-            mp = train_meta(cfg, run_dir, self)
+            mp = train_meta(cfg, run_dir, self, workers=self.workers)
         self._metas[key] = mp
+        return mp
+
+    def _meta_from_job(self, group: str, seed_index: int, cfg: Any) -> MetaPolicy:
+        """The meta-policy its ``meta/`` job trained, read from the run directory; its
+        source and training steps are the job's (counted when this part owns them)."""
+        job = self.job_metas[(group, seed_index)]
+        run_dir = meta_run_dir(self.work, group, self.cfg.seeds[seed_index])
+        mp = load_trained_run(cfg, run_dir)
+        mp.env_steps = int(job["env_steps"])
+        mp.resumed_at = job.get("resumed_at")
+        mp.source = trained_source(self.rel(run_dir), mp.resumed_at)
+        if (group, seed_index) in self.owned_metas:
+            self.count(mp.env_steps)
+        self.log(f"{group} meta-policy (seed {self.cfg.seeds[seed_index]}) from its job: "
+                 f"{mp.source}")
         return mp
 
     # -- experts -----------------------------------------------------------------------------
@@ -212,7 +268,7 @@ class Run:
         """The expert library of ``family`` (trains missing experts into the cache)."""
         if family not in self._libraries:
             from aedist_ros.learn.experts import ExpertLibrary
-            cfg = self.cfg.experts.expert_config(family)
+            cfg = with_workers(self.cfg.experts.expert_config(family), self.workers)
             self._libraries[family] = ExpertLibrary(family, self.experts_dir, cfg,
                                                     train_missing=True)
         return self._libraries[family]
@@ -226,11 +282,24 @@ class Run:
         cached = lib.is_cached(task)
         lib.get(task)
         steps = int((lib.training_info(task).get("env_steps") or [0])[-1])
+        job = self.job_experts.get((family, target.name))
+        if job is not None and job["trained_here"]:
+            cached = False   # its job trained it for this run
         used[target.name] = {"trained_here": not cached, "training_env_steps": steps,
                              "cache": self.rel(lib.root)}
         if not cached:
             self.count(steps)
             self.log(f"trained expert {target.name} ({lib.config.iterations} TRPO iterations)")
+
+    def seed_used(self, family: str, results: Sequence[Mapping[str, Any]]) -> None:
+        """Mark the experts of ``results`` (``expert/`` job results) as used by an earlier
+        part: they are listed, and their training counted there, not here."""
+        lib = self.library(family)
+        used = self.used_experts.setdefault(family, OrderedDict())
+        for r in results:
+            used.setdefault(r["expert"], {"trained_here": bool(r["trained_here"]),
+                                          "training_env_steps": int(r["training_env_steps"]),
+                                          "cache": self.rel(lib.root)})
 
     def expert_params(self, family: str, task: Any):
         """The expert policy and parameters serving ``task``."""
@@ -259,16 +328,18 @@ class Run:
         expert used, with the env steps its training took (in this run or earlier, cached)."""
         lib = self.library(family)
         c = lib.config
-        used = {k: v for k, v in self.used_experts.get(family, {}).items()
-                if v.get("cache") == self.rel(lib.root)}
-        return {"family": family, "config_hash": lib.config_hash, "iterations": c.iterations,
+        info = {"family": family, "config_hash": lib.config_hash, "iterations": c.iterations,
                 "trajs_per_task": c.trajs_per_task, "horizon": c.horizon,
                 "hidden_sizes": list(c.hidden_sizes), "lookup": c.lookup,
-                "cache": self.rel(lib.root), "proxy": bool(self.cfg.smoke),
-                "used": used, "n_used": len(used),
-                "n_trained_here": sum(1 for v in used.values() if v["trained_here"]),
-                "training_env_steps_used": int(sum(v["training_env_steps"]
-                                                   for v in used.values()))}
+                "cache": self.rel(lib.root), "proxy": bool(self.cfg.smoke)}
+        return with_used(info, self.used_experts.get(family, {}))
+
+    def meta_rows(self) -> dict:
+        """The budget's rows of the meta-policies this run used (trained or loaded)."""
+        return {f"{g}_seed{self.cfg.seeds[i]}": {
+                    "source": m.source, "training_env_steps": m.env_steps,
+                    **({"checkpoint_training": m.earlier} if m.earlier else {})}
+                for (g, i), m in self._metas.items()}
 
     # -- bags --------------------------------------------------------------------------------
     def bag(self, name: str, dt: float = 0.05) -> Optional[BagRecorder]:
@@ -298,6 +369,25 @@ class Run:
         """Close every expert library's environments."""
         for lib in self._libraries.values():
             lib.close()
+
+
+def rel_to(out: Union[str, Path], p: Union[str, Path]) -> str:
+    """``p`` relative to ``out`` when inside it, else as given."""
+    p = Path(p)
+    try:
+        return str(p.resolve().relative_to(Path(out).resolve()))
+    except ValueError:
+        return str(p)
+
+
+def with_used(info: Mapping[str, Any], used: Mapping[str, Any]) -> dict:
+    """An expert family's report entry ``info`` with the experts in ``used`` that come from
+    its cache, and their counts."""
+    used = {k: v for k, v in used.items() if v.get("cache") == info["cache"]}
+    return {**info, "used": used, "n_used": len(used),
+            "n_trained_here": sum(1 for v in used.values() if v["trained_here"]),
+            "training_env_steps_used": int(sum(v["training_env_steps"]
+                                               for v in used.values()))}
 
 
 def load_meta_checkpoint(path: Union[str, os.PathLike], family: str) -> MetaPolicy:
@@ -391,15 +481,35 @@ def _resumable(cfg: Any, run_dir: Path, tag: Optional[Mapping[str, Any]] = None)
     return not unresumable_differences(cfg, saved) and done <= cfg.num_iterations
 
 
+def load_trained_run(cfg: Any, run_dir: Path) -> MetaPolicy:
+    """The finished run in ``run_dir`` (its last checkpoint and curve), read only: what
+    :func:`train_meta` returns for it, without a trainer that rewrites its files."""
+    from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
+    last = Path(run_dir) / "checkpoints" / "last.safetensors"
+    if not _resumable(cfg, Path(run_dir)):
+        raise CheckpointError(f"{str(last)!r} is not a finished run of this config")
+    ckpt = load_checkpoint(last)
+    done = int(ckpt.state.get("iteration", -1))
+    if done != cfg.num_iterations:
+        raise CheckpointError(f"{str(last)!r} stopped at iteration {done} of "
+                              f"{cfg.num_iterations}")
+    rows = json.loads((Path(run_dir) / "curve.json").read_text())
+    history = [r for r in rows if r.get("iteration", math.inf) < done]
+    return MetaPolicy(ckpt.make_policy(), cfg, trained_source(str(run_dir), None), history,
+                      int(ckpt.state.get("env_steps", 0)), str(last))
+
+
 def train_meta(cfg: Any, run_dir: Path, run: Optional[Run] = None, hooks: Sequence[Any] = (),
-               tag: Optional[Mapping[str, Any]] = None) -> MetaPolicy:
+               tag: Optional[Mapping[str, Any]] = None,
+               workers: Optional[int] = None) -> MetaPolicy:
     """Train a MAML run with ``hooks`` (described by ``tag``, :func:`run_tag`; default
     vanilla) into ``run_dir``.
 
     A ``run_dir`` whose last checkpoint (saved every iteration) ``cfg`` and ``tag`` may
     continue (see :func:`_resumable`) -- an interrupted or finished earlier ``reproduce`` with
-    the same ``--work``, or scripts/reproduce_pretrain.py -- is resumed from it (a finished run
-    is only loaded); anything else there is replaced. The budget counts the run's total
+    the same ``--work``, or its ``meta/`` job -- is resumed from it (a finished run is only
+    loaded); anything else there is replaced. ``workers``: sampler workers when ``cfg``
+    leaves them open (:func:`with_workers`). The budget counts the run's total
     environment steps, earlier sessions included. Hooks see only the iterations run now: a run
     resumed complete keeps no last-iteration rollouts. ``run`` None: no budget or log.
     """
@@ -411,20 +521,19 @@ def train_meta(cfg: Any, run_dir: Path, run: Optional[Run] = None, hooks: Sequen
         shutil.rmtree(run_dir)
     if not resume:
         write_run_tag(run_dir, tag)
-    trainer = Trainer(cfg, run_dir, hooks=list(hooks), resume=resume)
+    trainer = Trainer(with_workers(cfg, workers), run_dir, hooks=list(hooks), resume=resume)
     rel = run.rel(run_dir) if run is not None else str(run_dir)
-    source = f"trained here ({rel})"
-    if resume:
-        if run is not None:
-            run.log(f"resuming {rel} at iteration {trainer.iteration} of {cfg.num_iterations}")
-        source = f"trained here ({rel}, resumed at iteration {trainer.iteration})"
+    resumed_at = trainer.iteration if resume else None
+    source = trained_source(rel, resumed_at)
+    if resume and run is not None:
+        run.log(f"resuming {rel} at iteration {trainer.iteration} of {cfg.num_iterations}")
     trainer.train()
     if run is not None:
         run.count(trainer.env_steps)
     trainer.sampler.close()
     return MetaPolicy(trainer.policy, cfg, source,
                       [dict(r) for r in trainer.history], trainer.env_steps,
-                      str(run_dir / "checkpoints" / "last.safetensors"))
+                      str(run_dir / "checkpoints" / "last.safetensors"), resumed_at=resumed_at)
 
 
 def _obs_names(family: str, env_kwargs: Optional[Mapping[str, Any]] = None) -> list:
@@ -451,65 +560,3 @@ def _same_run_config(a: Any, b: Any) -> bool:
     da = {k: v for k, v in a.to_dict().items() if k not in _COMPARABLE_EXEMPT}
     db = {k: v for k, v in b.to_dict().items() if k not in _COMPARABLE_EXEMPT}
     return da == db
-
-
-def previous_report(out: Union[str, Path], config: ReproduceConfig,
-                    checkpoints: Sequence[str] = (),
-                    tensegrity_checkpoints: Sequence[str] = (),
-                    digests: Optional[Mapping[str, list]] = None) -> Optional[dict]:
-    """The report.json an earlier run left in ``out`` when it may be resumed with
-    ``config`` (None when there is none). It must come from the same preset content (every key
-    but ``parts``) and the same checkpoints; otherwise :class:`ReproduceConfigError` says what
-    differs (a finished part of another configuration is never passed off as this one's).
-    ``digests``: :func:`_checkpoint_digests` of the checkpoints when already computed."""
-    path = Path(out) / "report.json"
-    if not path.is_file():
-        return None
-    try:
-        prev = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ReproduceConfigError(f"cannot resume: {str(path)!r} is not a readable report "
-                                   f"({exc}); use a fresh --out or drop --resume") from None
-    if not isinstance(prev, dict) or prev.get("format") != REPORT_FORMAT:
-        raise ReproduceConfigError(f"cannot resume: {str(path)!r} is not a {REPORT_FORMAT} "
-                                   f"report")
-    old = {k: v for k, v in (prev.get("config") or {}).items() if k != "parts"}
-    new = {k: v for k, v in _jsonable(config.to_dict()).items() if k != "parts"}
-    diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
-    if digests is None:
-        digests = _checkpoint_digests(checkpoints, tensegrity_checkpoints)
-    then = prev.get("checkpoint_digests") or {}
-    for flag, key, paths in (("--checkpoint", "checkpoints", checkpoints),
-                             ("--tensegrity-checkpoint", "tensegrity_checkpoints",
-                              tensegrity_checkpoints)):
-        if prev.get(key) != list(paths) or then.get(key) != digests[key]:
-            diff.append(f"{flag} (paths or file contents)")
-    if diff:
-        raise ReproduceConfigError(f"cannot resume from {str(path)!r}: it was written with a "
-                                   f"different {', '.join(diff)}; use a fresh --out or drop "
-                                   f"--resume")
-    return prev
-
-
-def _file_digests(paths: Sequence[str]) -> list:
-    """sha256 of each file (checkpoints may be rewritten while a long run goes on)."""
-    import hashlib
-    out = []
-    for p in paths:
-        h = hashlib.sha256()
-        with open(p, "rb") as f:
-            for block in iter(lambda: f.read(1 << 20), b""):
-                h.update(block)
-        out.append(h.hexdigest())
-    return out
-
-
-def _checkpoint_digests(checkpoints: Sequence[str],
-                        tensegrity_checkpoints: Sequence[str]) -> dict:
-    """The ``checkpoint_digests`` entry of a report."""
-    return {"checkpoints": _file_digests(checkpoints),
-            "tensegrity_checkpoints": _file_digests(tensegrity_checkpoints)}
-
-
-def _finished_part(sec: Any) -> bool:
-    return isinstance(sec, Mapping) and not sec.get("skipped") and "error" not in sec

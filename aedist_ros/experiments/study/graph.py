@@ -67,6 +67,9 @@ class Job:
     needs_all: bool = True
     """False: run once every dependency has finished or failed, with the results there are
     (a report job that marks what is missing)."""
+    optional: Sequence[str] = ()
+    """Dependencies (also listed in ``deps``) whose failure does not block this job: it runs
+    once they have finished or failed, without their results."""
 
     @property
     def kind(self) -> str:
@@ -80,6 +83,11 @@ class JobContext:
 
     workdir: Path
     key: str
+    num_cpus: float = 1.0
+    """The CPUs the job declared (for how many worker processes it may start)."""
+    extra: Mapping[str, Any] = field(default_factory=dict)
+    """The run's ``context`` (:func:`run_graph`): settings that are not part of any key
+    (output paths, logging)."""
 
     def scratch(self) -> Path:
         """``<workdir>/scratch/<key>``: the job's own directory (checkpoints), created."""
@@ -101,6 +109,8 @@ class GraphResult:
     executor: str = "direct"
     num_cpus: float = 1.0
     startup_s: float = 0.0
+    context: dict = field(default_factory=dict)
+    on_result: Optional[Callable[[str, dict], None]] = None
 
     def summary(self) -> dict:
         """JSON summary: counts, failures (error, inputs), skipped, timing and CPU use."""
@@ -135,6 +145,9 @@ def check_graph(jobs: Sequence[Job]) -> list:
         for d in j.deps:
             if d not in by_name:
                 raise GraphError(f"job {j.name!r} depends on {d!r}, which is not in the graph")
+        for d in j.optional:
+            if d not in j.deps:
+                raise GraphError(f"job {j.name!r}: optional dependency {d!r} is not in its deps")
     order, state = [], {}
 
     def visit(name, path):
@@ -223,11 +236,13 @@ def resolve(func: str) -> Callable:
 
 
 def execute(func: str, inputs: Mapping[str, Any], deps: Mapping[str, Any], workdir: str,
-            key: str) -> dict:
+            key: str, num_cpus: float = 1.0, extra: Optional[Mapping[str, Any]] = None
+            ) -> dict:
     """Run one job and time it (wall and CPU seconds of this process); used by both executors."""
     t0, c0 = time.perf_counter(), time.process_time()
     deps = _resolve_deps(deps)
-    result = resolve(func)(dict(inputs), deps, JobContext(Path(workdir), key))
+    ctx = JobContext(Path(workdir), key, float(num_cpus), dict(extra or {}))
+    result = resolve(func)(dict(inputs), deps, ctx)
     if not isinstance(result, dict):
         raise TypeError(f"job function {func} returned {type(result).__name__}, not a dict")
     canonical(result)  # JSON-serialisable and finite, or raise here (inside the job)
@@ -240,7 +255,8 @@ class Progress:
     """The one-line progress display: done / running / left, failures and an estimate."""
 
     def __init__(self, jobs: Sequence[Job], num_cpus: float, stream: Optional[TextIO] = None,
-                 min_interval: float = 5.0) -> None:
+                 min_interval: float = 5.0, label: str = "study") -> None:
+        self.label = label
         self.kind_of = {j.name: j.kind for j in jobs}
         self.total = len(jobs)
         self.num_cpus = max(1.0, float(num_cpus))
@@ -294,7 +310,7 @@ class Progress:
         eta = self.estimate()
         eta_s = "?" if eta is None else _fmt_s(eta)
         waiting = len(self.left) - len(self.running)
-        return (f"study: {self.done}/{self.total} done ({self.cached} cached), "
+        return (f"{self.label}: {self.done}/{self.total} done ({self.cached} cached), "
                 f"{len(self.running)} running, {waiting} waiting, {self.failed} failed | "
                 f"{_fmt_s(time.perf_counter() - self.t0)} elapsed, about {eta_s} left")
 
@@ -337,6 +353,23 @@ def _check_address(address: str, timeout: float = 5.0) -> None:
                          "RAY_ADDRESS) out for a local Ray") from None
 
 
+def preflight(executor: str, address: Optional[str]) -> None:
+    """GraphError (one line) when :func:`run_graph` would fail before its first job: an
+    unknown executor, no ``ray`` package for the ray executor, an unreachable address."""
+    if executor not in EXECUTORS:
+        raise GraphError(f"unknown executor {executor!r}; allowed: {', '.join(EXECUTORS)}")
+    if executor != "ray":
+        if address:
+            raise GraphError("--address needs --executor ray")
+        return
+    import importlib.util
+    if importlib.util.find_spec("ray") is None:
+        raise GraphError("the ray executor needs the 'ray' package (pip install ray; it is in "
+                         "requirements.txt), or use --executor direct")
+    if address:
+        _check_address(address)
+
+
 def _init_ray(address: Optional[str], num_cpus: Optional[int]):
     try:
         import ray
@@ -377,8 +410,14 @@ def _init_ray(address: Optional[str], num_cpus: Optional[int]):
 def run_graph(jobs: Sequence[Job], workdir, *, executor: str = "direct",
               address: Optional[str] = None, num_cpus: Optional[int] = None,
               retries: int = 1, progress: Optional[TextIO] = None,
-              use_cache: bool = True) -> GraphResult:
-    """Run ``jobs`` (cached ones skipped); see the module docstring for cache and failures."""
+              use_cache: bool = True, context: Optional[Mapping[str, Any]] = None,
+              on_result: Optional[Callable[[str, dict], None]] = None,
+              label: str = "study") -> GraphResult:
+    """Run ``jobs`` (cached ones skipped); see the module docstring for cache and failures.
+
+    ``context``: JSON settings every job sees as ``ctx.extra`` and that are not part of the
+    keys; ``on_result(name, result)``: called here, in the driver, whenever a job finishes or
+    is found in the cache; ``label``: the progress line's first word."""
     if executor not in EXECUTORS:
         raise GraphError(f"unknown executor {executor!r}; allowed: {', '.join(EXECUTORS)}")
     workdir = Path(workdir).resolve()
@@ -393,7 +432,9 @@ def run_graph(jobs: Sequence[Job], workdir, *, executor: str = "direct",
     else:
         cpus = 1.0
     out = GraphResult(executor=executor, num_cpus=cpus, startup_s=time.perf_counter() - t0)
-    prog = Progress(order, cpus, progress)
+    prog = Progress(order, cpus, progress, label=label)
+    out.context = dict(context or {})
+    out.on_result = on_result
     try:
         if ray is None:
             _run_direct(order, keys, workdir, retries, use_cache, out, prog)
@@ -410,7 +451,8 @@ def run_graph(jobs: Sequence[Job], workdir, *, executor: str = "direct",
 def _blocked(job: Job, out: GraphResult) -> Optional[str]:
     if not job.needs_all:
         return None
-    bad = [d for d in job.deps if d in out.failed or d in out.skipped]
+    bad = [d for d in job.deps if d not in job.optional and (d in out.failed
+                                                             or d in out.skipped)]
     return f"needs {', '.join(bad)}, which did not finish" if bad else None
 
 
@@ -422,6 +464,8 @@ def _store(job: Job, key: str, workdir: Path, rec: dict, attempts: int, out: Gra
     write_json_atomic(record_path(workdir, key), record)
     out.records[job.name] = record
     out.results[job.name] = rec["result"]
+    if out.on_result is not None:
+        out.on_result(job.name, rec["result"])
 
 
 def _fail(job: Job, error: str, attempts: int, out: GraphResult) -> None:
@@ -436,6 +480,8 @@ def _from_cache(job, key, workdir, use_cache, out, prog) -> bool:
     out.results[job.name] = rec["result"]
     out.cached.append(job.name)
     prog.finish(job.name, None, cached=True)
+    if out.on_result is not None:
+        out.on_result(job.name, rec["result"])
     return True
 
 
@@ -453,7 +499,8 @@ def _run_direct(order, keys, workdir, retries, use_cache, out, prog) -> None:
         prog.start(job.name)
         for attempt in range(1, retries + 2):
             try:
-                rec = execute(job.func, job.inputs, deps, str(workdir), key)
+                rec = execute(job.func, job.inputs, deps, str(workdir), key, job.num_cpus,
+                              out.context)
             except Exception as exc:  # noqa: BLE001 - a job's failure is data
                 err = _error_line(exc)
                 if attempt == retries + 1:
@@ -483,7 +530,8 @@ def _run_ray(ray, order, keys, by_name, workdir, retries, use_cache, out, prog,
     def submit(job, attempt):
         deps = {d: refs[d] for d in job.deps if d in refs}
         ref = remote.options(num_cpus=job.num_cpus).remote(
-            job.func, dict(job.inputs), deps, str(workdir), keys[job.name])
+            job.func, dict(job.inputs), deps, str(workdir), keys[job.name], job.num_cpus,
+            out.context)
         pending[ref] = (job.name, attempt)
         if attempt == 1:
             prog.start(job.name)
@@ -492,9 +540,10 @@ def _run_ray(ray, order, keys, by_name, workdir, retries, use_cache, out, prog,
         return sum(by_name[n].num_cpus for n, _ in pending.values())
 
     def ready(job):
+        over = [d for d in job.deps if d in out.results or d in out.failed or d in out.skipped]
         if job.needs_all:
-            return all(d in out.results for d in job.deps)
-        return all(d in out.results or d in out.failed or d in out.skipped for d in job.deps)
+            return all(d in out.results or (d in job.optional and d in over) for d in job.deps)
+        return len(over) == len(job.deps)
 
     while todo or pending:
         still = []
