@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The report-scale reproduction (`reproduce --preset full`, params/reproduce/full.yaml) on two
-# cores, started or continued; see scripts/reproduce_lanes.sh. It takes longer than a session
-# on 2 cores (lane B alone ~6-7 h), so run it in the background and rerun to continue:
+# The report-scale reproduction (`reproduce --preset full`, params/reproduce/full.yaml),
+# started or continued (scripts/reproduce_report.sh with preset full: the job graph on a local
+# Ray, or on the cluster at RAY_ADDRESS). It takes longer than a session on 2 cores, so run it
+# in the background and rerun to continue:
 #   setsid nohup bash scripts/reproduce_full.sh >> runs/reproduce_full.log 2>&1 < /dev/null &
-exec bash "$(dirname "$0")/reproduce_lanes.sh" full
+exec bash "$(dirname "$0")/reproduce_report.sh" full

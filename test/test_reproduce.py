@@ -1,8 +1,9 @@
 """Tests of the ``reproduce`` pipeline (the aedist_ros/experiments/reproduce/ package).
 
-One module-scoped fixture runs the whole smoke preset end to end in a subprocess (about 40 s
-on the loaded 2-core dev machine); the other tests read its outputs or check the preset
-validation in-process (no training).
+One module-scoped fixture runs the whole smoke preset end to end in a subprocess, as a job
+graph on a local Ray with 2 CPUs (about 2-3 min on the loaded 2-core dev machine); the other
+tests read its outputs, check the job graph and the preset validation in-process (no
+training) or run a few cheap jobs directly.
 """
 from __future__ import annotations
 
@@ -33,7 +34,8 @@ def _env() -> dict:
 def smoke(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce") / "smoke"
     proc = subprocess.run([sys.executable, "-m", "aedist_ros.experiments.reproduce",
-                           "--preset", "smoke", "--out", str(out), "--quiet"],
+                           "--preset", "smoke", "--out", str(out), "--quiet",
+                           "--num-cpus", "2"],
                           cwd=REPO, env=_env(), capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -352,34 +354,109 @@ def test_checkpoint_meta_policy_carries_its_earlier_training_budget(tmp_path):
     assert mp.earlier["wall_s"] > 0
 
 
-def test_pretrained_meta_policy_and_experts_are_what_reproduce_loads(tmp_path):
-    """scripts/reproduce_pretrain.py trains exactly what reproduce would: reproduce then
-    loads the run (no retraining) and finds the experts cached."""
-    from aedist_ros.experiments.reproduce import Run
+def test_smoke_ran_as_a_job_graph_on_ray(smoke):
+    """Every training and part was a job of one graph on the local 2-CPU Ray, none failed."""
+    out, _, _ = smoke
+    graph = json.loads((out / "jobs.json").read_text())
+    assert graph["executor"] == "ray" and graph["num_cpus"] == 2.0
+    assert graph["failed"] == {} and graph["skipped"] == {}
+    assert graph["done"] == graph["jobs"] == 16 and graph["cached"] == 0
+    assert sorted((out / "work" / "jobs").glob("*.json")) and graph["cpu_utilisation"] > 0
+
+
+def test_job_graph_of_the_smoke_preset():
+    """The graph names every training and part with its edges (built, nothing run)."""
+    from aedist_ros.experiments.reproduce import build_jobs
+    from aedist_ros.experiments.study.graph import check_graph, job_keys
+
+    cfg = load_reproduce_config("smoke")
+    jobs = {j.name: j for j in build_jobs(cfg, cfg.parts, work="w")}
+    metas = {f"meta/{g}/s{s}" for g in ("ant", "tensegrity") for s in (0, 1)}
+    experts = {f"expert/{n}" for n in (
+        "ant_direction/dir_p1", "ant_direction/dir_m1", "ant_velocity/vel_0p5",
+        "ant_velocity/vel_2", "tensegrity_incline/incline_0", "tensegrity_incline/incline_15",
+        "tensegrity_incline/incline_30")}
+    parts = {f"part/{p}" for p in PARTS}
+    assert set(jobs) == metas | experts | parts, sorted(jobs)
+    assert all(not jobs[n].deps and jobs[n].num_cpus == 1 for n in metas | experts)
+    direction = {"expert/ant_direction/dir_p1", "expert/ant_direction/dir_m1"}
+    inclines = {n for n in experts if "tensegrity" in n}
+    for p in ("vanilla", "guided_ae"):
+        assert set(jobs[f"part/{p}"].deps) == {"meta/ant/s0"} | direction
+    assert set(jobs["part/guided_maml"].deps) == {"meta/ant/s0", "part/guided_ae"} | direction
+    assert jobs["part/guided_maml"].optional == ("part/guided_ae",)
+    assert set(jobs["part/many_tasks"].deps) == metas | experts
+    assert set(jobs["part/incline_study"].deps) == inclines
+    # the first part using a training counts it; later ones see it as used before them
+    assert jobs["part/vanilla"].inputs["owns"] == [["ant", 0]]
+    assert jobs["part/guided_ae"].inputs["owns"] == []
+    assert set(jobs["part/incline_study"].inputs["prior"]) == inclines
+    assert jobs["part/guided_ae"].inputs["vanilla_elsewhere"] is True
+    check_graph(list(jobs.values()))
+    # checkpoints replace the Ant meta-policy jobs; the keys do not depend on --out
+    few = {j.name for j in build_jobs(cfg, ["vanilla", "incline_study"], ["a", "b"],
+                                      work="w")}
+    assert few == direction | inclines | {"part/vanilla", "part/incline_study"}
+    assert job_keys(list(jobs.values())) == job_keys(build_jobs(cfg, cfg.parts, work="w"))
+
+
+def test_meta_and_expert_jobs_are_what_the_parts_load(tmp_path):
+    """A meta-policy job's run is loaded by the part (not retrained), with the job's source
+    and steps; expert jobs fill the cache; a second run finds every job cached."""
+    from aedist_ros.experiments.reproduce import Run, build_jobs
+    from aedist_ros.experiments.study.graph import run_graph
     from aedist_ros.sim import Task
 
-    work = tmp_path / "work"
-    proc = subprocess.run([sys.executable, str(REPO / "scripts" / "reproduce_pretrain.py"),
-                           "--preset", "smoke", "--work", str(work),
-                           "--experts-for", "incline_study", "--meta=tensegrity:1"],
-                          cwd=REPO, env=_env(), capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    lines = proc.stdout.splitlines()
-    order = [ln.split(":")[0] for ln in lines if ln.endswith(" s") and "done in" in ln]
-    assert order == ["--experts-for incline_study", "--meta tensegrity"]
     cfg = load_reproduce_config("smoke")
+    work = tmp_path / "work"
+    jobs = [j for j in build_jobs(cfg, ["many_tasks", "incline_study"], work=work)
+            if j.name in ("meta/tensegrity/s1",) or j.name.startswith("expert/tensegrity")]
+    assert len(jobs) == 4
+    res = run_graph(jobs, work, executor="direct", context={"work": str(work)})
+    assert not res.failed and len(res.records) == 4
+    meta = res.results["meta/tensegrity/s1"]
+    assert meta["resumed_at"] is None and meta["env_steps"] > 0
     run = Run(cfg, tmp_path / "out", work, progress=False)
-    meta = run.meta("tensegrity", 1)
-    n_it = cfg.tensegrity.maml_config(cfg.seeds[1]).num_iterations
-    assert f"resumed at iteration {n_it}" in meta.source
+    run.job_metas[("tensegrity", 1)] = meta
+    run.owned_metas = {("tensegrity", 1)}
+    run.section = "many_tasks"
+    mp = run.meta("tensegrity", 1)
+    assert mp.source == "trained here (" + str(work / "runs" / "tensegrity_vanilla_s1") + ")"
+    assert mp.env_steps == meta["env_steps"] == run.env_steps["many_tasks"]
+    assert len(mp.history) == cfg.tensegrity.maml_config(cfg.seeds[1]).num_iterations
     for inc in cfg.incline_study.inclines:
         assert run.library("tensegrity_incline").is_cached(
             Task.make("tensegrity_incline", incline=inc, heading=0.0))
     run.close()
-    bad = subprocess.run([sys.executable, str(REPO / "scripts" / "reproduce_pretrain.py"),
-                          "--preset", "smoke", "--work", str(work), "--meta", "cheetah:0"],
-                         cwd=REPO, env=_env(), capture_output=True, text=True, timeout=60)
-    assert bad.returncode == 2 and "ant:N or tensegrity:N" in bad.stderr
+    again = run_graph(jobs, work, executor="direct", context={"work": str(work)})
+    assert sorted(again.cached) == sorted(j.name for j in jobs)
+
+
+def test_a_failing_part_is_retried_reported_and_the_rest_goes_on(tmp_path):
+    """A part whose job raises twice is marked in report.json (exit 1); the other parts and
+    the report are written."""
+    bad = tmp_path / "not_a_checkpoint.safetensors"
+    bad.write_bytes(b"not a checkpoint")
+    out = tmp_path / "out"
+    rc = main(["--preset", "smoke", "--out", str(out), "--quiet", "--executor", "direct",
+               "--parts", "vanilla", "--checkpoint", str(bad)])
+    assert rc == 1
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["complete"] is True and rep["vanilla"]["attempts"] == 2
+    assert "error" in rep["vanilla"] and rep["vanilla"]["skipped"] is True
+    graph = json.loads((out / "jobs.json").read_text())
+    assert list(graph["failed"]) == ["part/vanilla"] and graph["done"] == 2  # the 2 experts
+
+
+def test_unreachable_cluster_is_one_clear_error(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc = main(["--preset", "smoke", "--out", str(out), "--quiet", "--address", "127.0.0.1:9"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "cannot reach the Ray cluster" in err[0]
+    assert not out.exists()
+    assert main(["--preset", "smoke", "--out", str(out), "--executor", "direct",
+                 "--address", "127.0.0.1:9"]) == 2
+    assert "needs --executor ray" in capsys.readouterr().err
 
 
 def test_resume_keeps_finished_parts_and_runs_the_rest(smoke, tmp_path):
@@ -391,7 +468,8 @@ def test_resume_keeps_finished_parts_and_runs_the_rest(smoke, tmp_path):
     prev["guided_ae"] = {"skipped": True, "reason": "failed: RuntimeError()", "error": "x"}
     (out / "report.json").write_text(json.dumps(prev))
     proc = subprocess.run([sys.executable, "-m", "aedist_ros.experiments.reproduce",
-                           "--preset", "smoke", "--out", str(out), "--resume", "--quiet"],
+                           "--preset", "smoke", "--out", str(out), "--resume", "--quiet",
+                           "--executor", "direct"],
                           cwd=REPO, env=_env(), capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     new = json.loads((out / "report.json").read_text())
@@ -425,12 +503,12 @@ def test_resume_refuses_another_configuration(smoke, tmp_path, capsys):
 def test_resume_refuses_a_rewritten_checkpoint(smoke, tmp_path):
     """A best.safetensors that a still-running training replaced is another meta-policy."""
     from aedist_ros.experiments.reproduce import previous_report
-    from aedist_ros.experiments.reproduce.runstate import _file_digests
+    from aedist_ros.experiments.reproduce.resume import file_digests
     _, report, _ = smoke
     ck = tmp_path / "best.safetensors"
     ck.write_bytes(b"meta-policy one")
     prev = dict(report, checkpoints=[str(ck)],
-                checkpoint_digests={"checkpoints": _file_digests([str(ck)]),
+                checkpoint_digests={"checkpoints": file_digests([str(ck)]),
                                     "tensegrity_checkpoints": []})
     out = tmp_path / "out"
     out.mkdir()
