@@ -57,12 +57,19 @@ Command line::
         --checkpoint runs/ant_direction_mb10_s1/checkpoints/best.safetensors
     reproduce ... --resume    # continue: keep finished parts, resume MAML runs
     # options: --work DIR, --experts DIR, --tensegrity-checkpoint P (repeatable),
-    #          --seeds 0 1 2, --parts vanilla guided_ae ..., --set section.key=value
+    #          --seeds 0 1 2, --parts vanilla guided_ae ..., --set section.key=value,
+    #          --executor {ray,direct}, --address HOST:PORT, --num-cpus N
+
+The trainings (a meta-policy per seed, an expert per task) and the parts are jobs of one graph
+(:mod:`.jobs`), run on a local Ray by default, on a cluster with ``--address`` (or
+``RAY_ADDRESS``), or in this process with ``--executor direct``; finished jobs are cached by
+content in ``<work>/jobs``.
 
 Modules: :mod:`.presets` (the preset specs and loader), :mod:`.runstate` (the run, its
-meta-policies, run directories, resume), :mod:`.parts` (the seed paper's parts 1-3),
+meta-policies, run directories), :mod:`.parts` (the seed paper's parts 1-3),
 :mod:`.parts_beyond` (part 4), :mod:`.statistics`, :mod:`.plots`, :mod:`.report` (report.json
-and REPORT.md) and :mod:`.cli` (``reproduce``); bags are written by
+and REPORT.md), :mod:`.resume` (what ``--resume`` keeps), :mod:`.jobs` (the job graph) and
+:mod:`.cli` (``reproduce``); bags are written by
 :mod:`aedist_ros.ros.episode_bag`.
 """
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""The ``reproduce`` command: :func:`run_reproduce` (every part, resume, the report) and
-:func:`main`.
+"""The ``reproduce`` command: :func:`run_reproduce` (the job graph of :mod:`.jobs` run
+directly or on Ray, resume, the report) and :func:`main`.
 """
 from __future__ import annotations
 
@@ -231,8 +231,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if args.num_cpus is not None and args.num_cpus < 1:
             raise GraphError(f"--num-cpus must be a positive integer, got {args.num_cpus}")
         address = args.address or os.environ.get("RAY_ADDRESS") or None
-        if address and args.executor != "ray":
-            raise GraphError("--address (or RAY_ADDRESS) needs --executor ray")
         rep = run_reproduce(config, args.out, args.work, args.checkpoint,
                             args.tensegrity_checkpoint, args.experts, not args.quiet, command,
                             resume=args.resume, executor=args.executor, address=address,

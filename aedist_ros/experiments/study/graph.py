@@ -16,13 +16,14 @@ Cache
 Failures
     A job that raises is retried once (``retries``); if it fails again its error and inputs are
     recorded (``GraphResult.failed``) and the rest of the graph goes on: jobs that need it are
-    listed in ``GraphResult.skipped`` and never run.
+    listed in ``GraphResult.skipped`` and never run (but for its ``optional`` ones).
 
 Executors
     ``"direct"``: one after another in this process (no Ray; the reference for Ray's cost).
     ``"ray"``: each job a Ray task with its ``num_cpus`` declared; a local Ray
     (``ray.init(num_cpus=...)``, no dashboard) unless an address is given (``--address`` or
     ``RAY_ADDRESS``). An unreachable address raises :class:`GraphError` with one clear line.
+    Both pass the run's ``context`` (paths, not hashed) to every job as ``ctx.extra``.
 
 Progress: one line, ``jobs done / running / left`` with an estimate from the mean duration of
 the finished jobs of each kind (the part of the name before the first ``/``).
@@ -49,6 +50,8 @@ EXECUTORS = ("direct", "ray")
 #: how long a local Ray's raylet waits for its agents to register (ms); start-up aborted on
 #: this project's machine at load average 25 with Ray's defaults
 RAY_AGENT_TIMEOUT_MS = 600_000
+NO_RAY = ("the ray executor needs the 'ray' package (pip install ray; it is in "
+          "requirements.txt), or use --executor direct")
 
 
 class GraphError(RuntimeError):
@@ -354,18 +357,16 @@ def _check_address(address: str, timeout: float = 5.0) -> None:
 
 
 def preflight(executor: str, address: Optional[str]) -> None:
-    """GraphError (one line) when :func:`run_graph` would fail before its first job: an
-    unknown executor, no ``ray`` package for the ray executor, an unreachable address."""
+    """GraphError (one line) where :func:`run_graph` would fail before any job would run."""
     if executor not in EXECUTORS:
         raise GraphError(f"unknown executor {executor!r}; allowed: {', '.join(EXECUTORS)}")
     if executor != "ray":
         if address:
-            raise GraphError("--address needs --executor ray")
+            raise GraphError("--address (or RAY_ADDRESS) needs --executor ray")
         return
     import importlib.util
     if importlib.util.find_spec("ray") is None:
-        raise GraphError("the ray executor needs the 'ray' package (pip install ray; it is in "
-                         "requirements.txt), or use --executor direct")
+        raise GraphError(NO_RAY)
     if address:
         _check_address(address)
 
@@ -374,8 +375,7 @@ def _init_ray(address: Optional[str], num_cpus: Optional[int]):
     try:
         import ray
     except ImportError:
-        raise GraphError("the ray executor needs the 'ray' package (pip install ray; it is in "
-                         "requirements.txt), or use --executor direct") from None
+        raise GraphError(NO_RAY) from None
     if address:
         _check_address(address)
         try:
