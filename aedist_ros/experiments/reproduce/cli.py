@@ -44,7 +44,7 @@ def run_reproduce(config: ReproduceConfig, out: Union[str, Path],
     content in ``<work>/jobs`` and their run directories, so a rerun loads what is done.
     ``resume``: keep the parts an earlier run with the same configuration finished in ``out``
     (see :func:`previous_report`), with their budgets and bags, and run only the others
-    (parts whose jobs finished but were not yet reported included)."""
+    (without it, every part runs again: their cached results are dropped)."""
     import torch
     config.validate()
     preflight(executor, address)
