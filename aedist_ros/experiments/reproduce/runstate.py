@@ -487,7 +487,9 @@ def load_trained_run(cfg: Any, run_dir: Path) -> MetaPolicy:
     from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
     last = Path(run_dir) / "checkpoints" / "last.safetensors"
     if not _resumable(cfg, Path(run_dir)):
-        raise CheckpointError(f"{str(last)!r} is not a finished run of this config")
+        raise CheckpointError(f"{str(last)!r} is not a finished run of this config (was the "
+                              "run directory removed after its job finished? then remove "
+                              "the job cache <work>/jobs too)")
     ckpt = load_checkpoint(last)
     done = int(ckpt.state.get("iteration", -1))
     if done != cfg.num_iterations:
