@@ -57,12 +57,19 @@ Command line::
         --checkpoint runs/ant_direction_mb10_s1/checkpoints/best.safetensors
     reproduce ... --resume    # continue: keep finished parts, resume MAML runs
     # options: --work DIR, --experts DIR, --tensegrity-checkpoint P (repeatable),
-    #          --seeds 0 1 2, --parts vanilla guided_ae ..., --set section.key=value
+    #          --seeds 0 1 2, --parts vanilla guided_ae ..., --set section.key=value,
+    #          --executor {ray,direct}, --address HOST:PORT, --num-cpus N
+
+The trainings (a meta-policy per seed, an expert per task) and the parts are jobs of one graph
+(:mod:`.jobs`), run on a local Ray by default, on a cluster with ``--address`` (or
+``RAY_ADDRESS``), or in this process with ``--executor direct``; finished jobs are cached by
+content in ``<work>/jobs``.
 
 Modules: :mod:`.presets` (the preset specs and loader), :mod:`.runstate` (the run, its
-meta-policies, run directories, resume), :mod:`.parts` (the seed paper's parts 1-3),
+meta-policies, run directories), :mod:`.parts` (the seed paper's parts 1-3),
 :mod:`.parts_beyond` (part 4), :mod:`.statistics`, :mod:`.plots`, :mod:`.report` (report.json
-and REPORT.md) and :mod:`.cli` (``reproduce``); bags are written by
+and REPORT.md), :mod:`.resume` (what ``--resume`` keeps), :mod:`.jobs` (the job graph) and
+:mod:`.cli` (``reproduce``); bags are written by
 :mod:`aedist_ros.ros.episode_bag`.
 """
 from __future__ import annotations
@@ -84,7 +91,8 @@ from aedist_ros.experiments.reproduce.runstate import (meta_run_dir,
                                                        TapSampler, MetaPolicy, Run,
                                                        load_meta_checkpoint, RUN_TAG_FILE,
                                                        VANILLA_TAG, run_tag, read_run_tag,
-                                                       write_run_tag, train_meta, previous_report)
+                                                       write_run_tag, train_meta)
+from aedist_ros.experiments.reproduce.resume import previous_report
 from aedist_ros.experiments.reproduce.statistics import (spearman_bootstrap)
 from aedist_ros.experiments.reproduce.plots import (plot_transfer_curves, plot_guided_curves,
                                                     plot_scatter)
@@ -93,6 +101,7 @@ from aedist_ros.experiments.reproduce.parts import (transfer_block, transfer_rep
                                                     vanilla_scores, part_tables, seed_comparison,
                                                     part_guided_maml)
 from aedist_ros.experiments.reproduce.parts_beyond import (part_many_tasks, part_incline_study)
+from aedist_ros.experiments.reproduce.jobs import build_jobs
 from aedist_ros.experiments.reproduce.cli import (run_reproduce, build_parser, main)
 
 __all__ = [
@@ -108,5 +117,5 @@ __all__ = [
     "plot_transfer_curves", "plot_guided_curves", "plot_scatter", "SEED_TABLES", "failed_parts",
     "render_markdown", "transfer_block", "transfer_reports", "vanilla_scores", "part_tables",
     "seed_comparison", "part_guided_maml", "part_many_tasks", "part_incline_study",
-    "run_reproduce", "build_parser", "main"
+    "build_jobs", "run_reproduce", "build_parser", "main"
 ]
