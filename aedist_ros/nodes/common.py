@@ -4,6 +4,7 @@ spin/shutdown wrapper, steady-clock timers and the graph's use_sim_time consiste
 from __future__ import annotations
 
 import sys
+from contextlib import contextmanager
 from typing import Callable, Optional, Sequence
 
 import rclpy
@@ -184,6 +185,31 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Optional[list] = 
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+@contextmanager
+def tool_node(name: str, ros_args: Sequence[str]):
+    """A command-line tool's own rclpy context, node ``name`` and single-threaded executor,
+    yielded as ``(node, executor, context)`` and shut down on exit. ROS arguments rcl cannot
+    parse: StartupError ('invalid ROS arguments: ...') before anything is created."""
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = Context()
+    try:
+        rclpy.init(args=[name, *ros_args], context=context)
+    except RuntimeError as exc:   # rcl's RCLError: ROS arguments it cannot parse
+        raise StartupError(f"invalid ROS arguments: {_one_line(exc)}") from None
+    node = rclpy.create_node(name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor, context
+    finally:
+        executor.shutdown(timeout_sec=1)
+        node.destroy_node()
+        if context.ok():
+            rclpy.shutdown(context=context)
 
 
 def quiet_events():

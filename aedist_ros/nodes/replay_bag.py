@@ -37,6 +37,7 @@ from typing import Optional
 
 from aedist_ros.bag.errors import BagReadError
 from aedist_ros.bag.reader import open_bag
+from aedist_ros.ros.params import split_ros_args
 
 #: publisher history depth (keep_last) of a replayed volatile topic
 HISTORY_DEPTH = 1000
@@ -51,17 +52,6 @@ ACK_TIMEOUT_S = 60.0
 
 class ReplayError(RuntimeError):
     """The bag cannot be replayed (missing, unreadable, nothing to play)."""
-
-
-def split_ros_args(argv: list) -> tuple:
-    """Split ``argv`` into (own arguments, ROS arguments starting at ``--ros-args``); a lone
-    ``--`` before ``--ros-args`` (or at the end) is dropped."""
-    argv = list(argv)
-    i = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
-    own, ros = argv[:i], argv[i:]
-    if own and own[-1] == "--":
-        own = own[:-1]
-    return own, ros
 
 
 def parse_args(argv: list) -> argparse.Namespace:
@@ -231,62 +221,50 @@ def main(argv: Optional[list] = None) -> int:
         log(f"replay_bag: error: cannot open bag {args.bag!r}: {exc}")
         return 2
 
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from aedist_ros.nodes.common import StartupError, tool_node
 
-    context = Context()
-    try:
-        rclpy.init(args=["replay_bag", *ros_args], context=context)
-    except RuntimeError as exc:   # rcl's RCLError: ROS arguments it cannot parse
-        log(f"replay_bag: error: invalid ROS arguments: {' '.join(str(exc).split())}")
-        return 2
-    node = rclpy.create_node("replay_bag", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     code = 0
     try:
-        try:
-            player = Player(node, bag, args.topics, log)
-        except (BagReadError, OSError, ValueError) as exc:
-            log(f"replay_bag: error: cannot read bag {args.bag!r}: {exc}")
-            return 2
-        if not player.publishers:
-            log(f"replay_bag: error: nothing to replay in {args.bag!r} (topics: "
-                f"{[t['name'] for t in player.info['topics']] or 'none'})")
-            return 2
-        if args.wait_subscribers and not player.wait_subscribers(
-                args.wait_subscribers, args.wait_timeout,
-                lambda s: executor.spin_once(timeout_sec=s)):
-            return 1
-        start = time.monotonic()
-        passes = 0
-        try:
-            while context.ok():
-                player.play_once(args.rate, args.fast, context.ok)
-                passes += 1
-                if not args.loop:
-                    break
-        except KeyboardInterrupt:
-            log("replay_bag: interrupted")
-        dt = time.monotonic() - start
-        total = sum(player.counts.values())
-        log(f"replay_bag: published {total} messages on {len(player.publishers)} topics "
-            f"in {dt:.2f} s ({passes} full pass{'es' if passes != 1 else ''})")
-        for name in sorted(player.counts):
-            log(f"replay_bag:   {name}: {player.counts[name]}")
-        if player.skipped:
-            log(f"replay_bag: {player.skipped} messages could not be read and were skipped")
-        if player.ack_timeouts:
-            log(f"replay_bag: acknowledgement waits timed out: {player.ack_timeouts}")
-            code = 1
+        with tool_node("replay_bag", ros_args) as (node, executor, context):
+            try:
+                player = Player(node, bag, args.topics, log)
+            except (BagReadError, OSError, ValueError) as exc:
+                log(f"replay_bag: error: cannot read bag {args.bag!r}: {exc}")
+                return 2
+            if not player.publishers:
+                log(f"replay_bag: error: nothing to replay in {args.bag!r} (topics: "
+                    f"{[t['name'] for t in player.info['topics']] or 'none'})")
+                return 2
+            if args.wait_subscribers and not player.wait_subscribers(
+                    args.wait_subscribers, args.wait_timeout,
+                    lambda s: executor.spin_once(timeout_sec=s)):
+                return 1
+            start = time.monotonic()
+            passes = 0
+            try:
+                while context.ok():
+                    player.play_once(args.rate, args.fast, context.ok)
+                    passes += 1
+                    if not args.loop:
+                        break
+            except KeyboardInterrupt:
+                log("replay_bag: interrupted")
+            dt = time.monotonic() - start
+            total = sum(player.counts.values())
+            log(f"replay_bag: published {total} messages on {len(player.publishers)} topics "
+                f"in {dt:.2f} s ({passes} full pass{'es' if passes != 1 else ''})")
+            for name in sorted(player.counts):
+                log(f"replay_bag:   {name}: {player.counts[name]}")
+            if player.skipped:
+                log(f"replay_bag: {player.skipped} messages could not be read and were skipped")
+            if player.ack_timeouts:
+                log(f"replay_bag: acknowledgement waits timed out: {player.ack_timeouts}")
+                code = 1
+    except StartupError as exc:
+        log(f"replay_bag: error: {exc}")
+        return 2
     except KeyboardInterrupt:
         log("replay_bag: interrupted")
-    finally:
-        executor.shutdown(timeout_sec=1)
-        node.destroy_node()
-        if context.ok():
-            rclpy.shutdown(context=context)
     return code
 
 

@@ -143,51 +143,42 @@ def _parse_args(argv: list) -> argparse.Namespace:
 
 def main(argv: Optional[list] = None) -> int:
     """Console script ``watch_scores`` (see the module docstring)."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.utilities import remove_ros_args
+    from aedist_ros.ros.params import split_ros_args
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    # ROS arguments: everything from --ros-args on (a lone '--' before it is dropped)
-    ros_args = []
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        argv, ros_args = argv[:i], argv[i:]
-        if argv and argv[-1] == "--":
-            argv = argv[:-1]
-    args = _parse_args(remove_ros_args(argv))
+    argv, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
+    args = _parse_args(argv)
 
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from aedist_ros.nodes.common import StartupError, check_namespace_args, qos
+    from aedist_ros.nodes.common import StartupError, check_namespace_args, qos, tool_node
 
     try:
         check_namespace_args(ros_args)
     except StartupError as exc:
         print(f"watch_scores: {exc}", file=sys.stderr)
         return 2
-    context = Context()
     try:
-        rclpy.init(args=["watch_scores", *ros_args], context=context)
-    except RuntimeError as exc:   # rcl's RCLError: ROS arguments it cannot parse
-        print(f"watch_scores: error: invalid ROS arguments: {' '.join(str(exc).split())}",
-              file=sys.stderr)
+        with tool_node("watch_scores", ros_args) as (node, executor, context):
+            args.topic = node.resolve_topic_name(args.topic)   # shown resolved (relative)
+            entries: dict = {}
+            fresh = []
+
+            def on_scores(msg):
+                now = time.monotonic()
+                for e in entries_from_msg(msg, now):
+                    entries[e.task] = e
+                fresh.append(now)
+
+            node.create_subscription(DiagnosticArray, args.topic, on_scores,
+                                     qos("reliable_latched"))
+            return _watch(args, executor, context, entries, fresh)
+    except StartupError as exc:
+        print(f"watch_scores: error: {exc}", file=sys.stderr)
         return 2
-    node = rclpy.create_node("watch_scores", context=context)
-    args.topic = node.resolve_topic_name(args.topic)   # shown resolved (relative by default)
-    entries: dict = {}
-    fresh = []
 
-    def on_scores(msg):
-        now = time.monotonic()
-        for e in entries_from_msg(msg, now):
-            entries[e.task] = e
-        fresh.append(now)
 
-    node.create_subscription(DiagnosticArray, args.topic, on_scores, qos("reliable_latched"))
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+def _watch(args, executor, context, entries: dict, fresh: list) -> int:
+    """Spin and draw the table until interrupted, ``--once`` or ``--timeout``."""
     tty = sys.stdout.isatty()
     start = time.monotonic()
     last_draw = 0.0
@@ -216,11 +207,6 @@ def main(argv: Optional[list] = None) -> int:
             fresh.clear()
     except KeyboardInterrupt:
         pass
-    finally:
-        executor.shutdown(timeout_sec=1)
-        node.destroy_node()
-        if context.ok():
-            rclpy.shutdown(context=context)
     return code
 
 

@@ -579,6 +579,17 @@ class RosArgs:
     node_name: Optional[str] = None
 
 
+def split_ros_args(argv: Iterable[str]) -> tuple:
+    """Split a command line into (own arguments, ROS arguments starting at
+    ``--ros-args``); a lone ``--`` before ``--ros-args`` (or at the end) is dropped."""
+    argv = list(argv)
+    i = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    own, ros = argv[:i], argv[i:]
+    if own and own[-1] == "--":
+        own = own[:-1]
+    return own, ros
+
+
 def parse_ros_args(argv: Iterable[str]) -> RosArgs:
     """Params files, ``-p`` rules and the ``__ns`` / ``__node`` remaps of ``argv``'s
     ``--ros-args`` blocks (ParamError on an unparsable rule, a missing or bad file)."""

@@ -79,7 +79,8 @@ from gymnasium import spaces
 
 from aedist_ros.seeding import make_rng, spawn_seeds
 from aedist_ros.resources import find_data_file
-from aedist_ros.sim.base import load_family_yaml, Task, TaskEnv, check_range
+from aedist_ros.sim.base import (check_positive_int, check_range, check_weight,
+                                 family_config_arg, load_family_yaml, Task, TaskEnv)
 from aedist_ros.sim.physics import MJCFError, Physics
 
 # -- constants (hyperparameters of the task families) ----------------------------------------
@@ -124,15 +125,10 @@ DEFAULT_FAMILY_CONFIG: dict[str, dict[str, Any]] = {
 
 
 # -- data files ------------------------------------------------------------------------------
-def _data_file(*parts: str) -> Path:
-    """Locate a shipped data file (see :func:`aedist_ros.resources.find_data_file`)."""
-    return Path(find_data_file(*parts))
-
-
 #: Default MJCF model of the ant.
-DEFAULT_MODEL_PATH = _data_file("mjcf", "ant.xml")
+DEFAULT_MODEL_PATH = Path(find_data_file("mjcf", "ant.xml"))
 #: Default task-distribution file.
-DEFAULT_CONFIG_PATH = _data_file("params", "tasks", "ant.yaml")
+DEFAULT_CONFIG_PATH = Path(find_data_file("params", "tasks", "ant.yaml"))
 
 
 # -- task parameters -------------------------------------------------------------------------
@@ -295,6 +291,11 @@ def survive_reward() -> float:
 # -- environment -----------------------------------------------------------------------------
 _DIRECTION, _VELOCITY, _GOAL = 0, 1, 2
 _FAMILY_CODE = {"ant_direction": _DIRECTION, "ant_velocity": _VELOCITY, "ant_goal": _GOAL}
+#: info keys ``reward_<term>`` of each family's terms, in :meth:`AntEnv.step`'s order
+_INFO_KEYS = {code: tuple(f"reward_{t}" for t in (*head, "ctrl_cost", "contact_cost", "survive"))
+              for code, head in ((_DIRECTION, ("forward",)),
+                                 (_VELOCITY, ("velocity_error", "velocity_bonus")),
+                                 (_GOAL, ("goal_distance", "goal_bonus")))}
 
 
 class AntEnv(TaskEnv):
@@ -351,12 +352,8 @@ class AntEnv(TaskEnv):
                  contact_forces_in_obs: bool = False,
                  task_config: Optional[Mapping[str, Any] | str | os.PathLike] = None,
                  action_scale: float = ACTION_SCALE) -> None:
-        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) \
-                or horizon < 1:
-            raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
-        if isinstance(frame_skip, bool) or not isinstance(frame_skip, (int, np.integer)) \
-                or frame_skip < 1:
-            raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}")
+        check_positive_int("horizon", horizon)
+        check_positive_int("frame_skip", frame_skip)
         if isinstance(action_scale, bool) or not isinstance(action_scale, (int, float)) \
                 or not math.isfinite(action_scale) or action_scale <= 0:
             raise ValueError(f"action_scale must be a positive finite number (1.0: normalised "
@@ -365,17 +362,11 @@ class AntEnv(TaskEnv):
         self.action_scale = float(action_scale)
         self._inv_scale = 1.0 / self.action_scale
         self._scale2 = self.action_scale * self.action_scale
-        self.ctrl_cost_weight = _check_weight("ctrl_cost_weight", ctrl_cost_weight)
-        self.contact_cost_weight = _check_weight("contact_cost_weight", contact_cost_weight)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of "
-                             f"{self.metadata['render_modes']}, got {render_mode!r}")
-        if task_config is None:
-            self.task_config = family_config
-        elif isinstance(task_config, Mapping):
-            self.task_config = validate_family_config(task_config)
-        else:
-            self.task_config = load_family_config(task_config)
+        self.ctrl_cost_weight = check_weight("ctrl_cost_weight", ctrl_cost_weight)
+        self.contact_cost_weight = check_weight("contact_cost_weight", contact_cost_weight)
+        self.check_render_mode(render_mode)
+        self.task_config = family_config_arg(task_config, validate_family_config,
+                                             load_family_config, family_config)
         make_rng(seed)  # validates the seed (non-negative integer or None)
         seeds = spawn_seeds(seed, 2)  # independent streams: reset noise, task sampling
         self.horizon = int(horizon)
@@ -565,31 +556,18 @@ class AntEnv(TaskEnv):
         # the info dict of base.reward_info, built directly (every value is a float already;
         # its keys are constants): info["reward_terms"] and info["reward_<term>"]
         code = self._code
-        if code == _DIRECTION:
-            main = self._p0 * v_x  # forward_reward
-            terms = {"forward": main, "ctrl_cost": ctrl_term, "contact_cost": contact_term,
-                     "survive": SURVIVE_REWARD}
-            info = {"reward_terms": terms, "reward_forward": main,
-                    "reward_ctrl_cost": ctrl_term, "reward_contact_cost": contact_term,
-                    "reward_survive": SURVIVE_REWARD}
-        elif code == _VELOCITY:
-            main = -abs(v_x - self._p0)  # velocity_error
-            terms = {"velocity_error": main, "velocity_bonus": VELOCITY_BONUS,
-                     "ctrl_cost": ctrl_term, "contact_cost": contact_term,
-                     "survive": SURVIVE_REWARD}
-            info = {"reward_terms": terms, "reward_velocity_error": main,
-                    "reward_velocity_bonus": VELOCITY_BONUS,
-                    "reward_ctrl_cost": ctrl_term, "reward_contact_cost": contact_term,
-                    "reward_survive": SURVIVE_REWARD}
-        else:
-            main = -(abs(x - self._p0) + abs(qpos[self._iy] - self._p1))  # goal_distance
-            terms = {"goal_distance": main, "goal_bonus": GOAL_BONUS,
-                     "ctrl_cost": ctrl_term, "contact_cost": contact_term,
-                     "survive": SURVIVE_REWARD}
-            info = {"reward_terms": terms, "reward_goal_distance": main,
-                    "reward_goal_bonus": GOAL_BONUS,
-                    "reward_ctrl_cost": ctrl_term, "reward_contact_cost": contact_term,
-                    "reward_survive": SURVIVE_REWARD}
+        if code == _DIRECTION:  # forward_reward
+            terms = {"forward": self._p0 * v_x}
+        elif code == _VELOCITY:  # velocity_error
+            terms = {"velocity_error": -abs(v_x - self._p0), "velocity_bonus": VELOCITY_BONUS}
+        else:  # goal_distance
+            terms = {"goal_distance": -(abs(x - self._p0) + abs(qpos[self._iy] - self._p1)),
+                     "goal_bonus": GOAL_BONUS}
+        terms["ctrl_cost"] = ctrl_term
+        terms["contact_cost"] = contact_term
+        terms["survive"] = SURVIVE_REWARD
+        info = {"reward_terms": terms}
+        info.update(zip(_INFO_KEYS[code], terms.values()))
         reward = sum(terms.values())  # as reward_info sums them (same order)
         t = self._t = self._t + 1
         if self._obs_parts:
@@ -630,13 +608,3 @@ class AntEnv(TaskEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-
-def _check_weight(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = float("nan")
-    if isinstance(value, bool) or not math.isfinite(v) or v < 0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return v

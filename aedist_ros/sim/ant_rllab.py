@@ -73,7 +73,8 @@ from gymnasium import spaces
 from aedist_ros.resources import find_data_file
 from aedist_ros.seeding import make_rng, spawn_seeds
 from aedist_ros.sim import ant
-from aedist_ros.sim.base import Task, TaskEnv
+from aedist_ros.sim.base import (check_positive_int, check_weight, family_config_arg, Task,
+                                 TaskEnv)
 from aedist_ros.sim.conventions import ANT_RLLAB_FAMILIES, base_family
 from aedist_ros.sim.physics import MJCFError, Physics
 
@@ -150,20 +151,12 @@ class AntRllabEnv(TaskEnv):
                  ctrl_cost_weight: float = CTRL_COST_WEIGHT,
                  contact_cost_weight: float = CONTACT_COST_WEIGHT,
                  render_mode: Optional[str] = None) -> None:
-        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) \
-                or horizon < 1:
-            raise ValueError(f"horizon must be a positive integer, got {horizon!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of "
-                             f"{self.metadata['render_modes']}, got {render_mode!r}")
-        self.ctrl_cost_weight = ant._check_weight("ctrl_cost_weight", ctrl_cost_weight)
-        self.contact_cost_weight = ant._check_weight("contact_cost_weight", contact_cost_weight)
-        if task_config is None:
-            self.task_config = ant.family_config
-        elif isinstance(task_config, Mapping):
-            self.task_config = ant.validate_family_config(task_config)
-        else:
-            self.task_config = ant.load_family_config(task_config)
+        check_positive_int("horizon", horizon)
+        self.check_render_mode(render_mode)
+        self.ctrl_cost_weight = check_weight("ctrl_cost_weight", ctrl_cost_weight)
+        self.contact_cost_weight = check_weight("contact_cost_weight", contact_cost_weight)
+        self.task_config = family_config_arg(task_config, ant.validate_family_config,
+                                             ant.load_family_config, ant.family_config)
         make_rng(seed)  # validates the seed
         seeds = spawn_seeds(seed, 2)  # reset noise, task sampling
         self.horizon = int(horizon)

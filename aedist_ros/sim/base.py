@@ -93,6 +93,26 @@ def check_range(name: str, value: float, low: float, high: float) -> float:
     return v
 
 
+def check_positive_int(name: str, value: Any) -> int:
+    """Return ``value`` as int if it is an integer >= 1 (a horizon, a frame skip), else raise
+    a ValueError naming it."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def check_weight(name: str, value: Any) -> float:
+    """Return ``value`` as float if it is a finite number >= 0 (a cost weight, a noise scale),
+    else raise a ValueError naming it."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if isinstance(value, bool) or not math.isfinite(v) or v < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v
+
+
 class TaskEnv(gym.Env):
     """Base class of the project's Gymnasium environments (one task family per instance).
 
@@ -161,6 +181,15 @@ class TaskEnv(gym.Env):
         if options.get("task") is not None:
             self.set_task(options["task"])
 
+    @classmethod
+    def check_render_mode(cls, render_mode: Optional[str]) -> Optional[str]:
+        """Return ``render_mode`` if it is None or one of ``metadata['render_modes']``, else
+        raise a ValueError naming the allowed ones."""
+        if render_mode is not None and render_mode not in cls.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of "
+                             f"{cls.metadata['render_modes']}, got {render_mode!r}")
+        return render_mode
+
     # -- actions -----------------------------------------------------------------------------
     def check_action(self, action: Any) -> np.ndarray:
         """Validate an action: right shape, finite. Returns it as a float64 array."""
@@ -207,6 +236,18 @@ def load_family_yaml(path, default_path, default_config: Mapping[str, Any],
     except yaml.YAMLError as exc:
         raise ValueError(f"malformed YAML in {what} {path}: {exc}") from None
     return validate(raw)
+
+
+def family_config_arg(task_config: Any, validate: Callable[[Any], Any],
+                      load: Callable[[Any], Any], default: Any = None) -> Any:
+    """An env's ``task_config`` argument as a validated family config: None gives ``default``
+    (if given; else ``load(None)``, the shipped file), a mapping is validated, anything else
+    is a YAML path that ``load`` reads."""
+    if task_config is None and default is not None:
+        return default
+    if isinstance(task_config, Mapping):
+        return validate(task_config)
+    return load(task_config)
 
 
 def reward_info(terms: Mapping[str, float]) -> tuple[float, dict[str, Any]]:

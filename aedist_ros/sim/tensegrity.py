@@ -84,7 +84,9 @@ from gymnasium import spaces
 
 from aedist_ros.seeding import make_rng, spawn_seeds
 from aedist_ros.resources import find_data_file
-from aedist_ros.sim.base import load_family_yaml, Task, TaskEnv, check_range, reward_info
+from aedist_ros.sim.base import (check_positive_int, check_range, check_weight,
+                                 family_config_arg, load_family_yaml, reward_info, Task,
+                                 TaskEnv)
 from aedist_ros.sim.physics import MJCFError, Physics
 
 # -- constants --------------------------------------------------------------------------------
@@ -126,15 +128,10 @@ DEFAULT_FAMILY_CONFIG: dict[str, Any] = {
 
 
 # -- data files ------------------------------------------------------------------------------
-def _data_file(*parts: str) -> Path:
-    """Locate a shipped data file (see :func:`aedist_ros.resources.find_data_file`)."""
-    return Path(find_data_file(*parts))
-
-
 #: Default MJCF model of the robot.
-DEFAULT_MODEL_PATH = _data_file("mjcf", "tensegrity_6bar.xml")
+DEFAULT_MODEL_PATH = Path(find_data_file("mjcf", "tensegrity_6bar.xml"))
 #: Default task-distribution file.
-DEFAULT_CONFIG_PATH = _data_file("params", "tasks", "tensegrity.yaml")
+DEFAULT_CONFIG_PATH = Path(find_data_file("params", "tasks", "tensegrity.yaml"))
 
 
 # -- task parameters -------------------------------------------------------------------------
@@ -411,22 +408,6 @@ def load_physics(model_path: Optional[str | os.PathLike] = None) -> Physics:
 
 
 # -- environment -----------------------------------------------------------------------------
-def _check_int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
-
-
-def _check_weight(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        v = float("nan")
-    if isinstance(value, bool) or not math.isfinite(v) or v < 0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return v
-
-
 class TensegrityEnv(TaskEnv):
     """The 6-bar tensegrity on an incline: Gymnasium environment of ``tensegrity_incline``.
 
@@ -475,17 +456,13 @@ class TensegrityEnv(TaskEnv):
                  render_mode: Optional[str] = None, seed: Optional[int] = None,
                  reset_noise_scale: float = RESET_NOISE_SCALE,
                  task_config: Optional[Mapping[str, Any] | str | os.PathLike] = None) -> None:
-        self.horizon = _check_int("horizon", horizon)
-        self.frame_skip = _check_int("frame_skip", frame_skip)
-        self.ctrl_cost_weight = _check_weight("ctrl_cost_weight", ctrl_cost_weight)
-        self.reset_noise_scale = _check_weight("reset_noise_scale", reset_noise_scale)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of "
-                             f"{self.metadata['render_modes']}, got {render_mode!r}")
-        if isinstance(task_config, Mapping):
-            self.family_config = validate_family_config(task_config)
-        else:
-            self.family_config = load_family_config(task_config)
+        self.horizon = check_positive_int("horizon", horizon)
+        self.frame_skip = check_positive_int("frame_skip", frame_skip)
+        self.ctrl_cost_weight = check_weight("ctrl_cost_weight", ctrl_cost_weight)
+        self.reset_noise_scale = check_weight("reset_noise_scale", reset_noise_scale)
+        self.check_render_mode(render_mode)
+        self.family_config = family_config_arg(task_config, validate_family_config,
+                                               load_family_config)
         make_rng(seed)  # validates the seed (non-negative integer or None)
         seeds = spawn_seeds(seed, 2)  # independent streams: reset noise, task sampling
         self.render_mode = render_mode

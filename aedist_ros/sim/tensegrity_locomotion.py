@@ -63,8 +63,8 @@ from typing import Any, Optional
 import numpy as np
 from gymnasium import spaces
 
-from aedist_ros.sim.base import reward_info
-from aedist_ros.sim.tensegrity import ENDS, FAMILY, TensegrityEnv, _check_weight
+from aedist_ros.sim.base import check_weight, reward_info
+from aedist_ros.sim.tensegrity import ENDS, FAMILY, TensegrityEnv
 from aedist_ros.sim.tensegrity import HEADING_RANGE, INCLINE_RANGE  # noqa: F401 (records)
 
 #: Control modes (``control=``) and what each means.
@@ -163,9 +163,9 @@ class TensegrityLocomotionEnv(TensegrityEnv):
             raise ValueError(f"unknown release {release!r}; allowed: {', '.join(RELEASES)}")
         self.control = control
         self.release = release
-        self.residual_scale = _check_weight("residual_scale", residual_scale)
-        self.timing_scale = _check_weight("timing_scale", timing_scale)
-        self.time_cost_speed = _check_weight("time_cost_speed", time_cost_speed)
+        self.residual_scale = check_weight("residual_scale", residual_scale)
+        self.timing_scale = check_weight("timing_scale", timing_scale)
+        self.time_cost_speed = check_weight("time_cost_speed", time_cost_speed)
         if control == "landing":
             kwargs.setdefault("ctrl_cost_weight", LANDING_CTRL_COST_WEIGHT)
             kwargs.setdefault("horizon", LANDING_HORIZON)
