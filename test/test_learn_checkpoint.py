@@ -7,8 +7,8 @@ import torch
 from safetensors.numpy import save_file
 
 from aedist_ros.learn.checkpoint import (FORMAT, CheckpointError, CheckpointNotFoundError,
-                                         load_checkpoint, rng_from_array, rng_state_to_array,
-                                         save_checkpoint)
+                                         load_checkpoint, load_checkpoint_config,
+                                         rng_from_array, rng_state_to_array, save_checkpoint)
 from aedist_ros.learn.config import MAMLConfig
 from aedist_ros.learn.policy import GaussianMLPPolicy
 
@@ -44,6 +44,23 @@ def test_round_trip(ckpt_path):
     rng.normal(size=3)
     restored = rng_from_array(ck.rng_states["task"])
     assert np.array_equal(restored.normal(size=4), rng.normal(size=4))
+
+
+def test_config_alone_from_the_metadata(ckpt_path, tmp_path):
+    """load_checkpoint_config gives what load_checkpoint(...).typed_config() gives, with the
+    same errors for files that are no checkpoint."""
+    assert load_checkpoint_config(ckpt_path) == load_checkpoint(ckpt_path).typed_config()
+    assert load_checkpoint_config(ckpt_path).seed == 4
+    bare = save_checkpoint(tmp_path / "bare.safetensors", policy())
+    assert load_checkpoint_config(bare, missing_ok=True) is None
+    with pytest.raises(CheckpointError, match="carries no training config"):
+        load_checkpoint_config(bare)
+    with pytest.raises(CheckpointNotFoundError, match="does not exist"):
+        load_checkpoint_config(tmp_path / "nope.safetensors")
+    text = tmp_path / "notes.safetensors"
+    text.write_text("this is not a checkpoint\n")
+    with pytest.raises(CheckpointError, match="not a readable safetensors file"):
+        load_checkpoint_config(text)
 
 
 def test_rng_state_array_round_trip():

@@ -199,28 +199,32 @@ def save_checkpoint(path: Union[str, os.PathLike], policy: GaussianMLPPolicy,
     return path
 
 
-def load_checkpoint(path: Union[str, os.PathLike],
-                    policy: Optional[GaussianMLPPolicy] = None) -> Checkpoint:
-    """Read a checkpoint; with ``policy`` also copy the parameters into it.
+def _checked_path(path: Union[str, os.PathLike]) -> Path:
+    path = Path(path)
+    if not path.exists():
+        raise CheckpointNotFoundError(f"checkpoint {str(path)!r} does not exist")
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {str(path)!r} is not a regular file")
+    return path
 
-    Raises :class:`CheckpointNotFoundError` for a missing file and :class:`CheckpointError`
-    for anything else that is wrong with it.
-    """
+
+def _read(path: Path, tensors: bool) -> tuple[dict, dict]:
+    """The file's safetensors metadata and (with ``tensors``) its arrays by name."""
     from safetensors import safe_open
 
-    path = Path(path)
-    where = repr(str(path))
-    if not path.exists():
-        raise CheckpointNotFoundError(f"checkpoint {where} does not exist")
-    if not path.is_file():
-        raise CheckpointError(f"checkpoint {where} is not a regular file")
     try:
         with safe_open(str(path), framework="np") as f:
             meta = f.metadata() or {}
-            arrays = {k: f.get_tensor(k) for k in f.keys()}
+            arrays = {k: f.get_tensor(k) for k in f.keys()} if tensors else {}
     except Exception as exc:  # noqa: BLE001 - safetensors raises its own error types
-        raise CheckpointError(f"checkpoint {where} is not a readable safetensors file "
+        raise CheckpointError(f"checkpoint {str(path)!r} is not a readable safetensors file "
                               f"(corrupted or truncated?): {exc}") from None
+    return meta, arrays
+
+
+def _json_metadata(meta: dict, where: str, arrays: Optional[dict] = None) -> dict:
+    """The checked JSON metadata object (``policy_spec``, ``config``, ``state``); with
+    ``arrays`` their digest is checked against the stored one first."""
     if meta.get("format") != FORMAT:
         raise CheckpointError(f"{where} is not an aedist_ros policy checkpoint: metadata "
                               f"'format' is {meta.get('format')!r}, expected {FORMAT!r}")
@@ -230,7 +234,7 @@ def load_checkpoint(path: Union[str, os.PathLike],
     for key in ("json", "sha256"):
         if key not in meta:
             raise CheckpointError(f"checkpoint {where} lacks the metadata entry {key!r}")
-    if _digest(arrays) != meta["sha256"]:
+    if arrays is not None and _digest(arrays) != meta["sha256"]:
         raise CheckpointError(f"checkpoint {where} is corrupted: its tensor data does not "
                               "match the stored sha256 digest")
     try:
@@ -239,6 +243,20 @@ def load_checkpoint(path: Union[str, os.PathLike],
         raise CheckpointError(f"checkpoint {where} has invalid JSON metadata: {exc}") from None
     if not isinstance(blob, dict) or not isinstance(blob.get("policy_spec"), dict):
         raise CheckpointError(f"checkpoint {where} JSON metadata lacks a 'policy_spec' object")
+    return blob
+
+
+def load_checkpoint(path: Union[str, os.PathLike],
+                    policy: Optional[GaussianMLPPolicy] = None) -> Checkpoint:
+    """Read a checkpoint; with ``policy`` also copy the parameters into it.
+
+    Raises :class:`CheckpointNotFoundError` for a missing file and :class:`CheckpointError`
+    for anything else that is wrong with it.
+    """
+    path = _checked_path(path)
+    where = repr(str(path))
+    meta, arrays = _read(path, tensors=True)
+    blob = _json_metadata(meta, where, arrays)
     params = OrderedDict((k[len("policy."):], torch.from_numpy(np.array(v)))
                          for k, v in arrays.items() if k.startswith("policy."))
     if not params:
@@ -257,6 +275,19 @@ def load_checkpoint(path: Union[str, os.PathLike],
     if policy is not None:
         ckpt.load_into(policy)
     return ckpt
+
+
+def load_checkpoint_config(path: Union[str, os.PathLike], missing_ok: bool = False) -> Any:
+    """A checkpoint's training config as its typed spec (see :meth:`Checkpoint.typed_config`)
+    from the file's metadata alone: no tensor is read (so their digest is not checked either;
+    :func:`load_checkpoint` does both). For a tool that needs only the config beside the node
+    that loads the policy (bringup beside policy_node). Errors as :func:`load_checkpoint`."""
+    path = _checked_path(path)
+    meta, _ = _read(path, tensors=False)
+    blob = _json_metadata(meta, repr(str(path)))
+    return Checkpoint(params=OrderedDict(), policy_spec=blob["policy_spec"],
+                      config=blob.get("config") or {}, state=blob.get("state") or {},
+                      path=path).typed_config(missing_ok)
 
 
 def _expected_names(spec: Mapping[str, Any]) -> Optional[list[str]]:

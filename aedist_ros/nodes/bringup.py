@@ -53,23 +53,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _checkpoint_env_kwargs(checkpoint: str, params_file: str, ros_args=()):
-    """The sim's ``env_kwargs`` (JSON) from the checkpoint's training config when the params
-    file (and ``ros_args``, read with rcl's rules) give none, so that the simulated env is
-    the one the policy was trained on (the Ant presets' torque actions, for one); None leaves
-    the params' value. Params that set other env_kwargs than the checkpoint's get a warning
-    and win."""
+def sim_params_given(params_file: str, ros_args=()) -> dict:
+    """The sim_node parameters that the params file and ``ros_args`` set (rcl's section
+    rules, :func:`aedist_ros.ros.params.resolve`): ``{name: value}``, defaults left out.
+    What bringup reads of the sim's parameters, parsed once for the whole plan."""
+    ros = P.parse_ros_args(["--ros-args", "--params-file", params_file, *ros_args])
+    given, _ = P.resolve(ros.sources, P.fqn("sim_node", ros.namespace))
+    return {name: value for name, (value, _) in given.items()}
+
+
+def _checkpoint_env_kwargs(checkpoint: str, sim: dict):
+    """The sim's ``env_kwargs`` (JSON) from the checkpoint's training config when ``sim``
+    (:func:`sim_params_given`) sets none, so that the simulated env is the one the policy was
+    trained on (the Ant presets' torque actions, for one); None leaves the params' value.
+    Params that set other env_kwargs than the checkpoint's get a warning and win. Only the
+    checkpoint's metadata is read (policy_node loads the policy)."""
     import json
 
-    from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
+    from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint_config
     try:
-        cfg = load_checkpoint(checkpoint).typed_config(missing_ok=True)
+        cfg = load_checkpoint_config(checkpoint, missing_ok=True)
         trained = cfg.env_kwargs if cfg is not None else {}
     except (CheckpointError, OSError):
         return None   # the policy node reports the unreadable checkpoint
-    ros = P.parse_ros_args(["--ros-args", "--params-file", params_file, *ros_args])
-    given, _ = P.resolve(ros.sources, P.fqn("sim_node", ros.namespace))
-    given = given.get("env_kwargs", (None,))[0]
+    given = sim.get("env_kwargs")
     if given is None:
         return json.dumps(trained, sort_keys=True) if trained else None
     try:
@@ -136,29 +143,28 @@ def graph_plan(checkpoint: str, params_file: str, bag=None, ros_args=()) -> list
     aedist_node (and the recorder) subscribe to its transitions and the policy to its
     observations (``min_subscribers``), then ``START_DELAY_S`` more. ``ros_args``: the
     command line's ROS arguments (they can set the sim's env_kwargs)."""
+    given = sim_params_given(params_file, ros_args)
     plan = [("policy_node", {"checkpoint": os.path.abspath(checkpoint),
-                             "convention": _sim_convention(params_file, ros_args)}),
+                             "convention": _sim_convention(given)}),
             ("aedist_node", {})]
     if bag:
         plan.append(("recorder_node", {"output": os.path.abspath(bag)}))
     sim = {"min_subscribers": 2 if bag else 1, "start_delay_s": START_DELAY_S}
-    env_kwargs = _checkpoint_env_kwargs(checkpoint, params_file, ros_args)
+    env_kwargs = _checkpoint_env_kwargs(checkpoint, given)
     if env_kwargs is not None:
         sim["env_kwargs"] = env_kwargs
     plan.append(("sim_node", sim))
     return plan
 
 
-def _sim_convention(params_file: str, ros_args=()) -> str:
-    """The Ant convention of the tasks the graph's sim_node hosts (its ``task_specs`` as the
-    params file and ``ros_args`` give them, by rcl's rules; '' if none: the policy node
-    refuses a checkpoint of the other). ValueError for mixed conventions."""
+def _sim_convention(sim: dict) -> str:
+    """The Ant convention of the tasks the graph's sim_node hosts (its ``task_specs`` as
+    ``sim`` (:func:`sim_params_given`) sets them, else the default; '' if none: the policy
+    node refuses a checkpoint of the other). ValueError for mixed conventions."""
     from aedist_ros.graph_tasks import parse_task_spec
     from aedist_ros.sim.conventions import sim_convention
 
-    ros = P.parse_ros_args(["--ros-args", "--params-file", params_file, *ros_args])
-    given, _ = P.resolve(ros.sources, P.fqn("sim_node", ros.namespace))
-    specs = given.get("task_specs", (None,))[0]
+    specs = sim.get("task_specs")
     if specs is None:
         specs = next(sp.default for sp in P.SIM if sp.name == "task_specs")
     try:
@@ -170,11 +176,7 @@ def _sim_convention(params_file: str, ros_args=()) -> str:
 
 def run(argv=None) -> int:
     """Parse arguments, validate, build the graph, spin; returns the exit code."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ros_args = []
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        argv, ros_args = argv[:i], argv[i:]
+    argv, ros_args = P.split_ros_args(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     try:
         _check_outputs(args)
