@@ -6,11 +6,10 @@ directory. Rounds alternate between the two writers; the best time of each is us
 Prints one JSON object: MB/s and messages/s of both, and ``ratio`` = BagWriter messages/s
 over raw messages/s (goal >= 0.7).
 
-Usage: ``.venv/bin/python benchmarks/bench_bag.py [--messages N] [--rounds R]``
+Usage: ``.venv/bin/python benchmarks/bench_bag.py [--messages N] [--rounds R] [--out FILE]``
 """
 
 import argparse
-import json
 import shutil
 import sys
 import tempfile
@@ -19,6 +18,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchlib import add_out_argument, emit, machine  # noqa: E402
 from mcap.writer import CompressionType, Writer  # noqa: E402
 
 from aedist_ros.bag.qos import QosProfile, dump_qos_profiles  # noqa: E402
@@ -71,6 +71,7 @@ def main():
     parser.add_argument("--messages", type=int, default=40_000)
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE)
+    add_out_argument(parser)
     args = parser.parse_args()
     messages = payloads(args.messages)
     total_mb = sum(len(m) for m in messages) / 1e6
@@ -87,6 +88,7 @@ def main():
     raw_best, bag_best = min(raw_times), min(bag_times)
     result = {
         "benchmark": "bag_writer_vs_raw_mcap",
+        "machine": machine(),
         "messages": args.messages,
         "payload_bytes": len(messages[0]),
         "chunk_size": args.chunk_size,
@@ -100,7 +102,7 @@ def main():
         "ratio": round(raw_best / bag_best, 3),
         "goal": ">= 0.7",
     }
-    print(json.dumps(result))
+    emit(result, args.out)
 
 
 if __name__ == "__main__":

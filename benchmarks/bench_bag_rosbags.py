@@ -16,7 +16,6 @@ Prints one JSON object. Usage: ``.venv/bin/python benchmarks/bench_bag_rosbags.p
 """
 
 import argparse
-import json
 import os
 import shutil
 import signal
@@ -29,6 +28,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench_bag import payloads  # noqa: E402  (the same payloads as bench_bag.py)
+from benchlib import add_out_argument, emit, machine  # noqa: E402
 
 from aedist_ros.bag.qos import QosProfile  # noqa: E402
 from aedist_ros.bag.schema import msg_definition, type_hash  # noqa: E402
@@ -131,8 +131,10 @@ def main():
     parser.add_argument("--messages", type=int, default=40_000)
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--crash-messages", type=int, default=5_000)
+    add_out_argument(parser)
     args = parser.parse_args()
     messages = payloads(args.messages)
+    host = machine()   # the load before the rounds
     total_mb = sum(len(m) for m in messages) / 1e6
     times = {"rosbags": [], "bag_writer": []}
     root = Path(tempfile.mkdtemp(prefix="bench_bag_rosbags_"))
@@ -148,14 +150,14 @@ def main():
     result = {
         "benchmark": "bag_writer_vs_rosbags_writer",
         "messages": args.messages, "payload_bytes": len(messages[0]), "rounds": args.rounds,
-        "load_average": os.getloadavg(),
+        "machine": host,
         "throughput": {k: {"seconds": round(t, 4), "MB_per_s": round(total_mb / t, 1),
                            "messages_per_s": round(args.messages / t)}
                        for k, t in best.items()},
         "ratio": round(best["rosbags"] / best["bag_writer"], 3),
         "crash_after_sigkill": crashes,
     }
-    print(json.dumps(result))
+    emit(result, args.out)
 
 
 if __name__ == "__main__":

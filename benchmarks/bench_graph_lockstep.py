@@ -12,14 +12,14 @@ Prints one JSON object.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import sys
 import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from benchlib import add_out_argument, emit, machine  # noqa: E402
 
 
 def lockstep_rate(family_spec: str, n_tasks: int, seconds: float, obs_dim: int,
@@ -76,12 +76,13 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--tasks", type=int, nargs="+", default=[1, 4])
+    add_out_argument(p)
     args = p.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     from bench_ros_pingpong import pingpong_rate
 
     ping = pingpong_rate(args.seconds, 80)
-    out = {"machine": f"{platform.machine()} {os.cpu_count()} cores", "pingpong_rt_per_s": ping,
+    out = {"machine": machine(), "pingpong_rt_per_s": ping,
            "seconds": args.seconds, "runs": []}
     for spec, od, ad in (("point_goal:goal=(0.3,-0.2)", 2, 2),
                          ("tensegrity_incline:incline=10", None, None)):
@@ -94,7 +95,7 @@ def main(argv=None) -> int:
             r = lockstep_rate(spec, n, args.seconds, od, ad)
             r.update(task=spec.split(":")[0], ratio_to_pingpong=r["steps_per_s"] / ping)
             out["runs"].append(r)
-    print(json.dumps(out))
+    emit(out, args.out)
     return 0
 
 

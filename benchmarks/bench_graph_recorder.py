@@ -24,9 +24,7 @@ Prints one JSON object. Usage: ``python benchmarks/bench_graph_recorder.py [--qu
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import shutil
 import sys
 import tempfile
@@ -36,6 +34,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(HERE), "test"))
 
 import graph_utils as G  # noqa: E402  (isolated domain, spawn, env)
+from benchlib import add_out_argument, emit, machine  # noqa: E402
 
 RATES = (500, 1000, 2000, 4000, 8000, 16000, 32000, 64000)
 MAX_PER_LEVEL = 20000  # messages per level at most (fast levels run shorter than 1 s)
@@ -240,10 +239,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true",
                         help="fewer rate levels and messages (a smoke run)")
+    add_out_argument(parser)
     args = parser.parse_args(argv)
     rates = RATES[:3] if args.quick else RATES
     seconds = 0.5 if args.quick else 1.0
     n_path = 5000 if args.quick else 30000
+    host = machine()   # the load before the runs
     tmp = tempfile.mkdtemp(prefix="bench_recorder_")
     try:
         payloads = _payloads(n_path)
@@ -258,11 +259,11 @@ def main(argv=None) -> int:
             "write_path": wp,
             "dds_end_to_end_ratio_to_raw_writer": round(
                 dds["sustained_mb_per_s"] / wp["raw_mcap_writer_mb_per_s_wall"], 4),
-            "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
+            "machine": host,
         }
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    print(json.dumps(result))
+    emit(result, args.out)
     return 0
 
 

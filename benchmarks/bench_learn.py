@@ -27,15 +27,13 @@ from __future__ import annotations
 import argparse
 import copy
 import importlib.util
-import json
-import os
-import platform
 import statistics
 import time
 
 import numpy as np
 import parallel_bench
 import torch
+from benchlib import add_out_argument, emit, machine
 
 from aedist_ros.learn.config import load_preset
 from aedist_ros.learn.policy import GaussianMLPPolicy
@@ -160,13 +158,11 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3, help="alternating sampler/raw rounds")
     ap.add_argument("--quick", action="store_true",
                     help="reduced Ant meta-iteration (meta-batch 10, labelled)")
-    ap.add_argument("--out", default=None, help="also write the JSON object to this file")
+    add_out_argument(ap)
     args = ap.parse_args()
     torch.set_num_threads(1)
     have_ant = importlib.util.find_spec("aedist_ros.sim.ant") is not None
-    out: dict = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs, "
-                            f"{torch.get_num_threads()} torch thread(s), load average "
-                            f"{os.getloadavg()[0]:.1f}",
+    out: dict = {"machine": machine(f"{torch.get_num_threads()} torch thread(s)"),
                  "goal_ratio": 0.7, "sampler": [], "meta_iteration": []}
     out["sampler"].append(bench_sampler("point_goal", 20, 20, 100, args.rounds))
     if have_ant:
@@ -192,11 +188,7 @@ def main() -> None:
         parallel_bench.bench_sampling("tensegrity_incline", {}, 4 if args.quick else 10, 10,
                                       100, rounds)]
     out["load_average_end"] = parallel_bench.load()
-    text = json.dumps(out)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text + "\n")
-    print(text)
+    emit(out, args.out)
 
 
 if __name__ == "__main__":

@@ -17,12 +17,11 @@ the whole first ``fit`` (2 epochs plus the one-off set-up: standardiser, split, 
 Tuple sizes: the 6-bar tensegrity (ds 39, da 24: D = 102) and the Ant (ds 27, da 8: D = 62),
 synthetic linear dynamics. One thread (``torch.set_num_threads(1)``).
 
-Usage: ``.venv/bin/python benchmarks/bench_metric.py [--n 100000] [--rounds 5] [--epochs 2]``
+Usage: ``.venv/bin/python benchmarks/bench_metric.py [--n 100000] [--rounds 5] [--epochs 2]
+[--out FILE]``
 """
 
 import argparse
-import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -30,6 +29,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
+from benchlib import add_out_argument, emit, machine  # noqa: E402
 
 from aedist_ros.metric import AEDist  # noqa: E402
 from aedist_ros.metric.synthetic import linear_family  # noqa: E402
@@ -97,10 +97,11 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=100_000, help="transitions per data set")
     ap.add_argument("--rounds", type=int, default=10, help="scoring rounds per variant")
     ap.add_argument("--epochs", type=int, default=2, help="training epochs timed")
+    add_out_argument(ap)
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     out = {"benchmark": "metric", "n": args.n, "threads": 1,
-           "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+           "machine": machine(),
            "torch": torch.__version__, "results": {}}
     for name, (ds, da) in SHAPES.items():
         src = make_data(ds, da, args.n, seed=1)
@@ -142,7 +143,7 @@ def main(argv=None):
         }
     out["ratio_min"] = min(r["ratio"] for r in out["results"].values())
     out["goal_ratio"] = 0.8
-    print(json.dumps(out))
+    emit(out, args.out)
 
 
 if __name__ == "__main__":

@@ -14,11 +14,11 @@ Prints one JSON object: ``{"round_trips_per_s", "us_per_round_trip", "baseline_.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import time
 from typing import Optional
+
+from benchlib import add_out_argument, emit, machine
 
 
 def _isolate(domain_id: Optional[int]) -> int:
@@ -127,10 +127,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=3.0)
     parser.add_argument("--payload", type=int, default=80, help="doubles per message")
+    add_out_argument(parser)
     args = parser.parse_args(argv)
+    host = machine()   # the load before the runs
     rate = pingpong_rate(args.seconds, args.payload)
     base = serialization_rate(min(args.seconds, 1.0), args.payload)
-    print(json.dumps({
+    emit({
         "benchmark": "ros_pingpong",
         "payload_doubles": args.payload,
         "seconds": args.seconds,
@@ -141,8 +143,8 @@ def main(argv=None) -> int:
         "ratio_to_baseline": round(rate / base, 4),
         "executor": "SingleThreadedExecutor, 2 nodes, 1 process",
         "rmw": os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"),
-        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
-    }))
+        "machine": host,
+    }, args.out)
     return 0
 
 

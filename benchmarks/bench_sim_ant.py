@@ -22,7 +22,6 @@ Usage: ``python benchmarks/bench_sim_ant.py [--steps N] [--quick] [--out FILE]``
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import statistics
 import sys
@@ -32,6 +31,7 @@ import types
 import mujoco
 import numpy as np
 import parallel_bench
+from benchlib import add_out_argument, emit, machine
 
 from aedist_ros.sim import Task, make_vector_env
 from aedist_ros.sim.ant import AntEnv
@@ -243,13 +243,13 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20000, help="single-env steps to time")
     ap.add_argument("--quick", action="store_true", help="tiny run (smoke test)")
-    ap.add_argument("--out", default=None, help="also write the JSON object to this file")
+    add_out_argument(ap)
     args = ap.parse_args(argv)
     steps = 400 if args.quick else args.steps
     rounds = 1 if args.quick else 3
     result = {
         "benchmark": "bench_sim_ant",
-        "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}",
+        "machine": machine(),
         "python": platform.python_version(),
         "mujoco": mujoco.__version__,
         "numpy": np.__version__,
@@ -265,11 +265,7 @@ def main(argv=None) -> dict:
             "ant_direction", {"action_scale": 150.0, "frame_skip": 2}, 8 if args.quick else 40,
             50 if args.quick else 200, rounds),
     }
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(json.dumps(result, indent=1) + "\n")
-    print(json.dumps(result, indent=1))
-    return result
+    return emit(result, args.out, indent=1)
 
 
 if __name__ == "__main__":

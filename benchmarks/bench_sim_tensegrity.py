@@ -20,14 +20,13 @@ Usage: ``python benchmarks/bench_sim_tensegrity.py [--steps N] [--rounds R] [--o
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import statistics
 import time
 
 import mujoco
 import numpy as np
 import parallel_bench
+from benchlib import add_out_argument, emit, machine
 
 from aedist_ros.sim.base import VectorTaskEnv
 from aedist_ros.sim.tensegrity import TensegrityEnv, make_task
@@ -76,8 +75,9 @@ def main(argv=None) -> dict:
                    help="batched steps per VectorTaskEnv size")
     p.add_argument("--parallel-envs", type=int, default=20,
                    help="environments of the parallel-stepping comparison")
-    p.add_argument("--out", default=None, help="also write the JSON object to this file")
+    add_out_argument(p)
     args = p.parse_args(argv)
+    host = machine()   # the load before the rounds
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, size=(args.steps, 24))
     per_task = {}
@@ -104,7 +104,7 @@ def main(argv=None) -> dict:
     main_task = per_task["incline10_heading0"]
     result = {
         "benchmark": "sim_tensegrity",
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "machine": host,
         "frame_skip": env.frame_skip,
         "timestep_s": env.physics.timestep,
         "steps_per_round": args.steps,
@@ -123,11 +123,7 @@ def main(argv=None) -> dict:
                                                       args.vector_steps, 3),
         "load_average": parallel_bench.load(),
     }
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(json.dumps(result) + "\n")
-    print(json.dumps(result))
-    return result
+    return emit(result, args.out)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import re
 import sys
 import tempfile
@@ -29,6 +28,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(os.path.dirname(HERE), "test"))
 
 import graph_utils as G  # noqa: E402  (isolated domain, spawn, env)
+from benchlib import add_out_argument, emit, machine  # noqa: E402
 
 #: replay rates per bag size (None = --fast); the slow rates only where a run stays short
 RATES = {1000: (1.0, 10.0, 100.0, None), 20000: (10.0, 100.0, None), 100000: (100.0, None)}
@@ -52,7 +52,7 @@ def score_now(timeout: float) -> dict:
 def one_run(bag: str, n: int, rate, work: str) -> dict:
     """aedist_node + replay_bag at ``rate`` (None: --fast); the node's counts afterwards."""
     ae = G.spawn("aedist_node", "--ros-args", "-p", "score_on_timer:=false",
-                 "-p", "min_source_samples:=1000000000", "-p", "max_samples_per_task:=200000",
+                 "-p", "min_source_samples:=10000000", "-p", "max_samples_per_task:=200000",
                  "-p", f"expect_received:={n}", "-p", "score_now_timeout_s:=60.0",
                  log_dir=work, name="aedist_node")
     try:
@@ -78,10 +78,10 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--sizes", type=int, nargs="+", default=sorted(RATES))
     p.add_argument("--quick", action="store_true", help="only --fast (a smoke run)")
-    p.add_argument("--out", default=OUT)
+    add_out_argument(p, OUT)
     args = p.parse_args(argv)
     runs = []
-    load0 = os.getloadavg()
+    host = machine()   # the load before the runs
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="replay_loss_") as tmp:
         for n in args.sizes:
@@ -92,17 +92,11 @@ def main(argv=None) -> int:
                 runs.append(run)
     doc = {"benchmark": "evidence_replay_loss", "command": "python benchmarks/"
            "evidence_replay_loss.py" + (" --quick" if args.quick else ""),
-           "machine": {"cpus": os.cpu_count(), "platform": platform.platform(terse=True),
-                       "loadavg_start": [round(x, 2) for x in load0],
-                       "loadavg_end": [round(x, 2) for x in os.getloadavg()]},
+           "machine": host, "load_average_end": round(os.getloadavg()[0], 2),
            "seconds": round(time.monotonic() - t0, 1), "runs": runs,
            "total_lost": sum(r["lost"] for r in runs),
            "all_zero_loss": all(r["lost"] == 0 and r["sequence_gaps"] == 0 for r in runs)}
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, "w") as f:
-        json.dump(doc, f, indent=2)
-        f.write("\n")
-    print(json.dumps(doc, indent=2))
+    emit(doc, args.out, indent=2)
     return 0 if doc["all_zero_loss"] else 1
 
 

@@ -260,23 +260,19 @@ def main(argv=None) -> dict:
     """Env stepping only (Ant and tensegrity), one JSON object: the quick comparison of the
     old path, 2 threads, 1 and 2 worker processes and AsyncVectorEnv."""
     import argparse
-    import json
+
+    from benchlib import add_out_argument, emit, machine
     ap = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=3, help="alternating rounds")
-    ap.add_argument("--out", default=None, help="also write the JSON object to this file")
+    add_out_argument(ap)
     args = ap.parse_args(argv)
-    out = {"machine": f"{os.cpu_count()} CPUs, {available_cores()} available",
+    out = {"machine": machine(f"{available_cores()} available"),
            "ant_direction": bench_env_stepping("ant_direction",
                                                {"action_scale": 150.0, "frame_skip": 2}, 40,
                                                100, args.rounds),
            "tensegrity_incline": bench_env_stepping("tensegrity_incline", {}, 20, 25,
                                                     args.rounds)}
-    text = json.dumps(out, indent=1)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text + "\n")
-    print(text)
-    return out
+    return emit(out, args.out, indent=1)
 
 
 if __name__ == "__main__":

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import re
 import statistics
 import tempfile
@@ -30,6 +29,7 @@ import time
 
 import mujoco
 import numpy as np
+from benchlib import add_out_argument, emit, machine
 from mujoco import rollout
 
 from aedist_ros.sim.gait import gait_speed
@@ -110,13 +110,12 @@ def step_cost_us(model_path: str, frame_skip: int, rounds: int = 3, steps: int =
 def main(argv=None) -> dict:
     """Run the study and print (and write) one JSON object."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=None, help="also write the JSON here")
+    add_out_argument(ap)
     ap.add_argument("--seeds", type=int, default=2, help="action seeds per incline")
     ap.add_argument("--quick", action="store_true", help="10 s instead of 60 s (not evidence)")
     args = ap.parse_args(argv)
     seconds = 10.0 if args.quick else 60.0
-    out: dict = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs, load average "
-                            f"{os.getloadavg()[0]:.1f} at start",
+    out: dict = {"machine": machine(),   # the load at the start
                  "shipped_frame_skip": FRAME_SKIP, "control_dt_s": CONTROL_DT,
                  "seconds": seconds, "inclines": list(INCLINES), "seeds": args.seeds,
                  "sink_tolerance_m": SINK_TOLERANCE, "candidates": []}
@@ -153,12 +152,7 @@ def main(argv=None) -> dict:
         for integ in CANDIDATES}
     out["wall_s"] = round(time.time() - t_start, 1)
     out["load_average_end"] = round(os.getloadavg()[0], 2)
-    text = json.dumps(out, indent=1)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text + "\n")
-    print(text)
-    return out
+    return emit(out, args.out, indent=1)
 
 
 if __name__ == "__main__":
