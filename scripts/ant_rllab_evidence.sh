@@ -29,12 +29,10 @@ for d in 1 -1; do   # one process per direction, so that both oracles progress
     echo "oracle direction $d: already running (pid $(cat "$lane.pid"))"
     continue
   fi
-  setsid nohup nice -n 15 "$venv/bin/train_experts" --family ant_direction_rllab \
-      --preset ant_direction_rllab --cache "$out/experts" \
-      --tasks "ant_direction_rllab[direction=$d]" --no-progress \
-      >> "$lane.log" 2>&1 < /dev/null &
-  echo $! > "$lane.pid"
-  echo "oracle direction $d: started (pid $!), log $lane.log"
+  bash scripts/background.sh 15 "$lane.log" "$venv/bin/train_experts" \
+      --family ant_direction_rllab --preset ant_direction_rllab --cache "$out/experts" \
+      --tasks "ant_direction_rllab[direction=$d]" --no-progress > "$lane.pid"
+  echo "oracle direction $d: started (pid $(cat "$lane.pid")), log $lane.log"
 done
 
 run=$out/maml_direction_mb${mb}_s$seed
@@ -42,9 +40,7 @@ if running "$run.pid"; then
   echo "maml: already running (pid $(cat "$run.pid"))"
 else
   if [ -f "$run/checkpoints/last.safetensors" ]; then resume=--resume; else resume=; fi
-  setsid nohup nice -n 15 "$venv/bin/train_maml" --preset ant_direction_rllab --out "$run" \
-      --seed "$seed" --set meta_batch_size="$mb" --no-progress $resume \
-      >> "$run.log" 2>&1 < /dev/null &
-  echo $! > "$run.pid"
-  echo "maml: started (pid $!), log $run.log"
+  bash scripts/background.sh 15 "$run.log" "$venv/bin/train_maml" --preset ant_direction_rllab \
+      --out "$run" --seed "$seed" --set meta_batch_size="$mb" --no-progress $resume > "$run.pid"
+  echo "maml: started (pid $(cat "$run.pid")), log $run.log"
 fi

@@ -3,5 +3,5 @@
 # started or continued (scripts/reproduce_report.sh with preset full: the job graph on a local
 # Ray, or on the cluster at RAY_ADDRESS). It takes longer than a session on 2 cores, so run it
 # in the background and rerun to continue:
-#   setsid nohup bash scripts/reproduce_full.sh >> runs/reproduce_full.log 2>&1 < /dev/null &
+#   bash scripts/background.sh 10 runs/reproduce_full.log bash scripts/reproduce_full.sh
 exec bash "$(dirname "$0")/reproduce_report.sh" full

@@ -3,7 +3,7 @@
 # another preset given as the argument, started or continued. reproduce runs its job graph
 # (meta-policies, experts, parts) on a local Ray over every core; RAY_ADDRESS=host:port runs it
 # on a cluster instead. It wrote results/reproduce_report (~92 min on 2 cores):
-#   setsid nohup bash scripts/reproduce_report.sh >> runs/reproduce_report.log 2>&1 < /dev/null &
+#   bash scripts/background.sh 10 runs/reproduce_report.log bash scripts/reproduce_report.sh
 # Output results/reproduce_PRESET, work runs/reproduce_PRESET (job cache in its jobs/), experts
 # runs/experts, the Ant meta-policies of seeds 0 and 1 from the issue-evidence runs
 # (runs/ant_direction_mb10_s{0,1}). Rerun to continue after an interruption: finished parts

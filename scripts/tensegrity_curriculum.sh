@@ -8,7 +8,7 @@
 # then evaluates every result on its own incline and the next steeper ones
 # (scripts/tensegrity_curriculum_eval.py: evaluate_policy's code, deterministic mean action,
 # 30 s episodes, reset seeds 0-4) into results/tensegrity_locomotion/curriculum/.
-# Usage: bash scripts/tensegrity_curriculum.sh   (long: run it in the background; each step
+# Usage: bash scripts/tensegrity_curriculum.sh   (long: scripts/background.sh; each step
 # skips a checkpoint that exists; RUNS=... puts the checkpoints elsewhere)
 set -euo pipefail
 cd "$(dirname "$0")/.."

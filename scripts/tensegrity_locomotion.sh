@@ -11,7 +11,8 @@
 #   3. the table and curves (scripts/tensegrity_locomotion_table.py, evaluate_policy's code).
 # Usage: bash scripts/tensegrity_locomotion.sh [INCLINE ...]   (default: 0 10 20 24;
 # TABLE=0 skips step 3)
-# Long: run it in the background (setsid nohup nice -n 15 ...). Each step skips what exists.
+# Long: run it in the background (bash scripts/background.sh 15 LOG bash ...). Each step skips
+# what exists.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-.venv/bin/python}
