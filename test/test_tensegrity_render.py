@@ -110,3 +110,40 @@ def test_main_in_a_process_that_already_imported_mujoco(tmp_path):
     assert render_gait.main(["-o", str(png), "--seconds", "0.5", "--frames", "2", "--width",
                              "32", "--height", "32"]) == 0
     assert png.is_file()
+
+
+def _gait_checkpoint(tmp_path):
+    import torch
+    from aedist_ros.learn.checkpoint import save_checkpoint
+    from aedist_ros.learn.gait_policy import make_policy
+    kw = {"control": "landing", "episode_seconds": 30.0}
+    torch.manual_seed(0)
+    path = tmp_path / "gait.safetensors"
+    save_checkpoint(path, make_policy("gait_residual", 45, 50, (8,), "tanh", 0.1, kw),
+                    {"family": "tensegrity_incline", "env_kwargs": kw})
+    return str(path)
+
+
+def test_png_strip_of_a_policy_checkpoint(tmp_path):
+    backend = _working_backend()
+    if backend is None:
+        pytest.skip("no OpenGL backend here (apt-get install -y libosmesa6)")
+    png = tmp_path / "climb.png"
+    ckpt = _gait_checkpoint(tmp_path)
+    res = _run_cli(["-o", str(png), "--checkpoint", ckpt, "--seconds", "1.5", "--frames", "3",
+                    "--width", "64", "--height", "48", "--incline", "20"])
+    assert res.returncode == 0, res.stderr
+    assert f'"policy": "{ckpt}"' in res.stdout
+    from PIL import Image
+    img = np.asarray(Image.open(png))
+    assert img.shape[:2] == (48, 3 * 64 + 2 * 4) and img.std() > 10
+
+
+def test_policy_strip_of_a_bad_checkpoint_exits_2(tmp_path):
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"not a checkpoint")
+    res = _run_cli(["-o", str(tmp_path / "x.png"), "--checkpoint", str(bad)])
+    if res.returncode == render.EXIT_NO_GL and "MUJOCO_GL" in res.stderr:
+        pytest.skip("no OpenGL backend here")
+    assert res.returncode == 2 and "--checkpoint" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "x.png").exists()

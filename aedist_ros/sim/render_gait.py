@@ -22,48 +22,42 @@ from aedist_ros.sim.render import (EXIT_NO_GL, NoGLBackend, _gl_env, make_render
 
 def render_rollout(incline_deg: float = 0.0, seconds: float = 10.0, frames: int = 6,
                    width: int = 320, height: int = 320, seed: int = 0,
-                   gif_fps: int = 0) -> tuple[Any, list]:
-    """Roll the robot with the open-loop gait; return (strip image, GIF frames).
+                   gif_fps: int = 0, checkpoint: Optional[str] = None) -> tuple[Any, list]:
+    """Roll the robot with the open-loop gait (or ``checkpoint``'s policy under landing
+    control, deterministic mean action); return (strip image, GIF frames).
 
     ``frames`` snapshots at equal intervals from t = 0 to ``seconds`` form the strip; with
     ``gif_fps`` > 0 a frame every ``1 / gif_fps`` s is kept for a GIF as well.
     """
     import numpy as np
-    from aedist_ros.sim.gait import OpenLoopGait
-    from aedist_ros.sim.tensegrity import TensegrityEnv, make_task
-    env = TensegrityEnv(task=make_task(incline_deg, 0.0), seed=seed, horizon=10 ** 9)
+    env, drive = _driver(incline_deg, seconds, seed, checkpoint)
     try:
-        gait = OpenLoopGait(env.layout.cables, env.dt)
         n = int(math.ceil(seconds / env.dt - 1e-9))
         # first pass: the path of the centre of mass, to aim a fixed camera at its middle
-        env.reset(seed=seed)
-        path = [env.com()]
-        for t in range(n):
-            env.step(gait.action(t))
-            path.append(env.com())
+        path = []
+        drive(lambda t: path.append(env.com()), n, first=True)
         path = np.array(path)
         lookat = 0.5 * (path.min(axis=0) + path.max(axis=0))
         lookat[2] = path[0, 2]
         span = float(np.ptp(path[:, :2], axis=0).max())
         # second pass (same seed and actions, so the same motion): the frames
-        env.reset(seed=seed)
         renderer, cam = make_renderer(env.physics.model, width, height)
         cam.distance = max(cam.distance, 1.1 * span + 3.0)
-        strip_at = {int(round(k * n / max(frames - 1, 1))) for k in range(frames)}
+        ticks = len(path) - 1
+        strip_at = {int(round(k * ticks / max(frames - 1, 1))) for k in range(frames)}
         gif_every = max(1, int(round(1.0 / (gif_fps * env.dt)))) if gif_fps > 0 else 0
         shots, gif = [], []
-        for t in range(n + 1):
-            want_strip = t in strip_at
+
+        def shoot(t: int) -> None:
             want_gif = gif_every and t % gif_every == 0
-            if want_strip or want_gif:
+            if t in strip_at or want_gif:
                 img = render_frame(renderer, cam, env.physics.data, incline_deg, 0.0,
                                    lookat=lookat, start_marker=path[0, :2])
-                if want_strip:
+                if t in strip_at:
                     shots.append(img)
                 if want_gif:
                     gif.append(img)
-            if t < n:
-                env.step(gait.action(t))
+        drive(shoot, n, first=True)
         renderer.close()
     finally:
         env.close()
@@ -74,15 +68,67 @@ def render_rollout(incline_deg: float = 0.0, seconds: float = 10.0, frames: int 
     return np.concatenate(parts, axis=1), gif
 
 
+def _driver(incline_deg: float, seconds: float, seed: int, checkpoint: Optional[str]):
+    """(env, drive): ``drive(tick, n, first=False)`` resets the env with ``seed`` and advances
+    it ``n`` control ticks (or to the end of the policy's episode), calling ``tick(t)`` after
+    tick t = 1, 2, ... (and for t = 0 after the reset when ``first``)."""
+    import numpy as np
+    from aedist_ros.sim.tensegrity import make_task
+    task = make_task(incline_deg, 0.0)
+    if checkpoint is None:
+        from aedist_ros.sim.gait import OpenLoopGait
+        from aedist_ros.sim.tensegrity import TensegrityEnv
+        env = TensegrityEnv(task=task, seed=seed, horizon=10 ** 9)
+        gait = OpenLoopGait(env.layout.cables, env.dt)
+
+        def drive(tick, n, first=False):
+            env.reset(seed=seed)
+            if first:
+                tick(0)
+            for t in range(n):
+                env.step(gait.action(t))
+                tick(t + 1)
+        return env, drive
+    from aedist_ros.learn.evaluate import load_policy
+    from aedist_ros.sim.tensegrity_locomotion import TensegrityLocomotionEnv
+    env = TensegrityLocomotionEnv(task=task, seed=seed, control="landing",
+                                  episode_seconds=seconds)
+    policy, _ = load_policy(checkpoint, env)
+    params = policy.params()
+
+    def drive(tick, n, first=False):
+        count = [0]
+
+        def on_tick():
+            count[0] += 1
+            tick(count[0])
+        obs, _ = env.reset(seed=seed)
+        if first:
+            tick(0)
+        env.on_tick = on_tick
+        try:
+            for _ in range(n):
+                a = policy.act(obs, params, deterministic=True,
+                               generator=np.random.default_rng(0))
+                obs, _, term, trunc, _ = env.step(a)
+                if term or trunc:
+                    break
+        finally:
+            env.on_tick = None
+    return env, drive
+
+
 def _run(args: argparse.Namespace) -> dict:
     from PIL import Image
     strip, gif = render_rollout(args.incline, args.seconds, args.frames, args.width,
-                                args.height, args.seed, args.gif_fps if args.gif else 0)
+                                args.height, args.seed, args.gif_fps if args.gif else 0,
+                                args.checkpoint)
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(strip).save(out)
     result = {"png": str(out), "png_shape": list(strip.shape), "frames": args.frames,
-              "incline_deg": args.incline, "seconds": args.seconds}
+              "incline_deg": args.incline, "seconds": args.seconds,
+              "policy": args.checkpoint or "scripted gait"}
     if args.gif:
         gpath = Path(args.gif)
         gpath.parent.mkdir(parents=True, exist_ok=True)
@@ -111,6 +157,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--width", type=int, default=320, help="frame width in pixels")
     parser.add_argument("--height", type=int, default=320, help="frame height in pixels")
     parser.add_argument("--seed", type=int, default=0, help="reset-noise seed (default 0)")
+    parser.add_argument("--checkpoint", default=None,
+                        help="roll this gait-residual policy checkpoint (landing control, mean "
+                             "action) instead of the scripted gait")
     parser.add_argument("--gl-backends", default=None,
                         help="comma-separated MUJOCO_GL backends to try in order "
                              "(default: $MUJOCO_GL if set, then egl, osmesa)")

@@ -200,6 +200,9 @@ class TensegrityLocomotionEnv(TensegrityEnv):
         self._neutral = np.zeros(24)
         self._sym = 0
         self._M = np.eye(3)
+        #: landing mode: called after every physics control tick inside a decision (an
+        #: observer, e.g. a renderer taking frames at equal times); None: nothing
+        self.on_tick = None
 
     # -- landing-mode geometry -----------------------------------------------------------------
     def _tip_direction(self) -> np.ndarray:
@@ -290,6 +293,8 @@ class TensegrityLocomotionEnv(TensegrityEnv):
         for t in range(min(n_c + n_r, max(1, left))):
             _, _, div, _, _ = super().step(act if t < n_c else hold)
             ticks += 1
+            if self.on_tick is not None:
+                self.on_tick()
             if div:
                 nan = True
                 break
