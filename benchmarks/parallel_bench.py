@@ -6,7 +6,13 @@ Three ways to step the same environments, measured alternately round by round in
 * ``workers_W``: :class:`~aedist_ros.sim.parallel.ParallelVectorEnv` with W workers;
 * ``threads_2``: the thread alternative (:class:`ThreadedVectorEnv`, 2 threads);
 * ``gym_async_2``: Gymnasium's own ``gymnasium.vector.AsyncVectorEnv`` with 2 sub-environment
-  processes (what a user would pick instead), over the same environment class and kwargs.
+  processes (what a user would pick instead), over the same environment class and kwargs;
+* ``ceiling_1`` / ``ceiling_2``: the machine's ceiling (:class:`Ceiling`): the same env work
+  (same envs, tasks, reset seeds and actions, the workers' own stepping code) done by one
+  independent process, and split round-robin between two independent processes started
+  together that never communicate until they are done. ``ceiling_2 / ceiling_1`` is the best
+  any 2-worker sampler can reach on this machine (steal time, shared caches, clock), and
+  ``fraction_of_ceiling`` is the 2-worker sampler's speed-up as a fraction of it.
 
 :func:`bench_env_stepping` steps them with random actions (no policy); :func:`bench_sampling`
 collects the same trajectories (same tasks, trajectories per task, horizon and policy: a
@@ -17,8 +23,11 @@ over rounds; the machine's load average is recorded with each result.
 """
 from __future__ import annotations
 
+import json
 import os
 import statistics
+import subprocess
+import sys
 import time
 from typing import Any, Optional, Sequence
 
@@ -29,7 +38,9 @@ import torch
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, total_steps
 from aedist_ros.sim import FAMILIES, VectorTaskEnv, env_class
-from aedist_ros.sim.parallel import ParallelVectorEnv, available_cores
+from aedist_ros.sim.parallel import ParallelVectorEnv, _layout, _Slice, _views, available_cores
+
+_CEILING_CHILD = "--ceiling-child"
 
 
 def cpu_seconds(pids: Sequence[int] = ()) -> float:
@@ -135,9 +146,99 @@ def _round_async(venv, tasks: Sequence[Any], trajs: int, horizon: int, seed: int
     return steps
 
 
+def _round_actions(seed: int, r: int, steps: int, num_envs: int, a_dim: int) -> np.ndarray:
+    """The random actions of round ``r`` (the same for every path of a round)."""
+    return np.random.default_rng([seed, r]).uniform(-1, 1, size=(steps, num_envs, a_dim))
+
+
+def _ceiling_child(cfg_text: str) -> None:  # pragma: no cover - a benchmark subprocess
+    """One independent stepping process: builds its envs (``index`` of the batch), then per
+    line ``R`` on stdin draws round R's actions, answers ``ready``, waits for ``go``, resets
+    and steps its envs with the workers' own code (:class:`_Slice`), answers ``steps cpu_s``."""
+    cfg = json.loads(cfg_text)
+    family, kw, n, index = cfg["family"], cfg["env_kwargs"], cfg["num_envs"], cfg["index"]
+    make = _make(family, kw)
+    probe = make()
+    tasks = probe.sample_tasks(n, np.random.default_rng(cfg["seed"]))
+    d = int(np.prod(probe.observation_space.shape))
+    a_dim = int(np.prod(probe.action_space.shape))
+    probe.close()
+    envs = [make() for _ in index]
+    sl = _Slice(envs, np.asarray(index, dtype=np.int64), _views(bytearray(_layout(n, d, a_dim)[1]),
+                                                                n, d, a_dim))
+    sl.set_tasks([tasks[i] for i in index])
+    act = sl.bufs["act"]
+    print("built", flush=True)
+    for line in sys.stdin:
+        r = int(line)
+        acts = _round_actions(cfg["seed"], r, cfg["steps"], n, a_dim)
+        print("ready", flush=True)
+        sys.stdin.readline()                            # "go"
+        c0 = time.process_time()
+        sl.reset(cfg["seed"] + 1000 * r)
+        count = 0
+        for a in acts:
+            active = int(sl.bufs["active"][sl.index].sum())
+            if active == 0:
+                break
+            act[:] = a
+            sl.step()
+            count += active
+        print(count, time.process_time() - c0, flush=True)
+
+
+class Ceiling:
+    """``procs`` independent processes stepping the batch's envs round-robin (see module doc).
+
+    Each keeps its envs for the whole benchmark; :meth:`run` times one round from the moment
+    every process has its actions ready (``go`` written to all) until all have answered."""
+
+    def __init__(self, family: str, env_kwargs: dict, num_envs: int, steps: int, procs: int,
+                 seed: int = 0) -> None:
+        env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
+                   MKL_NUM_THREADS="1")
+        self.procs = []
+        for k in range(procs):
+            cfg = {"family": family, "env_kwargs": env_kwargs, "num_envs": num_envs,
+                   "index": list(range(k, num_envs, procs)), "seed": seed, "steps": steps}
+            self.procs.append(subprocess.Popen(
+                [sys.executable, os.path.abspath(__file__), _CEILING_CHILD, json.dumps(cfg)],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env))
+        for p in self.procs:
+            self._expect(p, "built")
+
+    @staticmethod
+    def _expect(p, what: str) -> str:
+        line = p.stdout.readline()
+        if not line or (what and line.strip() != what):
+            raise RuntimeError(f"ceiling process {p.pid} answered {line!r}, expected {what!r}")
+        return line
+
+    def run(self, r: int) -> tuple[int, float, float]:
+        """Round ``r``: ``(env steps, wall s, CPU s of all processes)``."""
+        for p in self.procs:
+            p.stdin.write(f"{r}\n")
+            p.stdin.flush()
+        for p in self.procs:
+            self._expect(p, "ready")
+        t0 = time.perf_counter()
+        for p in self.procs:
+            p.stdin.write("go\n")
+            p.stdin.flush()
+        answers = [self._expect(p, "").split() for p in self.procs]
+        wall = time.perf_counter() - t0
+        return (sum(int(a[0]) for a in answers), wall, sum(float(a[1]) for a in answers))
+
+    def close(self) -> None:
+        for p in self.procs:
+            p.stdin.close()
+            p.wait()
+
+
 def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
                        rounds: int, seed: int = 0) -> dict:
-    """Random-action env steps/s: old VectorTaskEnv, ParallelVectorEnv 1/2, AsyncVectorEnv 2."""
+    """Random-action env steps/s: old VectorTaskEnv, ParallelVectorEnv 1/2, AsyncVectorEnv 2,
+    and the machine's ceiling (one vs two independent processes, :class:`Ceiling`)."""
     make = _make(family, env_kwargs)
     probe = make()
     tasks = probe.sample_tasks(num_envs, np.random.default_rng(seed))
@@ -151,12 +252,19 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
     for v in envs.values():
         v.set_tasks(tasks)
     gym_env = _gym_async(family, env_kwargs)
+    ceilings = {f"ceiling_{w}": Ceiling(family, env_kwargs, num_envs, steps, w, seed)
+                for w in worker_counts()}
     rng = np.random.default_rng(seed)
-    rates: dict[str, list[float]] = {k: [] for k in list(envs) + ["gym_async_2"]}
+    rates: dict[str, list[float]] = {k: [] for k in list(envs) + ["gym_async_2"]
+                                     + list(ceilings)}
     cpu: dict[str, list[float]] = {k: [] for k in rates}
     loads = [load()]
     for r in range(rounds):
-        acts = rng.uniform(-1, 1, size=(steps, num_envs, a_dim))
+        acts = _round_actions(seed, r, steps, num_envs, a_dim)
+        for name, c in ceilings.items():
+            count, wall, cpu_s = c.run(r)
+            rates[name].append(count / wall)
+            cpu[name].append(cpu_s / count * 1e6)
         for name, v in envs.items():
             c0, t0 = cpu_seconds(_pids(v)), time.perf_counter()
             v.reset(seed=seed + 1000 * r)
@@ -179,6 +287,8 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
         loads.append(load())
     for v in envs.values():
         v.close()
+    for c in ceilings.values():
+        c.close()
     gym_env.close()
     return _summary({"family": family, "env_kwargs": env_kwargs, "num_envs": num_envs,
                      "steps_per_round": steps, "rounds": rounds}, rates, loads, cpu)
@@ -187,7 +297,9 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
 def _summary(head: dict, rates: dict, loads: list, cpu: dict) -> dict:
     """Medians; ``cpu_us_per_step`` counts every process involved (parent and workers), so
     ``cpu_efficiency_2_workers`` (1-worker CPU / 2-worker CPU per step) is what the hand-off
-    costs whatever the load; ``2 x`` it bounds the 2-worker speed-up on two idle cores."""
+    costs whatever the load; ``2 x`` it bounds the 2-worker speed-up on two idle cores.
+    ``*_per_round`` speed-ups are medians of the ratios within each round (the two paths of a
+    round ran a few seconds apart, so they share the machine's state more than medians do)."""
     med = {k: round(statistics.median(v)) for k, v in rates.items()}
     per_round = {k: [round(x) for x in v] for k, v in rates.items()}
     cpu_med = {k: round(statistics.median(v), 1) for k, v in cpu.items()}
@@ -201,7 +313,20 @@ def _summary(head: dict, rates: dict, loads: list, cpu: dict) -> dict:
         out["speedup_2_vs_1_workers"] = round(med["workers_2"] / med["workers_1"], 3)
         out["speedup_2_workers_vs_gym_async_2"] = round(med["workers_2"] / med["gym_async_2"],
                                                         3)
+        out["speedup_2_vs_1_workers_per_round"] = _ratio(rates, "workers_2", "workers_1")
+    if "ceiling_2" in med:
+        out["ceiling_speedup_2_vs_1"] = round(med["ceiling_2"] / med["ceiling_1"], 3)
+        out["ceiling_speedup_2_vs_1_per_round"] = _ratio(rates, "ceiling_2", "ceiling_1")
+        out["fraction_of_ceiling"] = round(out["speedup_2_vs_1_workers"]
+                                           / out["ceiling_speedup_2_vs_1"], 3)
+        out["fraction_of_ceiling_per_round"] = round(
+            out["speedup_2_vs_1_workers_per_round"] / out["ceiling_speedup_2_vs_1_per_round"],
+            3)
     return out
+
+
+def _ratio(rates: dict, a: str, b: str) -> float:
+    return round(statistics.median(x / y for x, y in zip(rates[a], rates[b])), 3)
 
 
 def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, horizon: int,
@@ -280,4 +405,7 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:2] == [_CEILING_CHILD]:
+        _ceiling_child(sys.argv[2])
+    else:
+        main()
