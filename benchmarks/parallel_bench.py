@@ -4,6 +4,8 @@ Three ways to step the same environments, measured alternately round by round in
 
 * ``old``: :class:`~aedist_ros.sim.base.VectorTaskEnv` (one process, the path before workers);
 * ``workers_W``: :class:`~aedist_ros.sim.parallel.ParallelVectorEnv` with W workers;
+  ``workers_2_block`` the same with ``spin_us=0`` (every wait blocks in the pipe read: the
+  hand-off before the spin-then-block wait);
 * ``threads_2``: the thread alternative (:class:`ThreadedVectorEnv`, 2 threads);
 * ``gym_async_2``: Gymnasium's own ``gymnasium.vector.AsyncVectorEnv`` with 2 sub-environment
   processes (what a user would pick instead), over the same environment class and kwargs;
@@ -249,6 +251,9 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
     for w in worker_counts():
         envs[f"workers_{w}"] = ParallelVectorEnv(FAMILIES[family], family, env_kwargs,
                                                  num_envs, w)
+    if "workers_2" in envs:             # the same without the spin (always a blocking wait)
+        envs["workers_2_block"] = ParallelVectorEnv(FAMILIES[family], family, env_kwargs,
+                                                    num_envs, 2, spin_us=0)
     for v in envs.values():
         v.set_tasks(tasks)
     gym_env = _gym_async(family, env_kwargs)

@@ -180,3 +180,28 @@ def test_env_that_raises_stops_the_sampler_with_env_and_seed():
                                           r"at step 0: ValueError: action has 2 NaN"):
         s.sample(pol, tasks)
     s.close()
+
+
+@pytest.mark.parametrize("bad", [-1.0, 1e6, True, "50", None])
+def test_bad_spin_is_a_one_line_error(bad):
+    with pytest.raises(ValueError, match=r"spin_us must be a number in \[0, 100000\]"):
+        ParallelVectorEnv(FAMILIES["point_goal"], "point_goal", {}, 2, 1, spin_us=bad)
+
+
+@needs_two
+def test_blocking_and_spinning_waits_give_the_same_steps():
+    # the wait is spin-then-block by default; spin_us=0 always blocks: only speed differs
+    out = []
+    for spin in (0.0, 50.0, 1e5):
+        par = ParallelVectorEnv(FAMILIES["point_goal"], "point_goal", {}, 5, 2, spin_us=spin)
+        try:
+            par.set_tasks([Task.make("point_goal", goal=(0.1 * i, 0.2)) for i in range(5)])
+            rng = np.random.default_rng(4)
+            rows = [par.reset(seed=7)]
+            for _ in range(12):
+                rows.extend(par.step(rng.uniform(-1, 1, (5, 2)))[:4])
+            out.append(rows)
+        finally:
+            par.close()
+    for other in out[1:]:
+        assert all(np.array_equal(x, y) for x, y in zip(out[0], other))

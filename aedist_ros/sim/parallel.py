@@ -9,6 +9,16 @@ Actions go to the workers and observations, rewards and flags come back through 
 memory-mapped buffer; per step one short JSON message goes to each worker over a pipe and one
 comes back (nothing is pickled). The GIL is never shared: each worker is a process.
 
+Waiting is spin-then-block: beside every message, the sender bumps a sequence counter in the
+shared buffer (after writing the message, so a bumped counter means the message is there),
+and a receiver polls that counter for up to ``spin_us`` microseconds before it blocks in the
+pipe read. A step's command and reply thus reach a worker that is still spinning without a
+wake-up of a sleeping process (tens of microseconds on a virtual machine, per step, per
+direction), while a worker left idle for longer (the policy forward, a TRPO step) sleeps in
+the kernel and uses no CPU. The pipe stays the only channel that is waited on: a counter that
+is never bumped (a dead worker) only ends the spin, and the blocking read then reports end of
+file, so nothing can hang on a lost wake-up.
+
 Results do not depend on ``num_workers``: environment ``i`` is always built the same way,
 gets reset seed ``seed + i`` (as :class:`~aedist_ros.sim.base.VectorTaskEnv`) and steps with
 row ``i`` of the actions, so 1, 2 or 16 workers give bitwise identical observations and
@@ -34,6 +44,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 import traceback
 from multiprocessing import connection
 from typing import Any, Mapping, Optional, Sequence
@@ -146,27 +157,49 @@ class _EnvFailure(Exception):
         self.k, self.t, self.what = k, t, what
 
 
-_FLOAT_BUFS = ("act", "obs", "rew")
-_BUF_ORDER = ("act", "obs", "rew", "term", "trunc", "active")
+_DTYPES = {"seq": np.int64, "act": np.float64, "obs": np.float64, "rew": np.float64,
+           "term": np.uint8, "trunc": np.uint8, "active": np.uint8}
+#: ``seq[k, CMD]``: commands the parent has written to worker ``k``; ``seq[k, REPLY]``:
+#: replies worker ``k`` has written (each on its own 64-byte cache line)
+_CMD, _REPLY = 0, 8
 
 
-def _layout(n: int, obs_dim: int, act_dim: int) -> tuple[dict, int]:
+def _layout(n: int, obs_dim: int, act_dim: int, workers: int = 1) -> tuple[dict, int]:
     """Byte offsets and shapes of the shared buffers; returns ``(layout, total bytes)``."""
-    shapes = {"act": (n, act_dim), "obs": (n, obs_dim), "rew": (n,), "term": (n,),
-              "trunc": (n,), "active": (n,)}
+    shapes = {"seq": (workers, 16), "act": (n, act_dim), "obs": (n, obs_dim), "rew": (n,),
+              "term": (n,), "trunc": (n,), "active": (n,)}
     out, off = {}, 0
-    for k in _BUF_ORDER:
-        dtype = np.float64 if k in _FLOAT_BUFS else np.uint8
+    for k, dtype in _DTYPES.items():
         size = int(np.prod(shapes[k])) * np.dtype(dtype).itemsize
         out[k] = (off, shapes[k], dtype)
-        off += -(-size // 8) * 8
-    return out, max(off, 8)
+        off += -(-size // 64) * 64
+    return out, max(off, 64)
 
 
-def _views(buf, n: int, obs_dim: int, act_dim: int) -> dict:
-    layout, _ = _layout(n, obs_dim, act_dim)
+def _views(buf, n: int, obs_dim: int, act_dim: int, workers: int = 1) -> dict:
+    layout, _ = _layout(n, obs_dim, act_dim, workers)
     return {k: np.ndarray(shape, dtype=dtype, buffer=buf, offset=off)
             for k, (off, shape, dtype) in layout.items()}
+
+
+#: default bound of the spin before a blocking wait (microseconds)
+SPIN_US = 200.0
+
+
+_yield = getattr(os, "sched_yield", lambda: None)
+
+
+def _spin(seq: np.ndarray, k: int, col: int, target: int, spin_s: float) -> None:
+    """Poll ``seq[k, col]`` until it reaches ``target`` or ``spin_s`` seconds have passed.
+
+    Every poll yields the CPU (``sched_yield``): on an idle core that returns at once, on an
+    oversubscribed machine it lets the process being waited for run instead of the spinner."""
+    if spin_s <= 0.0 or seq[k, col] >= target:
+        return
+    clock = time.perf_counter
+    end = clock() + spin_s
+    while seq[k, col] < target and clock() < end:
+        _yield()
 
 
 def _send(conn: connection.Connection, msg: Any) -> None:
@@ -189,21 +222,32 @@ def worker_main(argv: Optional[Sequence[str]] = None) -> None:  # pragma: no cov
     wconn = connection.Connection(int(args[1]), readable=False)
     try:
         cfg = _recv(rconn)
-        n, d, a = cfg["n"], cfg["obs_dim"], cfg["act_dim"]
+        n, d, a, w, k = cfg["n"], cfg["obs_dim"], cfg["act_dim"], cfg["workers"], cfg["k"]
+        spin_s = float(cfg["spin_us"]) * 1e-6
         with open(cfg["buffer"], "r+b") as fh:
-            buf = mmap.mmap(fh.fileno(), _layout(n, d, a)[1])
+            buf = mmap.mmap(fh.fileno(), _layout(n, d, a, w)[1])
         envs = _make_envs(cfg["entry"], cfg["family"], cfg["env_kwargs"], len(cfg["index"]))
-        sl = _Slice(envs, np.asarray(cfg["index"], dtype=np.int64), _views(buf, n, d, a))
+        views = _views(buf, n, d, a, w)
+        seq = views["seq"]
+        sl = _Slice(envs, np.asarray(cfg["index"], dtype=np.int64), views)
         _send(wconn, ["ready"])
     except Exception as exc:  # noqa: BLE001 - reported by the parent
         _send(wconn, ["error", None, f"could not build its environments: "
                                      f"{type(exc).__name__}: {exc}"])
         return
+    received = 0
+
+    def reply(msg: Any) -> None:
+        _send(wconn, msg)
+        seq[k, _REPLY] = received       # after the message: a bumped counter means it is there
+
     while True:
+        _spin(seq, k, _CMD, received + 1, spin_s)
         try:
             msg = _recv(rconn)
         except (EOFError, OSError):
             return
+        received += 1
         cmd = msg[0]
         try:
             if cmd == "step":
@@ -215,20 +259,20 @@ def worker_main(argv: Optional[Sequence[str]] = None) -> None:  # pragma: no cov
             elif cmd == "close":
                 for env in sl.envs:
                     env.close()
-                _send(wconn, ["ok"])
+                reply(["ok"])
                 return
-            _send(wconn, ["ok"])
+            reply(["ok"])
         except _EnvFailure as f:
-            _send(wconn, ["error", f.k, f"{sl.describe(f.k)} at step {f.t}: {f.what}"])
+            reply(["error", f.k, f"{sl.describe(f.k)} at step {f.t}: {f.what}"])
         except Exception as exc:  # noqa: BLE001 - one line to the parent, details to stderr
             traceback.print_exc()
-            _send(wconn, ["error", None, f"{cmd} failed: {type(exc).__name__}: {exc}"])
+            reply(["error", None, f"{cmd} failed: {type(exc).__name__}: {exc}"])
 
 
 class _Worker:
     """Parent-side handle of one worker process."""
 
-    def __init__(self, k: int, cfg: dict) -> None:
+    def __init__(self, k: int, cfg: dict, seq: np.ndarray) -> None:
         c_read, p_write = os.pipe()     # parent -> child commands
         p_read, c_write = os.pipe()     # child -> parent replies
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
@@ -241,6 +285,8 @@ class _Worker:
             os.close(c_read)
             os.close(c_write)
         self.k = k
+        self.seq = seq
+        self.sent = 0                   # commands written (the set-up message not counted)
         self.send_conn = connection.Connection(p_write, readable=False)
         self.recv_conn = connection.Connection(p_read, writable=False)
         _send(self.send_conn, cfg)
@@ -254,6 +300,8 @@ class _Worker:
             _send(self.send_conn, msg)
         except (BrokenPipeError, OSError):
             pass                        # a dead worker: its reply channel reports it
+        self.sent += 1
+        self.seq[self.k, _CMD] = self.sent    # after the message: the worker may read it now
 
     def exit_status(self) -> str:
         try:
@@ -294,17 +342,25 @@ class ParallelVectorEnv:
     num_workers:
         Workers, 1 .. :func:`available_cores` (1: everything in the calling process); more
         workers than environments are not started.
+    spin_us:
+        How long a waiting side polls the shared sequence counter before it blocks in the
+        pipe read (microseconds, default :data:`SPIN_US`; 0: always block). Only speed
+        depends on it.
 
     ``step`` returns ``obs, rewards, terminated, truncated, {}`` (reward terms are not
     gathered). After a :class:`WorkerError` the vector env is closed.
     """
 
     def __init__(self, entry: str, family: str, env_kwargs: Optional[Mapping[str, Any]],
-                 num_envs: int, num_workers: int = 1) -> None:
+                 num_envs: int, num_workers: int = 1, spin_us: float = SPIN_US) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
                 or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         num_workers = check_num_workers(num_workers)
+        if isinstance(spin_us, bool) or not isinstance(spin_us, (int, float, np.number)) \
+                or not 0.0 <= float(spin_us) <= 1e5:
+            raise ValueError(f"spin_us must be a number in [0, 100000], got {spin_us!r}")
+        self.spin_s = float(spin_us) * 1e-6
         self.num_envs = n = int(num_envs)
         self.num_workers = w = min(num_workers, n)
         self.entry, self.family = entry, family
@@ -321,7 +377,7 @@ class ParallelVectorEnv:
         self.act_dim = a = int(np.prod(first.action_space.shape))
         self.obs_names = first.obs_names
         self.action_names = first.action_names
-        size = _layout(n, d, a)[1]
+        size = _layout(n, d, a, w)[1]
         self._path: Optional[str] = None
         if w > 1:
             shm_dir = "/dev/shm" if os.path.isdir("/dev/shm") else None
@@ -333,7 +389,7 @@ class ParallelVectorEnv:
                 os.close(fd)            # the mapping stays valid
         else:
             self._buf = bytearray(size)
-        self._b = _views(self._buf, n, d, a)
+        self._b = _views(self._buf, n, d, a, w)
         self._own = _Slice(envs, self._index[0], self._b)
         self._tasks: list[Optional[Task]] = [None] * n
         for i, env in zip(self._index[0], envs):
@@ -341,10 +397,11 @@ class ParallelVectorEnv:
         self._seed: Optional[int] = None
         try:
             for k in range(1, w):
-                cfg = {"n": n, "obs_dim": d, "act_dim": a, "buffer": self._path,
-                       "entry": entry, "family": family, "env_kwargs": self.env_kwargs,
+                cfg = {"n": n, "obs_dim": d, "act_dim": a, "workers": w, "k": k,
+                       "spin_us": float(spin_us), "buffer": self._path, "entry": entry,
+                       "family": family, "env_kwargs": self.env_kwargs,
                        "index": self._index[k].tolist()}
-                self.workers.append(_Worker(k, cfg))
+                self.workers.append(_Worker(k, cfg, self._b["seq"]))
         except Exception:
             self.close()
             raise
@@ -463,12 +520,16 @@ class ParallelVectorEnv:
     def _gather(self, what: str, raise_errors: bool = True) -> None:
         """Wait for one reply from every worker; a dead worker or an error is fatal.
 
-        The replies are read in worker order (all are needed; no selector per step). A
-        worker that dies closes its reply pipe, so reading it ends at once (end of file): a
-        dead worker never leaves the caller waiting.
+        The replies are read in worker order (all are needed; no selector per step), each
+        after a bounded spin on its reply counter (one ``spin_us`` budget for all). A worker
+        that dies closes its reply pipe, so reading it ends at once (end of file): a dead
+        worker never leaves the caller waiting.
         """
         errors: list[str] = []
+        seq = self._b["seq"]
+        end = time.perf_counter() + self.spin_s
         for wk in self.workers:
+            _spin(seq, wk.k, _REPLY, wk.sent, end - time.perf_counter())
             try:
                 msg = _recv(wk.recv_conn)
             except (EOFError, OSError, ValueError):
