@@ -39,7 +39,7 @@ import torch
 
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, total_steps
-from aedist_ros.sim import FAMILIES, VectorTaskEnv, env_class
+from aedist_ros.sim import FAMILIES, Task, VectorTaskEnv, env_class
 from aedist_ros.sim.parallel import ParallelVectorEnv, _layout, _Slice, _views, available_cores
 
 _CEILING_CHILD = "--ceiling-child"
@@ -161,7 +161,7 @@ def _ceiling_child(cfg_text: str) -> None:  # pragma: no cover - a benchmark sub
     family, kw, n, index = cfg["family"], cfg["env_kwargs"], cfg["num_envs"], cfg["index"]
     make = _make(family, kw)
     probe = make()
-    tasks = probe.sample_tasks(n, np.random.default_rng(cfg["seed"]))
+    tasks = [Task.from_dict(t) for t in cfg["tasks"]]
     d = int(np.prod(probe.observation_space.shape))
     a_dim = int(np.prod(probe.action_space.shape))
     probe.close()
@@ -195,13 +195,15 @@ class Ceiling:
     Each keeps its envs for the whole benchmark; :meth:`run` times one round from the moment
     every process has its actions ready (``go`` written to all) until all have answered."""
 
-    def __init__(self, family: str, env_kwargs: dict, num_envs: int, steps: int, procs: int,
-                 seed: int = 0) -> None:
+    def __init__(self, family: str, env_kwargs: dict, tasks: Sequence[Any], steps: int,
+                 procs: int, seed: int = 0) -> None:
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
                    MKL_NUM_THREADS="1")
         self.procs = []
+        num_envs = len(tasks)
         for k in range(procs):
             cfg = {"family": family, "env_kwargs": env_kwargs, "num_envs": num_envs,
+                   "tasks": [t.to_dict() for t in tasks],
                    "index": list(range(k, num_envs, procs)), "seed": seed, "steps": steps}
             self.procs.append(subprocess.Popen(
                 [sys.executable, os.path.abspath(__file__), _CEILING_CHILD, json.dumps(cfg)],
@@ -257,7 +259,7 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
     for v in envs.values():
         v.set_tasks(tasks)
     gym_env = _gym_async(family, env_kwargs)
-    ceilings = {f"ceiling_{w}": Ceiling(family, env_kwargs, num_envs, steps, w, seed)
+    ceilings = {f"ceiling_{w}": Ceiling(family, env_kwargs, tasks, steps, w, seed)
                 for w in worker_counts()}
     rng = np.random.default_rng(seed)
     rates: dict[str, list[float]] = {k: [] for k in list(envs) + ["gym_async_2"]
@@ -347,6 +349,10 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
         s.sample(policy, tasks)                        # warm-up: builds the envs and workers
     kw = dict(first.env_kwargs)
     gym_env = _gym_async(family, kw)
+    # the machine's ceiling for this env work: the same envs (tasks x trajs) and horizon,
+    # random actions, in one vs two independent processes
+    ceilings = {f"ceiling_{w}": Ceiling(family, kw, [t for t in tasks for _ in range(trajs)],
+                                        horizon, w, seed) for w in worker_counts()}
     std = np.exp(policy.log_std.detach().double().numpy())
     noise = np.random.default_rng(seed + 1)
 
@@ -355,11 +361,16 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
             mean = policy.mean_log_std(torch.as_tensor(obs, dtype=policy.dtype))[0]
             mean = mean.double().numpy()
         return mean + std * noise.standard_normal(mean.shape)
-    rates: dict[str, list[float]] = {k: [] for k in list(samplers) + ["gym_async_2"]}
+    rates: dict[str, list[float]] = {k: [] for k in list(samplers) + ["gym_async_2"]
+                                     + list(ceilings)}
     cpu: dict[str, list[float]] = {k: [] for k in rates}
     loads = [load()]
     same: Optional[bool] = True
-    for _ in range(rounds):
+    for r in range(rounds):
+        for name, c in ceilings.items():
+            count, wall, cpu_s = c.run(r)
+            rates[name].append(count / wall)
+            cpu[name].append(cpu_s / count * 1e6)
         results = {}
         for name, s in samplers.items():
             c0, t0 = cpu_seconds(_pids(s)), time.perf_counter()
@@ -378,6 +389,8 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
         loads.append(load())
     for s in samplers.values():
         s.close()
+    for c in ceilings.values():
+        c.close()
     gym_env.close()
     out = _summary({"family": family, "env_kwargs": kw, "num_tasks": num_tasks,
                     "trajs_per_task": trajs, "horizon": horizon, "rounds": rounds,
