@@ -243,6 +243,8 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20000, help="single-env steps to time")
     ap.add_argument("--quick", action="store_true", help="tiny run (smoke test)")
+    ap.add_argument("--parallel-rounds", type=int, default=5,
+                    help="alternating rounds of the parallel-stepping comparison")
     ap.add_argument("--out", default=None, help="also write the JSON object to this file")
     args = ap.parse_args(argv)
     steps = 400 if args.quick else args.steps
@@ -263,7 +265,7 @@ def main(argv=None) -> dict:
         # AsyncVectorEnv (2 workers) on the same envs, random actions (preset torque actions)
         "parallel": parallel_bench.bench_env_stepping(
             "ant_direction", {"action_scale": 150.0, "frame_skip": 2}, 8 if args.quick else 40,
-            50 if args.quick else 200, rounds),
+            50 if args.quick else 200, 1 if args.quick else args.parallel_rounds),
     }
     if args.out:
         with open(args.out, "w") as fh:

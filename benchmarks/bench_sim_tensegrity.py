@@ -76,6 +76,8 @@ def main(argv=None) -> dict:
                    help="batched steps per VectorTaskEnv size")
     p.add_argument("--parallel-envs", type=int, default=20,
                    help="environments of the parallel-stepping comparison")
+    p.add_argument("--parallel-rounds", type=int, default=5,
+                   help="alternating rounds of the parallel-stepping comparison")
     p.add_argument("--out", default=None, help="also write the JSON object to this file")
     args = p.parse_args(argv)
     rng = np.random.default_rng(0)
@@ -120,7 +122,8 @@ def main(argv=None) -> dict:
         # the old VectorTaskEnv, ParallelVectorEnv on 1 and 2 workers and gymnasium's
         # AsyncVectorEnv (2 workers) on the same envs, random actions
         "parallel": parallel_bench.bench_env_stepping("tensegrity_incline", {}, args.parallel_envs,
-                                                      args.vector_steps, 3),
+                                                      args.vector_steps,
+                                                      args.parallel_rounds),
         "load_average": parallel_bench.load(),
     }
     if args.out:
