@@ -301,6 +301,68 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
                      "steps_per_round": steps, "rounds": rounds}, rates, loads, cpu)
 
 
+def bench_handoff(family: str, env_kwargs: dict, num_envs: int, steps: int, rounds: int,
+                  seed: int = 0) -> dict:
+    """Where a 2-worker batch step's wall time goes, spin-then-block (default) vs blocking.
+
+    Each batch step of :class:`ParallelVectorEnv` is split, in the calling process, into
+    ``send`` (actions into the shared buffer, one message per worker), ``own`` (worker 0's
+    envs, stepped here), ``wait`` (until every other worker has answered) and ``copy`` (the
+    returned arrays); medians over all steps of all rounds, microseconds per batch step.
+    ``worker_cpu_us`` is worker 1's CPU per batch step (its env work plus its waiting)."""
+    if available_cores() < 2:
+        return {"skipped": "needs 2 cores"}
+    probe = _make(family, env_kwargs)()
+    tasks = probe.sample_tasks(num_envs, np.random.default_rng(seed))
+    a_dim = int(np.prod(probe.action_space.shape))
+    probe.close()
+    out: dict[str, Any] = {"family": family, "num_envs": num_envs, "steps_per_round": steps,
+                           "rounds": rounds, "load_average": [load()]}
+    variants = {"spin": ParallelVectorEnv(FAMILIES[family], family, env_kwargs, num_envs, 2),
+                "block": ParallelVectorEnv(FAMILIES[family], family, env_kwargs, num_envs, 2,
+                                           spin_us=0)}
+    parts: dict[str, dict[str, list[float]]] = {
+        k: {p: [] for p in ("send", "own", "wait", "copy", "total")} for k in variants}
+    wcpu: dict[str, list[float]] = {k: [] for k in variants}
+    clock = time.perf_counter
+    for v in variants.values():
+        v.set_tasks(tasks)
+    for r in range(rounds):
+        acts = _round_actions(seed, r, steps, num_envs, a_dim)
+        for name, v in variants.items():
+            v.reset(seed=seed + 1000 * r)
+            b, rec = v._b, parts[name]
+            c0, n_steps = cpu_seconds(_pids(v)) - time.process_time(), 0
+            for a in acts:
+                if not b["active"].any():
+                    break
+                t0 = clock()
+                b["act"][:] = a
+                for wk in v.workers:
+                    wk.send(["step"])
+                t1 = clock()
+                v._run_own(v._own.step)
+                t2 = clock()
+                v._gather("step")
+                t3 = clock()
+                (b["obs"].copy(), b["rew"].copy(), b["term"].astype(bool),
+                 b["trunc"].astype(bool))
+                t4 = clock()
+                for key, x in (("send", t1 - t0), ("own", t2 - t1), ("wait", t3 - t2),
+                               ("copy", t4 - t3), ("total", t4 - t0)):
+                    rec[key].append(x * 1e6)
+                n_steps += 1
+            wcpu[name].append((cpu_seconds(_pids(v)) - time.process_time() - c0)
+                              / max(n_steps, 1) * 1e6)
+        out["load_average"].append(load())
+    for v in variants.values():
+        v.close()
+    for name in variants:
+        out[name] = {k: round(statistics.median(x), 1) for k, x in parts[name].items()}
+        out[name]["worker_cpu_us"] = round(statistics.median(wcpu[name]), 1)
+    return out
+
+
 def _summary(head: dict, rates: dict, loads: list, cpu: dict) -> dict:
     """Medians; ``cpu_us_per_step`` counts every process involved (parent and workers), so
     ``cpu_efficiency_2_workers`` (1-worker CPU / 2-worker CPU per step) is what the hand-off
@@ -401,7 +463,8 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
 
 def main(argv=None) -> dict:
     """Env stepping only (Ant and tensegrity), one JSON object: the quick comparison of the
-    old path, 2 threads, 1 and 2 worker processes and AsyncVectorEnv."""
+    old path, 2 threads, 1 and 2 worker processes, AsyncVectorEnv and the machine's ceiling,
+    plus where a 2-worker step's time goes (``handoff_*``)."""
     import argparse
     import json
     ap = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
@@ -413,7 +476,12 @@ def main(argv=None) -> dict:
                                                {"action_scale": 150.0, "frame_skip": 2}, 40,
                                                100, args.rounds),
            "tensegrity_incline": bench_env_stepping("tensegrity_incline", {}, 20, 25,
-                                                    args.rounds)}
+                                                    args.rounds),
+           "handoff_ant_direction": bench_handoff("ant_direction",
+                                                  {"action_scale": 150.0, "frame_skip": 2}, 40,
+                                                  100, args.rounds),
+           "handoff_tensegrity_incline": bench_handoff("tensegrity_incline", {}, 20, 25,
+                                                       args.rounds)}
     text = json.dumps(out, indent=1)
     if args.out:
         with open(args.out, "w") as fh:
