@@ -343,7 +343,7 @@ def bench_handoff(family: str, env_kwargs: dict, num_envs: int, steps: int, roun
                 t1 = clock()
                 v._run_own(v._own.step)
                 t2 = clock()
-                v._gather("step")
+                v._gather("step", extra_s=0.25 * (t2 - t1) if v.spin_s > 0 else 0.0)
                 t3 = clock()
                 (b["obs"].copy(), b["rew"].copy(), b["term"].astype(bool),
                  b["trunc"].astype(bool))

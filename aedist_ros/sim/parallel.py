@@ -462,8 +462,12 @@ class ParallelVectorEnv:
         b["act"][:] = actions
         for wk in self.workers:
             wk.send(["step"])
+        t0 = time.perf_counter()
         self._run_own(self._own.step)
-        self._gather("step")
+        # the others stepped as many envs as this process: while the spin is on, wait for
+        # them a quarter of this process's own step longer before blocking
+        extra = 0.25 * (time.perf_counter() - t0) if self.spin_s > 0.0 else 0.0
+        self._gather("step", extra_s=extra)
         return (b["obs"].copy(), b["rew"].copy(), b["term"].astype(bool),
                 b["trunc"].astype(bool), {})
 
@@ -517,17 +521,17 @@ class ParallelVectorEnv:
         return (f"worker {k} (pid {self.workers[k - 1].pid}; {span}; tasks "
                 f"{shown or 'unset'}; reset seeds {seeds})")
 
-    def _gather(self, what: str, raise_errors: bool = True) -> None:
+    def _gather(self, what: str, raise_errors: bool = True, extra_s: float = 0.0) -> None:
         """Wait for one reply from every worker; a dead worker or an error is fatal.
 
         The replies are read in worker order (all are needed; no selector per step), each
-        after a bounded spin on its reply counter (one ``spin_us`` budget for all). A worker
-        that dies closes its reply pipe, so reading it ends at once (end of file): a dead
-        worker never leaves the caller waiting.
+        after a bounded spin on its reply counter (one budget of ``spin_us`` plus
+        ``extra_s`` seconds for all). A worker that dies closes its reply pipe, so reading
+        it ends at once (end of file): a dead worker never leaves the caller waiting.
         """
         errors: list[str] = []
         seq = self._b["seq"]
-        end = time.perf_counter() + self.spin_s
+        end = time.perf_counter() + self.spin_s + extra_s
         for wk in self.workers:
             _spin(seq, wk.k, _REPLY, wk.sent, end - time.perf_counter())
             try:
