@@ -400,7 +400,13 @@ def _ratio(rates: dict, a: str, b: str) -> float:
 
 def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, horizon: int,
                    rounds: int, seed: int = 0, hidden=(100, 100)) -> dict:
-    """Trajectory collection with the same policy: BatchSampler (1, 2 workers) vs Async."""
+    """Trajectory collection with the same policy: BatchSampler (1, 2 workers) vs Async.
+
+    ``serial_share``: the 1-worker sampler's wall time outside its vector env's ``step``
+    (policy forward, noise, buffers, baseline fit, GAE: what stays in the calling process
+    whatever the worker count), as a share of its whole ``sample`` call, median over rounds;
+    ``amdahl_bound_2_workers`` = 1 / (serial + (1 - serial) / ceiling speed-up) is then the
+    best the 2-worker sampler can do on this machine without overlapping that part."""
     samplers = {f"workers_{w}": BatchSampler(family, trajs, horizon, env_kwargs, seed=seed,
                                              num_workers=w) for w in worker_counts()}
     first = next(iter(samplers.values()))
@@ -409,6 +415,10 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
     tasks = first.sample_tasks(num_tasks, np.random.default_rng(seed))
     for s in samplers.values():
         s.sample(policy, tasks)                        # warm-up: builds the envs and workers
+    in_step = [0.0]
+    for venv in first._venvs.values():                 # the 1-worker sampler's env time
+        venv.step = _timed(venv.step, in_step)
+    serial: list[float] = []
     kw = dict(first.env_kwargs)
     gym_env = _gym_async(family, kw)
     # the machine's ceiling for this env work: the same envs (tasks x trajs) and horizon,
@@ -435,9 +445,13 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
             cpu[name].append(cpu_s / count * 1e6)
         results = {}
         for name, s in samplers.items():
+            in_step[0] = 0.0
             c0, t0 = cpu_seconds(_pids(s)), time.perf_counter()
             eps = s.sample(policy, tasks)
-            rates[name].append(total_steps(eps) / (time.perf_counter() - t0))
+            wall = time.perf_counter() - t0
+            if s is first:
+                serial.append(1.0 - in_step[0] / wall)
+            rates[name].append(total_steps(eps) / wall)
             cpu[name].append((cpu_seconds(_pids(s)) - c0) / total_steps(eps) * 1e6)
             results[name] = eps
         if len(results) == 2:
@@ -458,7 +472,23 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
                     "trajs_per_task": trajs, "horizon": horizon, "rounds": rounds,
                     "policy": f"GaussianMLP {list(hidden)}"}, rates, loads, cpu)
     out["bitwise_equal_1_vs_2_workers"] = same if len(samplers) == 2 else None
+    out["serial_share"] = round(statistics.median(serial), 4)
+    if "ceiling_speedup_2_vs_1" in out:
+        c = out["ceiling_speedup_2_vs_1"]
+        out["amdahl_bound_2_workers"] = round(1.0 / (out["serial_share"]
+                                                     + (1.0 - out["serial_share"]) / c), 3)
     return out
+
+
+def _timed(fn, acc: list):
+    """``fn`` adding its wall time to ``acc[0]``."""
+    def wrapped(*args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            acc[0] += time.perf_counter() - t0
+    return wrapped
 
 
 def main(argv=None) -> dict:
