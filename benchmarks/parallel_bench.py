@@ -402,8 +402,9 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
                    rounds: int, seed: int = 0, hidden=(100, 100)) -> dict:
     """Trajectory collection with the same policy: BatchSampler (1, 2 workers) vs Async.
 
-    ``serial_share``: the 1-worker sampler's wall time outside its vector env's ``step``
-    (policy forward, noise, buffers, baseline fit, GAE: what stays in the calling process
+    ``serial_share``: the 1-worker sampler's wall time outside its vector env's ``step``,
+    ``reset`` and ``set_tasks`` (policy forward, noise, buffers, baseline fit, GAE: what
+    stays in the calling process
     whatever the worker count), as a share of its whole ``sample`` call, median over rounds;
     ``amdahl_bound_2_workers`` = 1 / (serial + (1 - serial) / ceiling speed-up) is then the
     best the 2-worker sampler can do on this machine without overlapping that part."""
@@ -417,7 +418,8 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
         s.sample(policy, tasks)                        # warm-up: builds the envs and workers
     in_step = [0.0]
     for venv in first._venvs.values():                 # the 1-worker sampler's env time
-        venv.step = _timed(venv.step, in_step)
+        for name in ("step", "reset", "set_tasks"):
+            setattr(venv, name, _timed(getattr(venv, name), in_step))
     serial: list[float] = []
     kw = dict(first.env_kwargs)
     gym_env = _gym_async(family, kw)
