@@ -501,6 +501,9 @@ def main(argv=None) -> dict:
     import json
     ap = argparse.ArgumentParser(description=main.__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=3, help="alternating rounds")
+    ap.add_argument("--sampling", action="store_true",
+                    help="also the sampler with a policy (bench_learn.py's parallel_sampler "
+                         "settings: ant_direction 10 x 40 x 200, tensegrity 10 x 10 x 100)")
     ap.add_argument("--out", default=None, help="also write the JSON object to this file")
     args = ap.parse_args(argv)
     out = {"machine": f"{os.cpu_count()} CPUs, {available_cores()} available",
@@ -514,6 +517,12 @@ def main(argv=None) -> dict:
                                                   100, args.rounds),
            "handoff_tensegrity_incline": bench_handoff("tensegrity_incline", {}, 20, 25,
                                                        args.rounds)}
+    if args.sampling:
+        from aedist_ros.learn.config import load_preset
+        out["sampling_ant_direction"] = bench_sampling(
+            "ant_direction", load_preset("ant_direction").env_kwargs, 10, 40, 200, args.rounds)
+        out["sampling_tensegrity_incline"] = bench_sampling("tensegrity_incline", {}, 10, 10,
+                                                            100, args.rounds)
     text = json.dumps(out, indent=1)
     if args.out:
         with open(args.out, "w") as fh:
