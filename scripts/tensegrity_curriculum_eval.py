@@ -28,7 +28,7 @@ def rows(directory: Path, inclines, episodes: int) -> list[dict]:
     for path in sorted(directory.glob("gait_*.safetensors")):
         st = load_checkpoint(path).state
         own = float(st["task"]["params"]["incline"])
-        for inc in sorted({own, *[i for i in inclines if i >= own]}):
+        for inc in sorted({own, *[float(i) for i in inclines if i >= own]}):
             res = evaluate(str(path), ENV, f"tensegrity_incline:incline={inc:g}",
                            env_kwargs=KWARGS, episodes=episodes, seed=0, sampled=False)
             m = res["mean"]
@@ -67,7 +67,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dir", default="results/tensegrity_locomotion/curriculum")
     ap.add_argument("--episodes", type=int, default=5)
-    ap.add_argument("--inclines", type=float, nargs="+", default=[15, 17.5, 20, 22, 24])
+    ap.add_argument("--inclines", type=float, nargs="+", default=[15.0, 17.5, 20.0, 22.0, 24.0])
     args = ap.parse_args()
     d = Path(args.dir)
     table = rows(d, args.inclines, args.episodes)
