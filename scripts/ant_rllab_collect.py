@@ -81,13 +81,15 @@ def _oracle_row(hash_dir: Path, slug: str, done: bool) -> dict:
     curve = st["curve"]
     best = hash_dir / (f"{slug}.safetensors" if done else f"{slug}.partial.best.safetensors")
     ev = _evaluate_oracle(best, st.get("task_name", slug)) if best.is_file() else {}
-    if r_expert is None:
-        r_expert = ev.get("sampled")
+    trainer_r = r_expert       # the expert trainer's own evaluation (finished runs only)
+    if ev:
+        r_expert = ev["sampled"]
     return {"task": st.get("task_name", slug), "finished": done, "iterations": len(curve),
             "env_steps": int(st["env_steps"][-1]) if st["env_steps"] else 0,
             "best_training_return": float(max(curve)) if curve else None,
             "last10_training_return": float(np.mean(curve[-10:])) if curve else None,
             "expert_return": r_expert, "expert_return_mean_action": ev.get("mean_action"),
+            "expert_return_trainer": trainer_r,
             "eval_episodes": ev.get("episodes"), "curve": [round(c, 3) for c in curve]}
 
 
