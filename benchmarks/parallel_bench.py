@@ -151,6 +151,24 @@ def _round_async(venv, tasks: Sequence[Any], trajs: int, horizon: int, seed: int
     return steps
 
 
+def _time_async(gym_env, rates: dict, cpu: dict, tasks, trajs: int, horizon: int, seed: int,
+                act) -> None:
+    """One timed :func:`_round_async` round of AsyncVectorEnv: env steps/s and CPU us per env
+    step appended under ``gym_async_2``."""
+    c0, t0 = cpu_seconds(_pids(gym_env)), time.perf_counter()
+    count = _round_async(gym_env, tasks, trajs, horizon, seed, act)
+    rates["gym_async_2"].append(count / (time.perf_counter() - t0))
+    cpu["gym_async_2"].append((cpu_seconds(_pids(gym_env)) - c0) / count * 1e6)
+
+
+def _run_ceilings(ceilings: dict, r: int, rates: dict, cpu: dict) -> None:
+    """Round ``r`` of every :class:`Ceiling`: env steps/s and CPU us per env step appended."""
+    for name, c in ceilings.items():
+        count, wall, cpu_s = c.run(r)
+        rates[name].append(count / wall)
+        cpu[name].append(cpu_s / count * 1e6)
+
+
 def _round_actions(seed: int, r: int, steps: int, num_envs: int, a_dim: int) -> np.ndarray:
     """The random actions of round ``r`` (the same for every path of a round)."""
     return np.random.default_rng([seed, r]).uniform(-1, 1, size=(steps, num_envs, a_dim))
@@ -271,10 +289,7 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
     loads = [load()]
     for r in range(rounds):
         acts = _round_actions(seed, r, steps, num_envs, a_dim)
-        for name, c in ceilings.items():
-            count, wall, cpu_s = c.run(r)
-            rates[name].append(count / wall)
-            cpu[name].append(cpu_s / count * 1e6)
+        _run_ceilings(ceilings, r, rates, cpu)
         for name, v in envs.items():
             c0, t0 = cpu_seconds(_pids(v)), time.perf_counter()
             v.reset(seed=seed + 1000 * r)
@@ -289,11 +304,8 @@ def bench_env_stepping(family: str, env_kwargs: dict, num_envs: int, steps: int,
             cpu[name].append((cpu_seconds(_pids(v)) - c0) / count * 1e6)
         # the same number of env steps through gymnasium's AsyncVectorEnv, 2 at a time
         it = iter(rng.uniform(-1, 1, size=(steps * num_envs, 2, a_dim)))
-        c0, t0 = cpu_seconds(_pids(gym_env)), time.perf_counter()
-        count = _round_async(gym_env, tasks[: max(1, num_envs // 2)], 2, steps, seed,
-                             lambda obs: next(it))
-        rates["gym_async_2"].append(count / (time.perf_counter() - t0))
-        cpu["gym_async_2"].append((cpu_seconds(_pids(gym_env)) - c0) / count * 1e6)
+        _time_async(gym_env, rates, cpu, tasks[: max(1, num_envs // 2)], 2, steps, seed,
+                    lambda obs: next(it))
         loads.append(load())
     for v in envs.values():
         v.close()
@@ -444,10 +456,7 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
     loads = [load()]
     same: Optional[bool] = True
     for r in range(rounds):
-        for name, c in ceilings.items():
-            count, wall, cpu_s = c.run(r)
-            rates[name].append(count / wall)
-            cpu[name].append(cpu_s / count * 1e6)
+        _run_ceilings(ceilings, r, rates, cpu)
         results = {}
         for name, s in samplers.items():
             in_step[0] = 0.0
@@ -463,10 +472,7 @@ def bench_sampling(family: str, env_kwargs: dict, num_tasks: int, trajs: int, ho
             a, b = results.values()
             same = same and all(torch.equal(x.obs, y.obs) and torch.equal(x.actions, y.actions)
                                 for x, y in zip(a, b))
-        c0, t0 = cpu_seconds(_pids(gym_env)), time.perf_counter()
-        count = _round_async(gym_env, tasks, trajs, horizon, seed, act)
-        rates["gym_async_2"].append(count / (time.perf_counter() - t0))
-        cpu["gym_async_2"].append((cpu_seconds(_pids(gym_env)) - c0) / count * 1e6)
+        _time_async(gym_env, rates, cpu, tasks, trajs, horizon, seed, act)
         loads.append(load())
     for s in samplers.values():
         s.close()

@@ -95,6 +95,7 @@ def _driver(incline_deg: float, seconds: float, seed: int, checkpoint: Optional[
                                   episode_seconds=seconds)
     policy, _ = load_policy(checkpoint, env)
     params = policy.params()
+    rng = np.random.default_rng(0)     # unused by the mean action; act() takes one
 
     def drive(tick, n, first=False):
         count = [0]
@@ -108,8 +109,7 @@ def _driver(incline_deg: float, seconds: float, seed: int, checkpoint: Optional[
         env.on_tick = on_tick
         try:
             for _ in range(n):
-                a = policy.act(obs, params, deterministic=True,
-                               generator=np.random.default_rng(0))
+                a = policy.act(obs, params, deterministic=True, generator=rng)
                 obs, _, term, trunc, _ = env.step(a)
                 if term or trunc:
                     break
