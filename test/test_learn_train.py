@@ -176,3 +176,24 @@ def test_main_in_process_pretrain(tmp_path, capsys):
     assert summary["iterations"] == 2 and summary["last_post_return"] is None
     assert load_checkpoint(out / "checkpoints" / "best.safetensors").config["algo"] == \
         "pretrain"
+
+
+def test_init_checkpoint_warm_starts_the_meta_policy(tmp_path, capsys):
+    first = Trainer(tiny(num_iterations=1), tmp_path / "a")
+    first.train()
+    ckpt = tmp_path / "a" / "checkpoints" / "last.safetensors"
+    warm = Trainer(tiny(num_iterations=1, seed=5, init_checkpoint=str(ckpt)))
+    fresh = Trainer(tiny(num_iterations=1, seed=5))
+    for (name, w), t, f in zip(warm.policy.state_dict().items(),
+                               first.policy.state_dict().values(),
+                               fresh.policy.state_dict().values()):
+        assert torch.equal(w, t), name
+    assert not all(torch.equal(t, f) for t, f in zip(first.policy.state_dict().values(),
+                                                     fresh.policy.state_dict().values()))
+    bad = tmp_path / "other.safetensors"
+    Trainer(tiny(num_iterations=1, hidden_sizes=(8,)), tmp_path / "o").train()
+    (tmp_path / "o" / "checkpoints" / "last.safetensors").rename(bad)
+    assert main(["--preset", "smoke", "--out", str(tmp_path / "x"), "--set",
+                 f"init_checkpoint={bad}", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "other.safetensors" in err and not (tmp_path / "x").exists()

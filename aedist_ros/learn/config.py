@@ -91,6 +91,9 @@ class PolicyTRPOSpec(Spec):
     policy_class: str = "gaussian_mlp"
     """Policy class (aedist_ros.learn.gait_policy.POLICY_CLASSES): gaussian_mlp or
     gait_residual (mean starts at 0: a residual on the tensegrity's scripted gait)."""
+    init_checkpoint: str = ""
+    """Warm start: a checkpoint of this policy class and shape whose parameters the policy
+    starts from ('' = fresh initialisation; an expert config hashes it when set)."""
 
     # -- reproducibility and resources ------------------------------------------------------
     seed: int = 0

@@ -135,9 +135,6 @@ class ExpertConfig(PolicyTRPOSpec):
     """TRPO iterations per expert."""
     keep_best: bool = True
     """Keep the parameters of the iteration with the best sampled mean return."""
-    init_checkpoint: str = ""
-    """Warm start (incline curriculum): a checkpoint whose parameters every expert starts from
-    ('' = from scratch; hashed when set; policy_class is hashed when not the default)."""
 
     # -- evaluation (not hashed) ------------------------------------------------------------
     eval_trajs: int = 20

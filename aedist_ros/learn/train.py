@@ -113,6 +113,8 @@ class Trainer:
         self.policy = make_policy(config.policy_class, self.sampler.obs_dim,
                                   self.sampler.act_dim, config.hidden_sizes, config.activation,
                                   config.init_std, config.env_kwargs)
+        if config.init_checkpoint:
+            load_checkpoint(config.init_checkpoint, self.policy)
         self.num_inner_steps = 0 if config.algo == "pretrain" else config.num_inner_steps
         self.maml = MAMLTRPO(self.policy, config.fast_lr, self.num_inner_steps,
                              config.first_order, config.max_kl, config.cg_iters,

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# MAML-TRPO across uphill inclines for the rolling tensegrity (issue 15), started or resumed:
+#   train_maml --preset tensegrity_locomotion (landing control, gait-residual policy, inclines
+#   U(0, 25)), warm-started from the searched flat-to-10-degree gait
+#   (results/tensegrity_locomotion/search/gait_10.safetensors: the meta-policy starts as a
+#   competent roller on gentle inclines and has to adapt to the steep ones); resumes from
+#   <run>/checkpoints/last.safetensors, written every iteration.
+# Usage: bash scripts/tensegrity_maml.sh [SEED] [ITERATIONS]   (defaults 0, the preset's 40)
+# Output (git-ignored): runs/tensegrity_maml/s<SEED>/ and s<SEED>.log; long: it starts itself in
+# the background (scripts/background.sh, nice 10) and prints the PID.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv=${AEDIST_VENV:-.venv}
+seed=${1:-0}
+iters=${2:-}
+init=${INIT:-results/tensegrity_locomotion/search/gait_10.safetensors}
+export OMP_NUM_THREADS=1
+out=runs/tensegrity_maml
+mkdir -p "$out"
+run=$out/s$seed
+if [ -f "$run.pid" ] && kill -0 "$(cat "$run.pid")" 2>/dev/null; then
+  echo "tensegrity maml seed $seed: already running (pid $(cat "$run.pid"))"
+  exit 0
+fi
+resume=
+[ -f "$run/checkpoints/last.safetensors" ] && resume=--resume
+bash scripts/background.sh 10 "$run.log" "$venv/bin/train_maml" --preset tensegrity_locomotion \
+  --out "$run" --seed "$seed" --set "init_checkpoint=$init" ${iters:+--set num_iterations=$iters} \
+  --no-progress $resume > "$run.pid"
+echo "tensegrity maml seed $seed: started (pid $(cat "$run.pid")), log $run.log"
