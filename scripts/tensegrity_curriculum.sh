@@ -8,9 +8,14 @@
 #   30 generations of 24 candidates)
 # then evaluates every result on its own incline and the next steeper ones
 # (scripts/tensegrity_curriculum_eval.py: evaluate_policy's code, deterministic mean action,
-# 30 s episodes, reset seeds 0-4) into results/tensegrity_locomotion/curriculum/.
+# 30 s episodes, reset seeds 0-4) into results/tensegrity_locomotion/curriculum/, and
+# fine-tunes the best gait of each incline (gait_15, gait_17.5, gait_20e, gait_22, gait_24c) into
+# a TRPO expert exactly as scripts/tensegrity_locomotion.sh does for 0 and 10 degrees
+# (train_experts, params/experts/tensegrity_locomotion.yaml, 15 iterations of 12 episodes,
+# std 0.1, init_checkpoint = the gait), cached in results/tensegrity_locomotion/experts/.
 # Usage: bash scripts/tensegrity_curriculum.sh   (long: scripts/background.sh; each step
-# skips a checkpoint that exists; RUNS=... puts the checkpoints elsewhere)
+# skips a checkpoint or expert that exists; RUNS=... puts the checkpoints elsewhere;
+# EXPERTS=0 skips the TRPO step, EVAL=0 the evaluation)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-.venv/bin/python}
@@ -28,4 +33,15 @@ search 20 gait_20d "$S/gait_20c.safetensors" 0.15 25
 search 22 gait_22 "$S/gait_20d.safetensors" 0.2 25
 search 24 gait_24c "$S/gait_22.safetensors" 0.2 25
 search 20 gait_20e "$S/gait_20d.safetensors" 0.1 30 24
-"$PY" scripts/tensegrity_curriculum_eval.py --dir "$S"
+if [ "${EXPERTS:-1}" = 1 ]; then
+  for pair in 20:gait_20e 24:gait_24c 15:gait_15 17.5:gait_17.5 22:gait_22; do
+    "$PY" -m aedist_ros.learn.experts --family tensegrity_incline \
+      --cache results/tensegrity_locomotion/experts \
+      --preset params/experts/tensegrity_locomotion.yaml --no-progress \
+      --tasks "tensegrity_incline[incline=${pair%%:*},heading=0.0]" --set iterations=15 \
+      --set init_std=0.1 --set "init_checkpoint=$S/${pair#*:}.safetensors"
+  done
+fi
+if [ "${EVAL:-1}" = 1 ]; then
+  "$PY" scripts/tensegrity_curriculum_eval.py --dir "$S"
+fi

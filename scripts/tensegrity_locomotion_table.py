@@ -7,15 +7,17 @@ Every learned row is :func:`aedist_ros.learn.evaluate.evaluate` -- the code of t
 root)::
 
     python scripts/tensegrity_locomotion_table.py [--out results/tensegrity_locomotion]
-        [--episodes 3] [--inclines 0 5 10 15 20 24 25 30]
+        [--episodes 3] [--inclines 0 5 10 15 17.5 20 22 24 25 30]
 
 Rows: ``scripted`` (the open-loop tuned gait of ``tensegrity_demo``), ``landing_zero`` (the
 gait-residual policy at initialisation: the scripted pattern and timing under landing control,
 i.e. with support-face tracking), ``search`` (the gait-search result of the nearest searched
-incline, ``search/``), ``expert`` (the cached TRPO expert of the nearest trained incline,
-``experts/``, warm-started from the search), and, where ``meta/`` holds a meta-policy,
-``meta_0`` ... ``meta_3`` (before and
-after 1-3 adaptation steps).
+incline, ``search/`` and, superseding it where both searched an incline, the best gait of each
+incline of the curriculum, ``curriculum/curriculum.json``), ``expert`` (the cached TRPO expert
+of the nearest trained incline, ``experts/``; where several were trained for one incline, the
+one warm-started from that incline's ``search`` checkpoint), and, for every meta-policy in
+``meta/`` (MAML, pretrained), ``meta:<name>`` with the speeds before and after 1-3 adaptation
+steps (evaluate_policy ``--adapt-steps``: VPG steps on sampled episodes of the incline).
 """
 from __future__ import annotations
 
@@ -37,13 +39,41 @@ BAR = 1.5
 TARGETS = {0.0: 0.40, 10.0: 0.25, 20.0: 0.10, 24.0: 0.0}
 
 
-def by_incline(root: Path, pattern: str) -> dict[float, Path]:
-    """incline -> checkpoint, for the checkpoints matching ``pattern`` under ``root``."""
-    out = {}
+def by_incline(root: Path, pattern: str) -> dict[float, list[Path]]:
+    """incline -> checkpoints, for the checkpoints matching ``pattern`` under ``root``."""
+    out: dict[float, list[Path]] = {}
     for path in sorted(root.glob(pattern)):
         st = load_checkpoint(path).state
-        out[float(st["task"]["params"]["incline"])] = path
+        out.setdefault(float(st["task"]["params"]["incline"]), []).append(path)
     return out
+
+
+def searched_gaits(out: Path) -> dict[float, Path]:
+    """incline -> the gait-search checkpoint of the table: ``search/``, superseded by the
+    curriculum's best gait on its own incline (``curriculum/curriculum.json``)."""
+    found = {inc: paths[-1] for inc, paths in by_incline(out / "search", "*.safetensors").items()}
+    cur = out / "curriculum" / "curriculum.json"
+    if cur.is_file():
+        best: dict[float, tuple[float, str]] = {}
+        for r in json.loads(cur.read_text())["rows"]:
+            if r["incline"] == r["searched_on"] and (
+                    r["searched_on"] not in best or r["speed_bar_lengths_s"] >
+                    best[r["searched_on"]][0]):
+                best[r["searched_on"]] = (r["speed_bar_lengths_s"], r["checkpoint"])
+        found.update({inc: out / "curriculum" / name for inc, (_, name) in best.items()})
+    return found
+
+
+def experts_by_incline(out: Path, found: dict[float, Path]) -> dict[float, Path]:
+    """incline -> cached TRPO expert; of several, the one warm-started from ``found``'s gait."""
+    def warm_start(path: Path) -> tuple[str, ...]:
+        return Path(load_checkpoint(path).config.get("init_checkpoint", "")).parts[-2:]
+
+    chosen = {}
+    for inc, paths in by_incline(out / "experts", "*/*/*.safetensors").items():
+        gait = found[inc].parts[-2:] if inc in found else None
+        chosen[inc] = ([p for p in paths if warm_start(p) == gait] or paths)[-1]
+    return chosen
 
 
 def speed_row(res: dict) -> dict:
@@ -95,11 +125,11 @@ def main(argv=None) -> int:
     p.add_argument("--merge", action="store_true",
                    help="keep the rows of table.json for inclines not given in --inclines")
     p.add_argument("--inclines", type=float, nargs="+",
-                   default=[0.0, 5.0, 10.0, 15.0, 20.0, 24.0, 25.0, 30.0])
+                   default=[0.0, 5.0, 10.0, 15.0, 17.5, 20.0, 22.0, 24.0, 25.0, 30.0])
     args = p.parse_args(argv)
     out = Path(args.out)
-    ex = by_incline(out / "experts", "*/*/*.safetensors")
-    found = by_incline(out / "search", "*.safetensors")
+    found = searched_gaits(out)
+    ex = experts_by_incline(out, found)
     init = out / "checkpoints" / "init_gait_residual.safetensors"
     metas = sorted((out / "meta").glob("*.safetensors")) if (out / "meta").is_dir() else []
     job = (out, ex, found, init, metas, args.episodes)
@@ -138,9 +168,36 @@ def write_markdown(out: Path, table: dict) -> None:
                      f"| {f(e.get('sampled_speed_bar_lengths_s'))} | "
                      f"{f(r.get('target_bar_lengths_s'))} | "
                      f"{g.get('target_met', '-')} / {e.get('target_met', '-')} |")
-    (out / "table.md").write_text("Uphill speed in bar lengths/s (1.5 m bars), mean over "
-                                  f"{table['episodes']} episodes of 30 s, deterministic mean "
-                                  "action unless marked sampled.\n\n" + "\n".join(lines) + "\n")
+    text = ("Uphill speed in bar lengths/s (1.5 m bars), mean over "
+            f"{table['episodes']} episodes of 30 s, deterministic mean action unless marked "
+            "sampled.\n\n" + "\n".join(lines) + "\n")
+    metas = sorted({k for r in table["rows"] for k in r if k.startswith("meta:")})
+    if metas:
+        text += meta_markdown(table, metas)
+    (out / "table.md").write_text(text)
+
+
+def meta_markdown(table: dict, metas: list[str]) -> str:
+    """Meta-policies before and after 1-3 adaptation steps beside the expert, per incline,
+    and the share of the meta-policy's gap to the expert that one step closes."""
+    def f(v):
+        return "-" if v is None else f"{v:.3f}"
+    text = ""
+    for meta in metas:
+        lines = [f"\n## {meta[5:]}: 0-3 adaptation steps (VPG on sampled episodes of the "
+                 "incline, then the deterministic mean action)\n",
+                 "| incline (deg) | 0 steps | 1 step | 2 steps | 3 steps | expert | "
+                 "share of the gap closed by 1 step |", "|---|---|---|---|---|---|---|"]
+        for r in table["rows"]:
+            if meta not in r:
+                continue
+            v = [r[meta][str(k)]["speed_bar_lengths_s"] for k in range(4)]
+            e = r.get("expert", {}).get("speed_bar_lengths_s")
+            share = None if e is None or e <= v[0] else (v[1] - v[0]) / (e - v[0])
+            lines.append(f"| {r['incline_deg']:g} | " + " | ".join(f(x) for x in v) +
+                         f" | {f(e)} | {f(share)} |")
+        text += "\n".join(lines) + "\n"
+    return text
 
 
 def plot_curves(out: Path, ex: dict, found: dict) -> None:

@@ -5,9 +5,11 @@
 #   (results/tensegrity_locomotion/search/gait_10.safetensors: the meta-policy starts as a
 #   competent roller on gentle inclines and has to adapt to the steep ones); resumes from
 #   <run>/checkpoints/last.safetensors, written every iteration.
-# Usage: bash scripts/tensegrity_maml.sh [SEED] [ITERATIONS]   (defaults 0, the preset's 40)
+# Usage: bash scripts/tensegrity_maml.sh [SEED] [ITERATIONS]   (defaults 0, the preset's 40);
+# ALGO=pretrain trains the 'pretrained' baseline instead (multi-task TRPO on the same tasks and
+# warm start, no inner step) into runs/tensegrity_maml/pretrain_s<SEED>/.
 # Output (git-ignored): runs/tensegrity_maml/s<SEED>/ and s<SEED>.log; long: it starts itself in
-# the background (scripts/background.sh, nice 10) and prints the PID.
+# the background (scripts/background.sh, nice 10; 15 for pretrain) and prints the PID.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=${AEDIST_VENV:-.venv}
@@ -17,14 +19,17 @@ init=${INIT:-results/tensegrity_locomotion/search/gait_10.safetensors}
 export OMP_NUM_THREADS=1
 out=runs/tensegrity_maml
 mkdir -p "$out"
+algo=${ALGO:-maml}
 run=$out/s$seed
+nice_value=10
+if [ "$algo" = pretrain ]; then run=$out/pretrain_s$seed; nice_value=15; fi
 if [ -f "$run.pid" ] && kill -0 "$(cat "$run.pid")" 2>/dev/null; then
-  echo "tensegrity maml seed $seed: already running (pid $(cat "$run.pid"))"
+  echo "tensegrity $algo seed $seed: already running (pid $(cat "$run.pid"))"
   exit 0
 fi
 resume=
 [ -f "$run/checkpoints/last.safetensors" ] && resume=--resume
-bash scripts/background.sh 10 "$run.log" "$venv/bin/train_maml" --preset tensegrity_locomotion \
-  --out "$run" --seed "$seed" --set "init_checkpoint=$init" ${iters:+--set num_iterations=$iters} \
-  --no-progress $resume > "$run.pid"
-echo "tensegrity maml seed $seed: started (pid $(cat "$run.pid")), log $run.log"
+bash scripts/background.sh $nice_value "$run.log" "$venv/bin/train_maml" \
+  --preset tensegrity_locomotion --algo "$algo" --out "$run" --seed "$seed" \
+  --set "init_checkpoint=$init" ${iters:+--set num_iterations=$iters} --no-progress $resume > "$run.pid"
+echo "tensegrity $algo seed $seed: started (pid $(cat "$run.pid")), log $run.log"
