@@ -142,7 +142,6 @@ class PolicyTRPOSpec(Spec):
 class MAMLConfig(PolicyTRPOSpec):
     """Every setting of a MAML-TRPO (or multi-task 'pretrain' TRPO) run."""
 
-    what: ClassVar[str] = "config"
     preset_dir: ClassVar[str] = "maml"
 
     # -- bookkeeping ------------------------------------------------------------------------

@@ -83,29 +83,34 @@ STRING = "std_msgs/msg/String"
 DIAG_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 CLOCK_T = "rosgraph_msgs/msg/Clock"
 
+
+def _per_step(name: str, meaning: str) -> TopicSpec:
+    """A per-task, per-control-step stream of the lockstep loop: every sample matters."""
+    return TopicSpec(name, F64_ARRAY, "reliable_deep", "per task per control step", meaning)
+
+
+def _counters(name: str, meaning: str) -> TopicSpec:
+    """A node's counters, published once a second and latched for late readers."""
+    return TopicSpec(name, DIAG_ARRAY, "reliable_latched", "1 Hz", meaning)
+
+
 TOPICS: tuple[TopicSpec, ...] = (
-    TopicSpec(OBSERVATION, F64_ARRAY, "reliable_deep", "per task per control step",
-              "state of one task at one step, the reward that led there and a done flag "
-              "(every episode's final state too)"),
-    TopicSpec(ACTION, F64_ARRAY, "reliable_deep", "per task per control step",
-              "action for (task, step); the label carries the policy tag, meta or adapted"),
-    TopicSpec(TRANSITION, F64_ARRAY, "reliable_deep", "per task per control step",
-              "(s, a, s') tuple with task, step, episode, sim time, reward, done"),
-    TopicSpec(REWARD, F64_ARRAY, "reliable_deep", "per task per control step",
-              "reward of each named reward term (label lists the term names)"),
+    _per_step(OBSERVATION, "state of one task at one step, the reward that led there and a "
+              "done flag (every episode's final state too)"),
+    _per_step(ACTION, "action for (task, step); the label carries the policy tag, meta or "
+              "adapted"),
+    _per_step(TRANSITION, "(s, a, s') tuple with task, step, episode, sim time, reward, done"),
+    _per_step(REWARD, "reward of each named reward term (label lists the term names)"),
     TopicSpec(CLOCK, CLOCK_T, "clock", "per control step", "simulated time"),
-    TopicSpec(SIM_STATUS, DIAG_ARRAY, "reliable_latched", "1 Hz",
-              "sim counters: steps, episodes, lockstep timeouts, dropped messages"),
+    _counters(SIM_STATUS, "sim counters: steps, episodes, lockstep timeouts, dropped messages"),
     TopicSpec(SIM_TASKS, F64_ARRAY, "task_list", "once (latched)",
               "the hosted task ids with their state and action dimensions (aedist_node scores "
               "only announced tasks unless score_unannounced)"),
-    TopicSpec(POLICY_STATUS, DIAG_ARRAY, "reliable_latched", "1 Hz",
-              "policy counters: actions served, dropped observations"),
-    TopicSpec(METRIC_STATUS, DIAG_ARRAY, "reliable_latched", "1 Hz",
-              "aedist_node intake counters: received, dropped (malformed, dimension mismatch, "
-              "out of range), unannounced, sequence gaps"),
-    TopicSpec(RECORDER_STATUS, DIAG_ARRAY, "reliable_latched", "1 Hz",
-              "recorder counters: messages written per topic, write errors, skipped topics"),
+    _counters(POLICY_STATUS, "policy counters: actions served, dropped observations"),
+    _counters(METRIC_STATUS, "aedist_node intake counters: received, dropped (malformed, "
+              "dimension mismatch, out of range), unannounced, sequence gaps"),
+    _counters(RECORDER_STATUS, "recorder counters: messages written per topic, write errors, "
+              "skipped topics"),
     TopicSpec(SCORES, DIAG_ARRAY, "reliable_latched", "every score period and on request",
               "one status per target task: AEDist value, samples, source, metric"),
     TopicSpec(SCORE_PREFIX + "/<task>", F64, "reliable_latched", "with aedist/scores",
