@@ -24,7 +24,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from aedist_ros.nodes.common import (SimTimeCheck, declare_and_read, hot_subscription, qos,
-                                     run_nodes, status_array, steady_timer)
+                                     run_nodes, status_array, steady_timer, warn_dropped)
 from aedist_ros.ros import codec, diagnostics as D, params as P, topics as T
 from aedist_ros.scoring import Intake, score_configured
 
@@ -95,8 +95,7 @@ class AEDistNode(Node):
     def _on_transition(self, msg) -> None:
         why = self.intake.add_message(msg)
         if why is not None:
-            self.get_logger().warning(f"dropped transition ({self.dropped} so far): {why}",
-                                      throttle_duration_sec=5)
+            warn_dropped(self, "transition", self.dropped, why)
 
     def _on_tasks(self, msg) -> None:
         try:

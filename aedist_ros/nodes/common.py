@@ -91,6 +91,12 @@ def steady_timer(node, period_s: float, callback, **kwargs):
                              **kwargs)
 
 
+def warn_dropped(node, what: str, count: int, why: str) -> None:
+    """The warning a node logs for a message it drops (``count``: its drops so far), at most
+    once per 5 s (rclpy throttles per logger and call site: one per node)."""
+    node.get_logger().warning(f"dropped {what} ({count} so far): {why}", throttle_duration_sec=5)
+
+
 def declare_and_read(node, specs, apply=None) -> dict:
     """Declare the node's parameters (with descriptors and run-time callbacks, see
     :func:`aedist_ros.ros.params.declare`; ``apply(dict)`` receives accepted run-time

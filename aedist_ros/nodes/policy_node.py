@@ -22,7 +22,7 @@ from aedist_ros.learn.config import MAMLConfig
 from aedist_ros.learn.online import OnlineAdapter
 from aedist_ros.nodes.common import (StartupError, declare_and_read, hot_publisher,
                                      hot_subscription, qos, run_nodes, status_array,
-                                     steady_timer)
+                                     steady_timer, warn_dropped)
 from aedist_ros.ros import codec, params as P, topics as T
 from aedist_ros.sim.conventions import check_served
 
@@ -80,8 +80,7 @@ class PolicyNode(Node):
 
     def _drop(self, why: str) -> None:
         self.dropped += 1
-        self.get_logger().warning(f"dropped message ({self.dropped} so far): {why}",
-                                  throttle_duration_sec=5)
+        warn_dropped(self, "message", self.dropped, why)
 
     def _on_obs(self, msg) -> None:
         try:
