@@ -53,7 +53,26 @@ class UniformPolicy:
         return {"name": self.name, "low": self.low, "high": self.high}
 
 
-class TensegrityGaitPolicy:
+class _ScriptedGaitPolicy:
+    """What the scripted gaits share: the step counter ``_t`` (``reset`` restarts it) and
+    i.i.d. Gaussian action noise of std ``noise`` (checked by the subclass)."""
+
+    def __init__(self, noise: float) -> None:
+        self.noise = float(noise)
+        self._t = 0
+
+    def _step(self, action: np.ndarray, obs: np.ndarray,
+              rng: np.random.Generator) -> np.ndarray:
+        """One step for a batch: ``action`` for every row of ``obs``, plus the noise; advances
+        the step counter."""
+        a = np.tile(action, (obs.shape[0], 1))
+        self._t += 1
+        if self.noise > 0:
+            a = a + self.noise * rng.standard_normal(a.shape)
+        return a
+
+
+class TensegrityGaitPolicy(_ScriptedGaitPolicy):
     """The scripted open-loop rolling gait of :class:`aedist_ros.sim.gait.OpenLoopGait`.
 
     Every environment of the batch gets the gait's action for the current step (the gait
@@ -76,10 +95,9 @@ class TensegrityGaitPolicy:
                  release_s: float = 1.0) -> None:
         if not (isinstance(noise, (int, float)) and math.isfinite(noise) and noise >= 0):
             raise ValueError(f"noise must be a finite number >= 0, got {noise!r}")
-        self.noise = float(noise)
+        super().__init__(noise)
         self.contract_s, self.release_s = float(contract_s), float(release_s)
         self._gait = None
-        self._t = 0
 
     def reset(self, venv: VectorTaskEnv) -> None:
         """Build the gait for ``venv``'s cable layout and step length; restart at step 0."""
@@ -97,23 +115,12 @@ class TensegrityGaitPolicy:
         if self._gait is None:
             raise RuntimeError("TensegrityGaitPolicy.reset(venv) must be called before use "
                                "(collect() does it)")
-        return _gait_step(self, self._gait.action(self._t), obs, rng)
+        return self._step(self._gait.action(self._t), obs, rng)
 
     def describe(self) -> dict:
         """JSON-ready description."""
         return {"name": self.name, "noise": self.noise, "contract_s": self.contract_s,
                 "release_s": self.release_s}
-
-
-def _gait_step(policy: Any, action: np.ndarray, obs: np.ndarray,
-               rng: np.random.Generator) -> np.ndarray:
-    """One step of an open-loop gait for a batch: ``action`` for every row, plus the policy's
-    Gaussian ``noise``; advances the policy's step counter."""
-    a = np.tile(action, (obs.shape[0], 1))
-    policy._t += 1
-    if policy.noise > 0:
-        a = a + policy.noise * rng.standard_normal(a.shape)
-    return a
 
 
 #: Ant legs in actuator order (fl, fr, bl, br): sign that makes a positive hip torque swing the
@@ -127,7 +134,7 @@ ANT_HIP_SIGN = np.array([-1.0, 1.0, -1.0, 1.0])
 ANT_LEG_PHASE = np.array([0.0, math.pi, math.pi, 0.0])
 
 
-class AntGaitPolicy:
+class AntGaitPolicy(_ScriptedGaitPolicy):
     """Scripted open-loop trot for the Ant whose travel direction is set by ``direction``.
 
     At environment step ``t`` (phase ``p = 2 pi t dt / period_s + ANT_LEG_PHASE[leg]``)::
@@ -178,14 +185,13 @@ class AntGaitPolicy:
             if not ok:
                 raise ValueError(f"{key} must be a finite number {'>' if lo_open else '>='} 0, "
                                  f"got {val!r}")
+        super().__init__(noise)
         self.direction = int(direction)
         self.period_s = float(period_s)
         self.hip_amplitude = float(hip_amplitude)
         self.ankle_amplitude = float(ankle_amplitude)
         self.phase_offset = float(phase_offset)
-        self.noise = float(noise)
         self._dt: Optional[float] = None
-        self._t = 0
 
     def reset(self, venv: VectorTaskEnv) -> None:
         """Read the step length of ``venv`` (an Ant family) and restart at step 0."""
@@ -207,7 +213,7 @@ class AntGaitPolicy:
 
     def __call__(self, obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Actions (B, 8) for the current step; advances the gait by one step."""
-        return _gait_step(self, self.action(self._t), obs, rng)
+        return self._step(self.action(self._t), obs, rng)
 
     def describe(self) -> dict:
         """JSON-ready description."""
