@@ -13,8 +13,6 @@ import time
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence, Union
 
-import yaml
-
 from aedist_ros.experiments.reproduce.presets import (PARTS, REPORT_FORMAT, ReproduceConfig,
                                                       ReproduceConfigError, load_reproduce_config)
 from aedist_ros.experiments.reproduce.resume import (checkpoint_digests, finished_part,
@@ -25,6 +23,7 @@ from aedist_ros.experiments.reproduce.report import (Ledger, _machine, _write_re
 from aedist_ros.experiments.reproduce.jobs import build_jobs, part_job_name
 from aedist_ros.experiments.study.graph import (EXECUTORS, GraphError, job_keys, preflight,
                                                 record_path, run_graph, write_json_atomic)
+from aedist_ros.spec import parse_set_items
 
 
 def run_reproduce(config: ReproduceConfig, out: Union[str, Path],
@@ -197,19 +196,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _parse_overrides(items: Sequence[str]) -> dict:
-    out = {}
-    for item in items:
-        key, sep, raw = str(item).partition("=")
-        if not sep or not key.strip():
-            raise ReproduceConfigError(f"override {item!r} must look like section.key=value")
-        try:
-            out[key.strip()] = yaml.safe_load(raw) if raw.strip() else ""
-        except yaml.YAMLError:
-            raise ReproduceConfigError(f"override {item!r}: value is not valid YAML") from None
-    return out
-
-
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``reproduce``; returns the exit status (0 ok, 1 a part failed, 2 bad
     input)."""
@@ -219,7 +205,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     words = list(sys.argv[1:] if argv is None else argv)
     command = "reproduce " + " ".join(shlex.quote(w) for w in words)
     try:
-        overrides = _parse_overrides(args.overrides)
+        overrides = parse_set_items(args.overrides, ReproduceConfigError)
         if args.seeds is not None:
             overrides["seeds"] = list(args.seeds)
         if args.parts is not None:
