@@ -9,8 +9,9 @@
 # then evaluates every result on its own incline and the next steeper ones
 # (scripts/tensegrity_curriculum_eval.py: evaluate_policy's code, deterministic mean action,
 # 30 s episodes, reset seeds 0-4) into results/tensegrity_locomotion/curriculum/, and
-# fine-tunes the best gait of each incline (gait_15, gait_17.5, gait_20e, gait_22, gait_24c) into
-# a TRPO expert exactly as scripts/tensegrity_locomotion.sh does for 0 and 10 degrees
+# fine-tunes the best gait of each incline of the expert grid (gait_15, gait_20e, gait_24c; the
+# expert preset's grid has no 17.5 or 22, and an expert task snaps to its nearest grid incline)
+# into a TRPO expert exactly as scripts/tensegrity_locomotion.sh does for 0 and 10 degrees
 # (train_experts, params/experts/tensegrity_locomotion.yaml, 15 iterations of 12 episodes,
 # std 0.1, init_checkpoint = the gait), cached in results/tensegrity_locomotion/experts/.
 # Usage: bash scripts/tensegrity_curriculum.sh   (long: scripts/background.sh; each step
@@ -34,7 +35,7 @@ search 22 gait_22 "$S/gait_20d.safetensors" 0.2 25
 search 24 gait_24c "$S/gait_22.safetensors" 0.2 25
 search 20 gait_20e "$S/gait_20d.safetensors" 0.1 30 24
 if [ "${EXPERTS:-1}" = 1 ]; then
-  for pair in 20:gait_20e 24:gait_24c 15:gait_15 17.5:gait_17.5 22:gait_22; do
+  for pair in 20:gait_20e 24:gait_24c 15:gait_15; do
     "$PY" -m aedist_ros.learn.experts --family tensegrity_incline \
       --cache results/tensegrity_locomotion/experts \
       --preset params/experts/tensegrity_locomotion.yaml --no-progress \
