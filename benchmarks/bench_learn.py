@@ -17,10 +17,21 @@
    Gymnasium's ``AsyncVectorEnv`` with 2 workers over the same environments and policy
    (``benchmarks/parallel_bench.py``), on ant_direction (10 tasks x 40 trajectories x 200
    steps, the presets' torque actions) and tensegrity_incline (10 x 10 x 100), wall-clock.
-   The ant_direction reference meta-iteration is timed twice in the same run: on 1 worker
-   with 1 torch thread (the path before the parallel sampler) and on every core.
+   The ant_direction reference meta-iteration is timed three times in the same run: on 1
+   worker with 1 torch thread and the outer step through autograd's graph
+   (``hvp_method: fisher_autograd``, the path before the parallel sampler), on every core
+   with that outer step, and on every core with the hand-written curvature
+   (``hvp_method: fisher``, the default; :mod:`aedist_ros.learn.curvature`).
 
-Usage: ``.venv/bin/python benchmarks/bench_learn.py [--rounds 3] [--quick] [--out FILE]``
+4. ``--meta-iteration`` runs only the reference ant_direction meta-iteration (meta-batch 40,
+   40 trajectories x 200 steps, second order), on every core, with the outer step through
+   autograd's graph and with the hand-written curvature, each from the same seed (so both
+   outer steps see the same episodes and must agree on the step they take; ``kl`` and
+   ``loss_after`` of the two rows). About 3 minutes on the 2-core machine. Each row also
+   gives the CPU seconds of every phase (this process and the sampler's workers).
+
+Usage: ``.venv/bin/python benchmarks/bench_learn.py [--rounds 3] [--quick]
+[--meta-iteration] [--out FILE]``
 """
 from __future__ import annotations
 
@@ -125,22 +136,50 @@ def bench_sampler(family: str, num_tasks: int, trajs: int, horizon: int, rounds:
             "sampler_steps_per_round": int(med("smp_steps"))}
 
 
+class _CpuSplit:
+    """CPU seconds (this process and the sampler's workers) of the trainer's phases: the
+    sampler's ``sample``, the inner ``adapt_step`` and the outer ``step``, by wrapping them."""
+
+    def __init__(self, trainer: Trainer) -> None:
+        self.cpu = {"sample": 0.0, "inner": 0.0, "outer": 0.0}
+        sampler, maml = trainer.sampler, trainer.maml
+        for obj, name, phase in ((sampler, "sample", "sample"), (maml, "adapt_step", "inner"),
+                                 (maml, "step", "outer")):
+            setattr(obj, name, self._wrap(getattr(obj, name), phase, sampler))
+
+    def _wrap(self, fn, phase: str, sampler):
+        def timed(*args, **kwargs):
+            c0 = parallel_bench.cpu_seconds(parallel_bench._pids(sampler))
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.cpu[phase] += parallel_bench.cpu_seconds(
+                    parallel_bench._pids(sampler)) - c0
+        return timed
+
+
 def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 1,
                     outer_threads: int | None = None) -> dict:
-    """Wall-time split of meta-iterations (after building the vector envs)."""
+    """Wall-time (and CPU-time) split of meta-iterations (after building the vector envs)."""
     cfg = load_preset(preset, dict(overrides, eval_interval=0, checkpoint_interval=0))
     trainer = Trainer(cfg)
     if outer_threads is not None:
         trainer.outer_threads = outer_threads
     trainer.sampler.vector_env(cfg.meta_batch_size)    # build the envs outside the timing
-    rows = [trainer.run_iteration() for _ in range(iterations)]
+    rows = []
+    for _ in range(iterations):
+        split = _CpuSplit(trainer)                     # the last iteration's CPU seconds
+        load0 = parallel_bench.load()
+        rows.append(trainer.run_iteration())
     row = rows[-1]
     total = row["time_sample"] + row["time_inner"] + row["time_outer"]
     steps = rows[-1]["env_steps"] - (rows[-2]["env_steps"] if len(rows) > 1 else 0)
     trainer.sampler.close()
     return {"label": label, "preset": preset, "family": cfg.family,
             "num_workers": trainer.num_workers, "outer_torch_threads": trainer.outer_threads,
-            "load_average": parallel_bench.load(),
+            "hvp_method": cfg.hvp_method, "outer_path": "curvature" if
+            trainer.maml.uses_curvature else "autograd graph",
+            "load_average_before": load0, "load_average": parallel_bench.load(),
             "meta_batch_size": cfg.meta_batch_size, "trajs_per_task": cfg.trajs_per_task,
             "horizon": cfg.horizon, "first_order": cfg.first_order,
             "env_steps": steps, "time_sample_s": row["time_sample"],
@@ -149,7 +188,33 @@ def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 
             "share_sample": round(row["time_sample"] / total, 3),
             "share_inner": round(row["time_inner"] / total, 3),
             "share_outer": round(row["time_outer"] / total, 3),
-            "ls_steps": row["ls_steps"], "kl": row["kl"]}
+            "cpu_sample_s": round(split.cpu["sample"], 3),
+            "cpu_inner_s": round(split.cpu["inner"], 3),
+            "cpu_outer_s": round(split.cpu["outer"], 3),
+            "ls_steps": row["ls_steps"], "kl": row["kl"], "loss_after": row["loss_after"]}
+
+
+def _reference_label(what: str, workers: int, threads: int, hvp: str) -> str:
+    path = "hand-written curvature" if hvp == "fisher" else "autograd graph"
+    return (f"{what}, {workers} worker(s), outer step on {threads} torch thread(s) through "
+            f"the {path} (hvp_method {hvp})")
+
+
+def bench_reference_iteration(what: str, overrides: dict, runs) -> list[dict]:
+    """The ant_direction meta-iteration once per ``(workers, outer threads, hvp_method)`` of
+    ``runs``, each from the preset's seed; the rows end with the outer step's time ratio
+    against the first run with the same workers (``outer_speedup``)."""
+    rows = []
+    for w, threads, hvp in runs:
+        rows.append(bench_iteration("ant_direction", dict(overrides, num_workers=w,
+                                                          hvp_method=hvp),
+                                    _reference_label(what, w, threads, hvp),
+                                    outer_threads=threads))
+    for row in rows:
+        base = next(r for r in rows if r["num_workers"] == row["num_workers"])
+        row["outer_speedup_wall"] = round(base["time_outer_s"] / row["time_outer_s"], 3)
+        row["outer_speedup_cpu"] = round(base["cpu_outer_s"] / row["cpu_outer_s"], 3)
+    return rows
 
 
 def main() -> None:
@@ -158,10 +223,24 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3, help="alternating sampler/raw rounds")
     ap.add_argument("--quick", action="store_true",
                     help="reduced Ant meta-iteration (meta-batch 10, labelled)")
+    ap.add_argument("--meta-iteration", action="store_true",
+                    help="only the reference ant_direction meta-iteration on every core, "
+                    "outer step through autograd's graph and through the hand-written "
+                    "curvature (about 3 min)")
     add_out_argument(ap)
     args = ap.parse_args()
     torch.set_num_threads(1)
     have_ant = importlib.util.find_spec("aedist_ros.sim.ant") is not None
+    mb, what = ({"meta_batch_size": 10}, "ant_direction REDUCED meta-batch 10 (reference "
+                "40), 40 trajs x 200 steps") if args.quick else \
+        ({}, "ant_direction reference preset (40 tasks x 40 trajs x 200 steps)")
+    cores = parallel_bench.worker_counts()[-1]
+    if args.meta_iteration:
+        rows = bench_reference_iteration(what, mb, [(cores, cores, "fisher_autograd"),
+                                                    (cores, cores, "fisher")])
+        emit({"machine": machine(), "meta_iteration": rows,
+              "load_average_end": parallel_bench.load()}, args.out)
+        return
     out: dict = {"machine": machine(f"{torch.get_num_threads()} torch thread(s)"),
                  "goal_ratio": 0.7, "sampler": [], "meta_iteration": []}
     out["sampler"].append(bench_sampler("point_goal", 20, 20, 100, args.rounds))
@@ -173,14 +252,10 @@ def main() -> None:
                                                  "preset (20 tasks x 20 trajs x 100 steps)", 2))
     out["meta_iteration"].append(bench_iteration(
         "point_goal", {"first_order": True}, "point_goal reference preset, first-order", 2))
-    if have_ant:
-        mb, what = ({"meta_batch_size": 10}, "ant_direction REDUCED meta-batch 10 (reference "
-                    "40), 40 trajs x 200 steps") if args.quick else \
-            ({}, "ant_direction reference preset (40 tasks x 40 trajs x 200 steps)")
-        for w in parallel_bench.worker_counts():      # 1: the path before the workers
-            out["meta_iteration"].append(bench_iteration(
-                "ant_direction", dict(mb, num_workers=w),
-                f"{what}, {w} worker(s), outer step on {w} torch thread(s)", outer_threads=w))
+    if have_ant:       # 1 worker, autograd graph: the path before the workers
+        runs = [(1, 1, "fisher_autograd")] + ([(cores, cores, "fisher_autograd")]
+                                              if cores > 1 else []) + [(cores, cores, "fisher")]
+        out["meta_iteration"] += bench_reference_iteration(what, mb, runs)
     rounds = max(1, args.rounds)
     out["parallel_sampler"] = [
         parallel_bench.bench_sampling("ant_direction", load_preset("ant_direction").env_kwargs,

@@ -20,8 +20,8 @@ from aedist_ros.spec import Spec, SpecError, SpecTypeError, parse_set_items
 ALGOS = ("maml", "pretrain")
 #: hidden activations of the policy
 ACTIVATION_NAMES = ("relu", "tanh")
-#: KL Hessian-vector product methods (both exact; see MAMLTRPO.kl_hvp)
-HVP_METHOD_NAMES = ("fisher", "autograd")
+#: KL Hessian-vector product methods (all exact; see MAMLTRPO)
+HVP_METHOD_NAMES = ("fisher", "fisher_autograd", "autograd")
 
 
 class ConfigError(SpecError):
@@ -79,7 +79,10 @@ class PolicyTRPOSpec(Spec):
     ls_max_steps: int = 15
     """Backtracking line search: maximum tries."""
     hvp_method: str = "fisher"
-    """KL Hessian-vector products: 'fisher' (exact J^T F J form, faster) or 'autograd'."""
+    """KL Hessian-vector products (all exact): 'fisher' (J^T F J by hand-written batched
+    products through the inner step, fastest; policies other than the Gaussian MLP fall back
+    to 'fisher_autograd'), 'fisher_autograd' (J^T F J through autograd's graph of the inner
+    step, the path before) or 'autograd' (the KL gradient differentiated again)."""
 
     # -- policy -----------------------------------------------------------------------------
     hidden_sizes: tuple[int, ...] = (100, 100)

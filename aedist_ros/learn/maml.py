@@ -16,7 +16,10 @@ Outer loop
     region is the unweighted mean over tasks of the mean KL(pi_old_i || pi_theta'_i); its
     Hessian-vector products are exact and go through the inner step (second order), then
     conjugate gradient, step scaling to ``max_kl`` and a backtracking line search that checks
-    surrogate improvement and the KL bound.
+    surrogate improvement and the KL bound. For the Gaussian MLP policy the meta-gradient and
+    the Hessian-vector products are explicit batched matrix products from activations cached
+    once per meta-update (:mod:`aedist_ros.learn.curvature`); other policies (or
+    ``hvp_method='fisher_autograd'``) differentiate autograd's graph of the inner step.
 
 All tasks are handled in one graph: the meta-parameters are expanded along a task axis, so
 the per-task inner gradients come from a single backward pass and every forward pass is one
@@ -32,6 +35,7 @@ from typing import Mapping, Optional, Sequence, Union
 import numpy as np
 import torch
 
+from aedist_ros.learn.curvature import MLPCurvature, supports
 from aedist_ros.learn.policy import GaussianMLPPolicy, gaussian_kl, gaussian_log_prob
 from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch
 from aedist_ros.learn.trpo import (flat_grad, get_flat_params, line_search, natural_step)
@@ -94,8 +98,8 @@ def _as_stacked(episodes, dtype) -> StackedEpisodes:
     return StackedEpisodes.from_list(episodes, dtype)
 
 
-#: ways to compute the KL Hessian-vector product (see :meth:`MAMLTRPO.kl_hvp`)
-HVP_METHODS = ("fisher", "autograd")
+#: ways to compute the KL Hessian-vector product (all exact; see :class:`MAMLTRPO`)
+HVP_METHODS = ("fisher", "fisher_autograd", "autograd")
 
 
 # -- inner loop ------------------------------------------------------------------------------
@@ -164,6 +168,13 @@ def _normalize_train(train_episodes) -> list[list[EpisodeBatch]]:
     return [list(t) for t in train]
 
 
+def _damped(fvp, damping: float):
+    """``v -> fvp(v) + damping * v``."""
+    def hvp(v: torch.Tensor) -> torch.Tensor:
+        return fvp(v) + damping * v
+    return hvp
+
+
 # -- outer loop ------------------------------------------------------------------------------
 class MAMLTRPO:
     """MAML with a TRPO meta-update.
@@ -188,8 +199,13 @@ class MAMLTRPO:
     ls_backtrack_ratio, ls_max_steps:
         Line-search shrink factor (0.8) and maximum number of candidates (15).
     hvp_method:
-        How KL Hessian-vector products are computed (both exact, see :meth:`kl_hvp`):
-        ``'fisher'`` (default, faster) or ``'autograd'``.
+        How the meta-gradient and the KL Hessian-vector products are computed (all exact, the
+        same values up to rounding): ``'fisher'`` (default, fastest): the ``J^T F J`` form by
+        hand-written batched products through the inner steps
+        (:class:`~aedist_ros.learn.curvature.MLPCurvature`) where the policy is supported,
+        else as ``'fisher_autograd'``: the ``J^T F J`` form through autograd's graph of the
+        inner step (see :meth:`kl_hvp`); ``'autograd'``: the KL gradient differentiated
+        again.
     """
 
     def __init__(self, policy: GaussianMLPPolicy, fast_lr: float = 0.1,
@@ -219,6 +235,12 @@ class MAMLTRPO:
         self.ls_backtrack_ratio = float(ls_backtrack_ratio)
         self.ls_max_steps = int(ls_max_steps)
         self.hvp_method = hvp_method
+
+    @property
+    def uses_curvature(self) -> bool:
+        """Whether :meth:`step` takes the hand-written curvature path (then the adapted
+        parameters it is given need no graph: :meth:`step` uses their values only)."""
+        return self.hvp_method == "fisher" and supports(self.policy)
 
     # -- adaptation --------------------------------------------------------------------------
     def adapt(self, params: Optional[Mapping[str, torch.Tensor]], episodes: EpisodeBatch,
@@ -283,11 +305,15 @@ class MAMLTRPO:
         loss, kl, per_task, old, _ = self._objective(adapted, valid_episodes, old, task_weights)
         return loss, kl, per_task, old
 
-    def _objective(self, adapted, valid_episodes, old, task_weights):
+    def _objective(self, adapted, valid_episodes, old, task_weights, post=None):
         valid = _as_stacked(valid_episodes, self.policy.dtype)
         m = valid.num_tasks
         w = self._weights(task_weights, m)
-        mean, log_std, lp = self._post(adapted, valid)
+        if post is None:
+            mean, log_std, lp = self._post(adapted, valid)
+        else:                       # (mean, log_std) of ``adapted`` on the validation steps
+            mean, log_std = post
+            lp = gaussian_log_prob(valid.actions, mean, log_std)
         if old is None:
             old = (mean.detach(), log_std.detach(), lp.detach())
         ratio = torch.exp(lp - old[2])
@@ -313,7 +339,8 @@ class MAMLTRPO:
         """Hessian-vector product ``v -> (H + damping I) v`` of the mean KL at the current
         parameters, through the inner step (``adapted`` must carry its graph to ``params``).
 
-        ``method='fisher'`` (default) uses that at ``theta = theta_old`` the KL Hessian is
+        ``method='fisher'`` (default) or ``'fisher_autograd'`` (the same here: this function
+        works on autograd's graph) uses that at ``theta = theta_old`` the KL Hessian is
         exactly ``J^T F J`` (``J``: Jacobian of the per-step Gaussian mean and log-std wrt
         ``params`` through the adaptation, ``F``: the Gaussian Fisher metric); ``Jv`` comes
         from a double vector-Jacobian product. ``method='autograd'`` differentiates the KL
@@ -330,8 +357,9 @@ class MAMLTRPO:
             def hvp(v: torch.Tensor) -> torch.Tensor:
                 return flat_grad(torch.dot(grad_kl, v), params, retain_graph=True) + damping * v
             return hvp
-        if method != "fisher":
-            raise ValueError(f"unknown hvp method {method!r}; allowed: fisher, autograd")
+        if method not in ("fisher", "fisher_autograd"):
+            raise ValueError(f"unknown hvp method {method!r}; allowed: "
+                             f"{', '.join(HVP_METHODS)}")
         m = valid.num_tasks
         mean, log_std = post if post is not None else \
             self.policy.mean_log_std_stacked(valid.obs, adapted)
@@ -370,15 +398,26 @@ class MAMLTRPO:
         valid = _as_stacked(valid_episodes, policy.dtype)
         m = valid.num_tasks
         weights = self._weights(task_weights, m)
-        if adapted is None:
-            adapted = self.adapt_tasks(train_episodes, None, None, m)
-        loss, _, _, old, post = self._objective(adapted, valid, None, weights)
+        if self.uses_curvature:
+            train = [_as_stacked(e, policy.dtype) for e in _normalize_train(train_episodes)]
+            cur = MLPCurvature(policy, train, valid, self.fast_lr, self.first_order, adapted)
+            with torch.no_grad():
+                loss, _, _, old, _ = self._objective(None, valid, None, weights,
+                                                     post=(cur.mean, cur.log_std))
+            g = cur.grad(weights)
+            hvp = _damped(cur.fvp, self.cg_damping)
+            post = None
+        else:
+            if adapted is None:
+                adapted = self.adapt_tasks(train_episodes, None, None, m)
+            loss, _, _, old, post = self._objective(adapted, valid, None, weights)
+            g = flat_grad(loss, params, retain_graph=True)
+            hvp = self.kl_hvp(adapted, valid, params, post=post)
+            cur = None
         loss_before = float(loss.detach())
-        g = flat_grad(loss, params, retain_graph=True)
-        hvp = self.kl_hvp(adapted, valid, params, post=post)
         stats = {"loss_before": loss_before, "grad_norm": float(g.norm())}
         step, expected = natural_step(g, hvp, self.max_kl, self.cg_iters)
-        del hvp, loss, adapted, post
+        del hvp, loss, adapted, post, cur
         if step is None:
             stats.update(loss_after=loss_before, surrogate_improvement=0.0, kl=0.0,
                          accepted=False, ls_steps=0, step_fraction=0.0,

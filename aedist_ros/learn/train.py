@@ -164,7 +164,9 @@ class Trainer:
             inner_eps.append(eps)
             if adapted is None:
                 adapted = self.policy.expand_params(len(tasks))
-            adapted = self.maml.adapt_step(adapted, eps)
+            # the hand-written curvature path needs the adapted values only, not their graph
+            adapted = self.maml.adapt_step(adapted, eps,
+                                           True if self.maml.uses_curvature else None)
             t_sample += t1 - t0
             t_inner += time.perf_counter() - t1
         t0 = time.perf_counter()
