@@ -44,8 +44,9 @@ class _Net:
     first- and second-order backward passes need (post-activations and activation slopes).
 
     ``params``: the policy's parameters in layer order (hidden weights and biases, ``mu``'s,
-    ``log_std``), each with a leading task axis ``M``; ``obs (M, N, obs_dim)``. Buffers for the products are
-    allocated once and reused (large fresh tensors cost page faults on every product).
+    ``log_std``), each with a leading task axis ``M``; ``obs (M, N, obs_dim)``. Buffers for
+    the products are allocated once and reused (large fresh tensors cost page faults on every
+    product).
     """
 
     def __init__(self, policy: GaussianMLPPolicy, params: Sequence[torch.Tensor],

@@ -305,15 +305,11 @@ class MAMLTRPO:
         loss, kl, per_task, old, _ = self._objective(adapted, valid_episodes, old, task_weights)
         return loss, kl, per_task, old
 
-    def _objective(self, adapted, valid_episodes, old, task_weights, post=None):
+    def _objective(self, adapted, valid_episodes, old, task_weights):
         valid = _as_stacked(valid_episodes, self.policy.dtype)
         m = valid.num_tasks
         w = self._weights(task_weights, m)
-        if post is None:
-            mean, log_std, lp = self._post(adapted, valid)
-        else:                       # (mean, log_std) of ``adapted`` on the validation steps
-            mean, log_std = post
-            lp = gaussian_log_prob(valid.actions, mean, log_std)
+        mean, log_std, lp = self._post(adapted, valid)
         if old is None:
             old = (mean.detach(), log_std.detach(), lp.detach())
         ratio = torch.exp(lp - old[2])
@@ -402,8 +398,7 @@ class MAMLTRPO:
             train = [_as_stacked(e, policy.dtype) for e in _normalize_train(train_episodes)]
             cur = MLPCurvature(policy, train, valid, self.fast_lr, self.first_order, adapted)
             with torch.no_grad():
-                loss, _, _, old, _ = self._objective(None, valid, None, weights,
-                                                     post=(cur.mean, cur.log_std))
+                loss, _, _, old, _ = self._objective(cur.adapted, valid, None, weights)
             g = cur.grad(weights)
             hvp = _damped(cur.fvp, self.cg_damping)
             post = None

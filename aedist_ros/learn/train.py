@@ -24,6 +24,7 @@ Command line::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import math
@@ -144,6 +145,17 @@ class Trainer:
         self.hooks.append(hook)
 
     # -- one meta-iteration ------------------------------------------------------------------
+    @contextlib.contextmanager
+    def _all_cores(self):
+        """torch on ``outer_threads`` threads: the sampler's workers idle during the inner and
+        outer steps. The count does not follow ``num_workers``, so results do not depend on
+        ``num_workers`` either."""
+        torch.set_num_threads(max(self.config.torch_threads, self.outer_threads))
+        try:
+            yield
+        finally:
+            torch.set_num_threads(self.config.torch_threads)
+
     def run_iteration(self) -> dict:
         """Run one meta-iteration; returns its learning-curve row (also in ``history``)."""
         cfg = self.config
@@ -165,8 +177,9 @@ class Trainer:
             if adapted is None:
                 adapted = self.policy.expand_params(len(tasks))
             # the hand-written curvature path needs the adapted values only, not their graph
-            adapted = self.maml.adapt_step(adapted, eps,
-                                           True if self.maml.uses_curvature else None)
+            with self._all_cores():
+                adapted = self.maml.adapt_step(adapted, eps,
+                                               True if self.maml.uses_curvature else None)
             t_sample += t1 - t0
             t_inner += time.perf_counter() - t1
         t0 = time.perf_counter()
@@ -176,13 +189,8 @@ class Trainer:
         train = inner_eps[0] if inner_eps else valid
         weights = combine_task_weights(self.hooks, tasks, train, valid)
         t0 = time.perf_counter()
-        # the sampler's workers idle during the outer step: torch may use every core; the
-        # count does not follow num_workers, so results do not depend on num_workers either
-        torch.set_num_threads(max(cfg.torch_threads, self.outer_threads))
-        try:
+        with self._all_cores():
             stats = self.maml.step(inner_eps, valid, task_weights=weights, adapted=adapted)
-        finally:
-            torch.set_num_threads(cfg.torch_threads)
         del adapted
         t_outer = time.perf_counter() - t0
         steps = total_steps(valid) + sum(total_steps(e) for e in inner_eps)
