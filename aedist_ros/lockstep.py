@@ -8,7 +8,11 @@ Lockstep mode
     Each task awaits the action for its pending ``(episode, step)``; :meth:`on_action` steps
     it exactly then, so a run is deterministic whatever the message timing. :meth:`tick`
     applies the fallback action (``zero`` or ``hold``) to every task whose action is overdue
-    by ``action_timeout_s`` and counts it (``lockstep_timeouts``).
+    by ``action_timeout_s`` and counts it (``lockstep_timeouts``). With ``step_threads > 1``
+    an action is kept until every awaiting task has its own (or its fallback), then those
+    tasks are stepped together on ``step_threads`` threads (MuJoCo releases the GIL inside
+    its step) and their records are emitted in task order: each task's run is the same as
+    with one thread, only the interleaving of the tasks' records differs.
 Free mode
     :meth:`free_tick` steps every task with the latest action received.
 
@@ -22,6 +26,7 @@ or wrong shape), ``stale_actions`` (not for the pending step).
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Optional, Sequence
 
 import numpy as np
@@ -49,12 +54,14 @@ class TaskSlot:
         self.episode_return = 0.0
         self.reward_in = 0.0      # reward of the step that led to ``obs`` (0 after a reset)
         self.timeouts = 0         # lockstep timeouts of this task (fallback actions applied)
+        self.ready: Optional[tuple] = None    # (action, policy) kept for a batched step
 
     def reset(self) -> None:
         obs, _ = self.env.reset(seed=self.seed + self.episode)
         self.obs, self.step, self.episode_return = np.asarray(obs, float), 0, 0.0
         self.reward_in = 0.0
         self.waiting_since = None
+        self.ready = None
 
 
 def make_slots(task_ids: Sequence[str], task_specs: Sequence[str], *, horizon: int,
@@ -82,11 +89,17 @@ class LockstepEngine:
     def __init__(self, slots: Sequence[TaskSlot], emit: Callable[[str, object], None], *,
                  mode: str = "lockstep", action_timeout_s: float = 10.0,
                  fallback: str = "zero", max_episodes: int = 0, paused: bool = False,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, step_threads: int = 1):
         if not slots:
             raise ValueError("the engine needs at least one task")
         if mode not in MODES:
             raise ValueError(f"mode {mode!r}: allowed {', '.join(MODES)}")
+        if isinstance(step_threads, bool) or not isinstance(step_threads, int) \
+                or not 1 <= step_threads <= 64:
+            raise ValueError(f"step_threads must be an integer in [1, 64], got {step_threads!r}")
+        self.step_threads = step_threads
+        # the calling thread steps one share of a batch, the pool the others
+        self._pool = ThreadPoolExecutor(step_threads - 1) if step_threads > 1 else None
         self.slots = list(slots)
         self.by_id = {s.id: s for s in self.slots}
         if len(self.by_id) != len(self.slots):
@@ -143,11 +156,15 @@ class LockstepEngine:
             s.last_action = act.action
             return None
         if s.finished or (act.episode, act.step) != (s.episode, s.step) \
-                or s.waiting_since is None:
+                or s.waiting_since is None or s.ready is not None:
             self.counters["stale_actions"] += 1
             return "stale"
         if self.paused:
             s.last_action = act.action
+            return None
+        if self._pool is not None:
+            s.ready = (act.action, act.policy)
+            self._step_ready()
             return None
         self._advance(s, act.action, act.policy)
         if not s.finished:
@@ -160,16 +177,21 @@ class LockstepEngine:
             return 0
         now, n = self.clock(), 0
         for s in self.slots:
-            if s.finished or s.waiting_since is None:
+            if s.finished or s.waiting_since is None or s.ready is not None:
                 continue
             if now - s.waiting_since > self.action_timeout_s:
                 self.counters["lockstep_timeouts"] += 1
                 s.timeouts += 1
                 n += 1
                 fb = s.last_action if self.fallback == "hold" else np.zeros_like(s.last_action)
+                if self._pool is not None:
+                    s.ready = (fb, "fallback")
+                    continue
                 self._advance(s, fb, "fallback")
                 if not s.finished:
                     self._await(s)
+        if n and self._pool is not None:
+            self._step_ready()
         return n
 
     # -- free mode --------------------------------------------------------------------------
@@ -183,6 +205,11 @@ class LockstepEngine:
                 self._advance(s, s.last_action, "free")
 
     # -- services ---------------------------------------------------------------------------
+    def close(self) -> None:
+        """Stop the stepping threads (``step_threads > 1``)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+
     def reset(self) -> None:
         """Every task back to episode 0 (lockstep, started and running: awaiting again)."""
         for s in self.slots:
@@ -209,12 +236,42 @@ class LockstepEngine:
                                                    s.reward_in))
         s.waiting_since = self.clock()
 
-    def _advance(self, s: TaskSlot, action: np.ndarray, policy: str) -> None:
-        """Step one task with ``action`` and emit everything the step produced."""
+    def _step_ready(self) -> None:
+        """Step the awaiting tasks together once each has its action (``step_threads > 1``)."""
+        batch = [s for s in self.slots if not s.finished and s.waiting_since is not None]
+        if not batch or any(s.ready is None for s in batch):
+            return
+        jobs = [(s,) + s.ready for s in batch]
+        for s in batch:
+            s.ready = None
+        k = self.step_threads
+        shares = [jobs[i::k] for i in range(k)]
+        futures = [self._pool.submit(self._physics_all, sh) for sh in shares[1:] if sh]
+        results = {id(s): r for s, r in self._physics_all(shares[0])}
+        for f in futures:
+            results.update((id(s), r) for s, r in f.result())
+        for s, _, policy in jobs:
+            self._emit_step(s, policy, *results[id(s)])
+            if not s.finished:
+                self._await(s)
+
+    def _physics_all(self, jobs) -> list:
+        return [(s, self._physics(s, action)) for s, action, _ in jobs]
+
+    @staticmethod
+    def _physics(s: TaskSlot, action: np.ndarray) -> tuple:
+        """The environment step of one task (touches only that task's env)."""
         env = s.env
         a = env.check_action(np.clip(action, env.action_space.low, env.action_space.high))
+        return (a,) + tuple(env.step(a))
+
+    def _advance(self, s: TaskSlot, action: np.ndarray, policy: str) -> None:
+        """Step one task with ``action`` and emit everything the step produced."""
+        self._emit_step(s, policy, *self._physics(s, action))
+
+    def _emit_step(self, s: TaskSlot, policy: str, a, obs, reward, term, trunc, info) -> None:
+        """Book-keeping and records of one task's step (``obs`` etc. from the env)."""
         s_prev = s.obs
-        obs, reward, term, trunc, info = env.step(a)
         obs = np.asarray(obs, float)
         s.sim_time += self.dt
         s.last_action = a

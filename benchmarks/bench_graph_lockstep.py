@@ -5,9 +5,11 @@ SingleThreadedExecutor, like the ping-pong baseline (two nodes, one executor, an
 Float64MultiArray), measured in the same run. A lockstep step moves four messages out of the
 sim (observation, transition, reward, /clock) and one back (the action), and the policy
 evaluates its MLP, so the ratio measures the graph's overhead over the transport's ceiling.
+Several tasks run once per ``--step-threads`` value (sim_node's ``step_threads``: 1 steps
+each task as its action arrives, 2 steps the awaiting tasks together on two threads).
 Prints one JSON object.
 
-    python benchmarks/bench_graph_lockstep.py [--seconds 5] [--tasks 1 4]
+    python benchmarks/bench_graph_lockstep.py [--seconds 5] [--tasks 1 4] [--step-threads 1 2]
 """
 from __future__ import annotations
 
@@ -23,7 +25,8 @@ from benchlib import add_out_argument, emit, machine  # noqa: E402
 
 
 def lockstep_rate(family_spec: str, n_tasks: int, seconds: float, obs_dim: int,
-                  act_dim: int, hidden=(100, 100), domain: int = 77) -> dict:
+                  act_dim: int, hidden=(100, 100), domain: int = 77,
+                  step_threads: int = 1) -> dict:
     """Sim steps/s (all tasks together) of SimNode + PolicyNode in lockstep."""
     import rclpy
     import torch
@@ -47,7 +50,8 @@ def lockstep_rate(family_spec: str, n_tasks: int, seconds: float, obs_dim: int,
         sim = SimNode(context=ctx, parameter_overrides=[
             Parameter("task_ids", value=ids),
             Parameter("task_specs", value=[family_spec] * n_tasks),
-            Parameter("horizon", value=200), Parameter("max_episodes", value=0)])
+            Parameter("horizon", value=200), Parameter("max_episodes", value=0),
+            Parameter("step_threads", value=step_threads)])
         pol = PolicyNode(context=ctx, parameter_overrides=[
             Parameter("checkpoint", value=ckpt), Parameter("adapt_after_episodes", value=0)])
         ex = SingleThreadedExecutor(context=ctx)
@@ -69,13 +73,15 @@ def lockstep_rate(family_spec: str, n_tasks: int, seconds: float, obs_dim: int,
     finally:
         rclpy.shutdown(context=ctx)
     return {"steps_per_s": steps / wall, "steps": steps, "lockstep_timeouts": timeouts,
-            "tasks": n_tasks}
+            "tasks": n_tasks, "step_threads": step_threads}
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--tasks", type=int, nargs="+", default=[1, 4])
+    p.add_argument("--step-threads", type=int, nargs="+", default=[1, 2],
+                   help="sim_node step_threads values for runs of several tasks")
     add_out_argument(p)
     args = p.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -92,9 +98,10 @@ def main(argv=None) -> int:
             env = make_env("tensegrity_incline", task=parse_task_spec(spec))
             od, ad = env.observation_space.shape[0], env.action_space.shape[0]
         for n in args.tasks:
-            r = lockstep_rate(spec, n, args.seconds, od, ad)
-            r.update(task=spec.split(":")[0], ratio_to_pingpong=r["steps_per_s"] / ping)
-            out["runs"].append(r)
+            for threads in (args.step_threads if n > 1 else [1]):
+                r = lockstep_rate(spec, n, args.seconds, od, ad, step_threads=threads)
+                r.update(task=spec.split(":")[0], ratio_to_pingpong=r["steps_per_s"] / ping)
+                out["runs"].append(r)
     emit(out, args.out)
     return 0
 

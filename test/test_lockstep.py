@@ -187,3 +187,50 @@ def test_bad_construction_is_a_clear_value_error():
         LockstepEngine(slots, print, mode="fast")
     with pytest.raises(ValueError, match="at least one task"):
         LockstepEngine([], print)
+
+
+def _records(out):
+    """Per task, its records in emission order (the interleaving of tasks aside)."""
+    per: dict = {}
+    for kind, r in out:
+        if kind != "clock":
+            per.setdefault(r.task, []).append((kind, repr(r)))
+    return per
+
+
+def test_batched_stepping_on_threads_gives_each_task_the_same_run():
+    def run(threads, order):
+        eng, out, _ = _engine(max_episodes=2, step_threads=threads)
+        eng.start()
+        while not eng.finished:
+            pend = _pending(out)
+            for tid in order:
+                o, s = pend.get(tid), eng.by_id[tid]
+                if o is not None and not s.finished and \
+                        (o.episode, o.step) == (s.episode, s.step):
+                    eng.on_action(_act(o, 0.03 if tid == "a" else -0.02))
+        eng.close()
+        return _records(out), dict(eng.counters)
+
+    one, c1 = run(1, "ab")
+    for threads, order in ((2, "ab"), (2, "ba"), (3, "ba")):
+        many, c2 = run(threads, order)
+        assert many == one and c2 == c1
+
+
+def test_batched_stepping_waits_for_every_awaiting_task_and_times_out_the_late_one():
+    eng, out, clock = _engine(step_threads=2, action_timeout_s=1.0)
+    eng.start()
+    a = _pending(out)["a"]
+    assert eng.on_action(_act(a)) is None
+    assert eng.counters["steps"] == 0                 # b has not answered yet
+    assert eng.on_action(_act(a)) == "stale"          # one action per pending step
+    clock.t = 2.0
+    assert eng.tick() == 1                            # b overdue: fallback, both step
+    assert eng.counters["steps"] == 2 and eng.by_id["b"].timeouts == 1
+    assert eng.by_id["a"].timeouts == 0
+    tr = [r for k, r in out if k == "transition"]
+    assert [(r.task, r.policy) for r in tr] == [("a", "meta"), ("b", "fallback")]
+    eng.close()
+    with pytest.raises(ValueError, match="step_threads"):
+        _engine(step_threads=0)

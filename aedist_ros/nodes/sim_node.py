@@ -53,7 +53,7 @@ class SimNode(Node):
         self.engine = LockstepEngine(
             slots, self._emit, mode=cfg["mode"], action_timeout_s=cfg["action_timeout_s"],
             fallback=cfg["fallback"], max_episodes=cfg["max_episodes"],
-            paused=cfg["start_paused"])
+            paused=cfg["start_paused"], step_threads=cfg["step_threads"])
         self.slots, self.counters = self.engine.slots, self.engine.counters
         self.dt = self.engine.dt
         self.lock = threading.Lock()
@@ -207,6 +207,10 @@ class SimNode(Node):
         statuses = D.sim_statuses(self.get_namespace(), self.get_name(), tasks, self.counters,
                                   state)
         self.pub_diag.publish(D.to_msg(statuses, stamp))
+
+    def destroy_node(self):
+        self.engine.close()
+        return super().destroy_node()
 
 
 def main(args=None) -> int:

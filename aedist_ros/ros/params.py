@@ -196,6 +196,9 @@ SIM = (
               lo=0.0, hi=3600.0, lo_open=True, dynamic=True),
     ParamSpec("fallback", "zero", "action used on timeout: zero or hold (the last action)",
               _one_of("zero", "hold"), dynamic=True),
+    ParamSpec("step_threads", 1, "lockstep: 1 steps each task as its action arrives; more "
+              "keep the actions until every awaiting task has one, then step those tasks "
+              "together on this many threads (same runs per task)", _positive, lo=1, hi=64),
     ParamSpec("real_time_factor", 1.0, "free mode: simulated seconds per wall second "
               "(0 = as fast as possible)", _non_negative, lo=0.0, hi=1000.0, dynamic=True),
     ParamSpec("horizon", 200, "control steps per episode", _positive, lo=1, hi=1_000_000),
