@@ -24,14 +24,17 @@
    (``hvp_method: fisher``, the default; :mod:`aedist_ros.learn.curvature`).
 
 4. ``--meta-iteration`` runs only the reference ant_direction meta-iteration (meta-batch 40,
-   40 trajectories x 200 steps, second order), on every core, with the outer step through
-   autograd's graph and with the hand-written curvature, each from the same seed (so both
-   outer steps see the same episodes and must agree on the step they take; ``kl`` and
-   ``loss_after`` of the two rows). About 3 minutes on the 2-core machine. Each row also
-   gives the CPU seconds of every phase (this process and the sampler's workers).
+   40 trajectories x 200 steps, second order) on every core with the default outer step (the
+   hand-written curvature): its wall-time split and the CPU seconds of every phase (this
+   process and the sampler's workers). Then that iteration's outer step again from the same
+   episodes and parameters, through autograd's graph (``fisher_autograd``, the path before)
+   and through the curvature (``fisher``), alternately, ``--outer-repeats`` times each
+   (``outer_step_paths``: wall and CPU seconds of each run, the median ratios; both paths
+   must take the same step: ``kl``, ``loss_after``, ``ls_steps``). About 4 minutes on the
+   2-core machine.
 
 Usage: ``.venv/bin/python benchmarks/bench_learn.py [--rounds 3] [--quick]
-[--meta-iteration] [--out FILE]``
+[--meta-iteration [--outer-repeats 2]] [--out FILE]``
 """
 from __future__ import annotations
 
@@ -47,6 +50,7 @@ import torch
 from benchlib import add_out_argument, emit, machine
 
 from aedist_ros.learn.config import load_preset
+from aedist_ros.learn.maml import MAMLTRPO
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, total_steps
 from aedist_ros.learn.train import Trainer
@@ -159,12 +163,15 @@ class _CpuSplit:
 
 
 def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 1,
-                    outer_threads: int | None = None) -> dict:
-    """Wall-time (and CPU-time) split of meta-iterations (after building the vector envs)."""
+                    outer_threads: int | None = None, on_trainer=None) -> dict:
+    """Wall-time (and CPU-time) split of meta-iterations (after building the vector envs);
+    ``on_trainer(trainer)`` is called before the first iteration."""
     cfg = load_preset(preset, dict(overrides, eval_interval=0, checkpoint_interval=0))
     trainer = Trainer(cfg)
     if outer_threads is not None:
         trainer.outer_threads = outer_threads
+    if on_trainer is not None:
+        on_trainer(trainer)
     trainer.sampler.vector_env(cfg.meta_batch_size)    # build the envs outside the timing
     rows = []
     for _ in range(iterations):
@@ -192,6 +199,57 @@ def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 
             "cpu_inner_s": round(split.cpu["inner"], 3),
             "cpu_outer_s": round(split.cpu["outer"], 3),
             "ls_steps": row["ls_steps"], "kl": row["kl"], "loss_after": row["loss_after"]}
+
+
+def bench_outer_paths(what: str, overrides: dict, repeats: int) -> tuple[dict, dict]:
+    """The reference meta-iteration (default path, every core), then its outer step re-run
+    from the same inputs with each ``hvp_method``, alternately (see the module docstring)."""
+    cap: dict = {}
+
+    def capture(trainer: Trainer) -> None:
+        step = trainer.maml.step
+
+        def recording_step(train, valid, task_weights=None, adapted=None):
+            cap.update(policy=copy.deepcopy(trainer.policy), train=train, valid=valid,
+                       weights=task_weights, maml=trainer.maml,
+                       threads=max(trainer.config.torch_threads, trainer.outer_threads))
+            return step(train, valid, task_weights=task_weights, adapted=adapted)
+        trainer.maml.step = recording_step
+
+    cores = parallel_bench.worker_counts()[-1]
+    row = bench_iteration("ant_direction", dict(overrides, num_workers=cores),
+                          _reference_label(what, cores, cores, "fisher"), outer_threads=cores,
+                          on_trainer=capture)
+    m, runs = cap["maml"], []
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(cap["threads"])
+    try:
+        for _ in range(repeats):
+            for hvp in ("fisher_autograd", "fisher"):
+                maml = MAMLTRPO(copy.deepcopy(cap["policy"]), m.fast_lr, m.num_inner_steps,
+                                m.first_order, m.max_kl, m.cg_iters, m.cg_damping,
+                                m.ls_backtrack_ratio, m.ls_max_steps, hvp)
+                load0 = parallel_bench.load()
+                c0, t0 = time.process_time(), time.perf_counter()
+                st = maml.step(cap["train"], cap["valid"], task_weights=cap["weights"])
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+                runs.append({"hvp_method": hvp, "wall_s": round(wall, 3),
+                             "cpu_s": round(cpu, 3), "load_average_before": load0,
+                             "load_average": parallel_bench.load(), "kl": st["kl"],
+                             "loss_after": st["loss_after"], "ls_steps": st["ls_steps"]})
+    finally:
+        torch.set_num_threads(old_threads)
+
+    def ratio(key):
+        old = [r[key] for r in runs if r["hvp_method"] == "fisher_autograd"]
+        new = [r[key] for r in runs if r["hvp_method"] == "fisher"]
+        return round(statistics.median(a / b for a, b in zip(old, new)), 3)
+    paths = {"what": "the iteration's outer step (inner step included: adapted parameters "
+                     "recomputed) from the same episodes and parameters, "
+                     f"{cap['threads']} torch thread(s), alternately",
+             "runs": runs, "speedup_wall_median": ratio("wall_s"),
+             "speedup_cpu_median": ratio("cpu_s")}
+    return row, paths
 
 
 def _reference_label(what: str, workers: int, threads: int, hvp: str) -> str:
@@ -224,9 +282,11 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true",
                     help="reduced Ant meta-iteration (meta-batch 10, labelled)")
     ap.add_argument("--meta-iteration", action="store_true",
-                    help="only the reference ant_direction meta-iteration on every core, "
-                    "outer step through autograd's graph and through the hand-written "
-                    "curvature (about 3 min)")
+                    help="only the reference ant_direction meta-iteration on every core, then "
+                    "its outer step through autograd's graph and through the hand-written "
+                    "curvature, alternately (about 4 min)")
+    ap.add_argument("--outer-repeats", type=int, default=2,
+                    help="--meta-iteration: runs of each outer-step path (default 2)")
     add_out_argument(ap)
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -236,9 +296,8 @@ def main() -> None:
         ({}, "ant_direction reference preset (40 tasks x 40 trajs x 200 steps)")
     cores = parallel_bench.worker_counts()[-1]
     if args.meta_iteration:
-        rows = bench_reference_iteration(what, mb, [(cores, cores, "fisher_autograd"),
-                                                    (cores, cores, "fisher")])
-        emit({"machine": machine(), "meta_iteration": rows,
+        row, paths = bench_outer_paths(what, mb, max(1, args.outer_repeats))
+        emit({"machine": machine(), "meta_iteration": [row], "outer_step_paths": paths,
               "load_average_end": parallel_bench.load()}, args.out)
         return
     out: dict = {"machine": machine(f"{torch.get_num_threads()} torch thread(s)"),
