@@ -8,6 +8,8 @@ Modules (imported lazily, so ``aedist_ros.learn.transfer`` stays numpy-only):
 * :mod:`~aedist_ros.learn.baseline` -- per-task linear feature baseline;
 * :mod:`~aedist_ros.learn.maml` -- :func:`adapt`, :class:`MAMLTRPO`,
   :func:`evaluate_adaptation`; :mod:`~aedist_ros.learn.trpo` -- CG and line search;
+  :mod:`~aedist_ros.learn.curvature` -- the outer step's meta-gradient and KL
+  Hessian-vector products by hand-written batched products (:class:`MLPCurvature`);
 * :mod:`~aedist_ros.learn.hooks` -- :class:`MetaHook` (AEDist-guided MAML plugs in here);
 * :mod:`~aedist_ros.learn.config` -- :class:`MAMLConfig`, :func:`load_preset`;
 * :mod:`~aedist_ros.learn.checkpoint` -- safetensors checkpoints, :class:`CheckpointError`;
