@@ -117,3 +117,9 @@ def test_unsupported_policies_fall_back_to_autograd():
     with pytest.raises(ValueError, match="GaussianMLPPolicy with relu or tanh"):
         MLPCurvature(pol, [stacked(train[0])], stacked(valid), 0.1, False)
     assert MAMLTRPO(pol, fast_lr=0.2).step(train, valid)["accepted"]
+
+
+def test_config_and_maml_name_the_same_methods():
+    from aedist_ros.learn.config import HVP_METHOD_NAMES, MAMLConfig
+    from aedist_ros.learn.maml import HVP_METHODS
+    assert HVP_METHOD_NAMES == HVP_METHODS and MAMLConfig().hvp_method == "fisher"
