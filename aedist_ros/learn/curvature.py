@@ -156,7 +156,7 @@ class _Reinforce:
         s2 = (ce2 * resid * resid).sum(1)                          # sum_r c z^2, (M, A)
         del resid
         grads, gs, es = net.backward(delta, keep=hessian)
-        #: gradient (stacked, parameter order), dL/dls = sum_r c (1 - z^2)
+        #: the gradient (stacked, layer order); dL/dls = sum_r c (1 - z^2)
         self.grad = grads + [c.sum(1, keepdim=True) - s2]
         if hessian:
             self.ce2, self.delta, self.s2, self.gs, self.es = ce2, delta, s2, gs, es
@@ -218,7 +218,7 @@ class MLPCurvature:
         with torch.no_grad():
             theta = _expand([own[n].detach() for n in order], m)
             need_steps = not first_order or adapted is None
-            for k, st in enumerate(train_steps if need_steps else ()):
+            for st in (train_steps if need_steps else ()):
                 net = _Net(policy, theta, st.obs)
                 rf = _Reinforce(net, st.actions, st.advantages * st.mask / st.count[:, None],
                                 hessian=not first_order)
