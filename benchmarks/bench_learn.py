@@ -17,10 +17,24 @@
    Gymnasium's ``AsyncVectorEnv`` with 2 workers over the same environments and policy
    (``benchmarks/parallel_bench.py``), on ant_direction (10 tasks x 40 trajectories x 200
    steps, the presets' torque actions) and tensegrity_incline (10 x 10 x 100), wall-clock.
-   The ant_direction reference meta-iteration is timed twice in the same run: on 1 worker
-   with 1 torch thread (the path before the parallel sampler) and on every core.
+   The ant_direction reference meta-iteration is timed three times in the same run: on 1
+   worker with 1 torch thread and the outer step through autograd's graph
+   (``hvp_method: fisher_autograd``, the path before the parallel sampler), on every core
+   with that outer step, and on every core with the hand-written curvature
+   (``hvp_method: fisher``, the default; :mod:`aedist_ros.learn.curvature`).
 
-Usage: ``.venv/bin/python benchmarks/bench_learn.py [--rounds 3] [--quick] [--out FILE]``
+4. ``--meta-iteration`` runs only the reference ant_direction meta-iteration (meta-batch 40,
+   40 trajectories x 200 steps, second order) on every core with the default outer step (the
+   hand-written curvature): its wall-time split and the CPU seconds of every phase (this
+   process and the sampler's workers). Then that iteration's outer step again from the same
+   episodes and parameters, through autograd's graph (``fisher_autograd``, the path before)
+   and through the curvature (``fisher``), alternately, ``--outer-repeats`` times each
+   (``outer_step_paths``: wall and CPU seconds of each run, the median ratios; both paths
+   must take the same step: ``kl``, ``loss_after``, ``ls_steps``). About 4 minutes on the
+   2-core machine.
+
+Usage: ``.venv/bin/python benchmarks/bench_learn.py [--rounds 3] [--quick]
+[--meta-iteration [--outer-repeats 2]] [--out FILE]``
 """
 from __future__ import annotations
 
@@ -36,6 +50,7 @@ import torch
 from benchlib import add_out_argument, emit, machine
 
 from aedist_ros.learn.config import load_preset
+from aedist_ros.learn.maml import MAMLTRPO
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler, total_steps
 from aedist_ros.learn.train import Trainer
@@ -125,22 +140,53 @@ def bench_sampler(family: str, num_tasks: int, trajs: int, horizon: int, rounds:
             "sampler_steps_per_round": int(med("smp_steps"))}
 
 
+class _CpuSplit:
+    """CPU seconds (this process and the sampler's workers) of the trainer's phases: the
+    sampler's ``sample``, the inner ``adapt_step`` and the outer ``step``, by wrapping them."""
+
+    def __init__(self, trainer: Trainer) -> None:
+        self.cpu = {"sample": 0.0, "inner": 0.0, "outer": 0.0}
+        sampler, maml = trainer.sampler, trainer.maml
+        for obj, name, phase in ((sampler, "sample", "sample"), (maml, "adapt_step", "inner"),
+                                 (maml, "step", "outer")):
+            setattr(obj, name, self._wrap(getattr(obj, name), phase, sampler))
+
+    def _wrap(self, fn, phase: str, sampler):
+        def timed(*args, **kwargs):
+            c0 = parallel_bench.cpu_seconds(parallel_bench._pids(sampler))
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.cpu[phase] += parallel_bench.cpu_seconds(
+                    parallel_bench._pids(sampler)) - c0
+        return timed
+
+
 def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 1,
-                    outer_threads: int | None = None) -> dict:
-    """Wall-time split of meta-iterations (after building the vector envs)."""
+                    outer_threads: int | None = None, on_trainer=None) -> dict:
+    """Wall-time (and CPU-time) split of meta-iterations (after building the vector envs);
+    ``on_trainer(trainer)`` is called before the first iteration."""
     cfg = load_preset(preset, dict(overrides, eval_interval=0, checkpoint_interval=0))
     trainer = Trainer(cfg)
     if outer_threads is not None:
         trainer.outer_threads = outer_threads
+    if on_trainer is not None:
+        on_trainer(trainer)
     trainer.sampler.vector_env(cfg.meta_batch_size)    # build the envs outside the timing
-    rows = [trainer.run_iteration() for _ in range(iterations)]
+    rows = []
+    for _ in range(iterations):
+        split = _CpuSplit(trainer)                     # the last iteration's CPU seconds
+        load0 = parallel_bench.load()
+        rows.append(trainer.run_iteration())
     row = rows[-1]
     total = row["time_sample"] + row["time_inner"] + row["time_outer"]
     steps = rows[-1]["env_steps"] - (rows[-2]["env_steps"] if len(rows) > 1 else 0)
     trainer.sampler.close()
     return {"label": label, "preset": preset, "family": cfg.family,
             "num_workers": trainer.num_workers, "outer_torch_threads": trainer.outer_threads,
-            "load_average": parallel_bench.load(),
+            "hvp_method": cfg.hvp_method, "outer_path": "curvature" if
+            trainer.maml.uses_curvature else "autograd graph",
+            "load_average_before": load0, "load_average": parallel_bench.load(),
             "meta_batch_size": cfg.meta_batch_size, "trajs_per_task": cfg.trajs_per_task,
             "horizon": cfg.horizon, "first_order": cfg.first_order,
             "env_steps": steps, "time_sample_s": row["time_sample"],
@@ -149,7 +195,84 @@ def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 
             "share_sample": round(row["time_sample"] / total, 3),
             "share_inner": round(row["time_inner"] / total, 3),
             "share_outer": round(row["time_outer"] / total, 3),
-            "ls_steps": row["ls_steps"], "kl": row["kl"]}
+            "cpu_sample_s": round(split.cpu["sample"], 3),
+            "cpu_inner_s": round(split.cpu["inner"], 3),
+            "cpu_outer_s": round(split.cpu["outer"], 3),
+            "ls_steps": row["ls_steps"], "kl": row["kl"], "loss_after": row["loss_after"]}
+
+
+def bench_outer_paths(what: str, overrides: dict, repeats: int) -> tuple[dict, dict]:
+    """The reference meta-iteration (default path, every core), then its outer step re-run
+    from the same inputs with each ``hvp_method``, alternately (see the module docstring)."""
+    cap: dict = {}
+
+    def capture(trainer: Trainer) -> None:
+        step = trainer.maml.step
+
+        def recording_step(train, valid, task_weights=None, adapted=None):
+            cap.update(policy=copy.deepcopy(trainer.policy), train=train, valid=valid,
+                       weights=task_weights, maml=trainer.maml,
+                       threads=max(trainer.config.torch_threads, trainer.outer_threads))
+            return step(train, valid, task_weights=task_weights, adapted=adapted)
+        trainer.maml.step = recording_step
+
+    cores = parallel_bench.worker_counts()[-1]
+    row = bench_iteration("ant_direction", dict(overrides, num_workers=cores),
+                          _reference_label(what, cores, cores, "fisher"), outer_threads=cores,
+                          on_trainer=capture)
+    m, runs = cap["maml"], []
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(cap["threads"])
+    try:
+        for _ in range(repeats):
+            for hvp in ("fisher_autograd", "fisher"):
+                maml = MAMLTRPO(copy.deepcopy(cap["policy"]), m.fast_lr, m.num_inner_steps,
+                                m.first_order, m.max_kl, m.cg_iters, m.cg_damping,
+                                m.ls_backtrack_ratio, m.ls_max_steps, hvp)
+                load0 = parallel_bench.load()
+                c0, t0 = time.process_time(), time.perf_counter()
+                st = maml.step(cap["train"], cap["valid"], task_weights=cap["weights"])
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+                runs.append({"hvp_method": hvp, "wall_s": round(wall, 3),
+                             "cpu_s": round(cpu, 3), "load_average_before": load0,
+                             "load_average": parallel_bench.load(), "kl": st["kl"],
+                             "loss_after": st["loss_after"], "ls_steps": st["ls_steps"]})
+    finally:
+        torch.set_num_threads(old_threads)
+
+    def ratio(key):
+        old = [r[key] for r in runs if r["hvp_method"] == "fisher_autograd"]
+        new = [r[key] for r in runs if r["hvp_method"] == "fisher"]
+        return round(statistics.median(a / b for a, b in zip(old, new)), 3)
+    paths = {"what": "the iteration's outer step (inner step included: adapted parameters "
+                     "recomputed) from the same episodes and parameters, "
+                     f"{cap['threads']} torch thread(s), alternately",
+             "runs": runs, "speedup_wall_median": ratio("wall_s"),
+             "speedup_cpu_median": ratio("cpu_s")}
+    return row, paths
+
+
+def _reference_label(what: str, workers: int, threads: int, hvp: str) -> str:
+    path = "hand-written curvature" if hvp == "fisher" else "autograd graph"
+    return (f"{what}, {workers} worker(s), outer step on {threads} torch thread(s) through "
+            f"the {path} (hvp_method {hvp})")
+
+
+def bench_reference_iteration(what: str, overrides: dict, runs) -> list[dict]:
+    """The ant_direction meta-iteration once per ``(workers, outer threads, hvp_method)`` of
+    ``runs``, each from the preset's seed; the rows end with the outer step's time ratio
+    against the first run with the same workers (``outer_speedup``)."""
+    rows = []
+    for w, threads, hvp in runs:
+        rows.append(bench_iteration("ant_direction", dict(overrides, num_workers=w,
+                                                          hvp_method=hvp),
+                                    _reference_label(what, w, threads, hvp),
+                                    outer_threads=threads))
+    for row in rows:
+        base = next(r for r in rows if r["num_workers"] == row["num_workers"])
+        row["outer_speedup_wall"] = round(base["time_outer_s"] / row["time_outer_s"], 3)
+        row["outer_speedup_cpu"] = round(base["cpu_outer_s"] / row["cpu_outer_s"], 3)
+    return rows
 
 
 def main() -> None:
@@ -158,10 +281,25 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3, help="alternating sampler/raw rounds")
     ap.add_argument("--quick", action="store_true",
                     help="reduced Ant meta-iteration (meta-batch 10, labelled)")
+    ap.add_argument("--meta-iteration", action="store_true",
+                    help="only the reference ant_direction meta-iteration on every core, then "
+                    "its outer step through autograd's graph and through the hand-written "
+                    "curvature, alternately (about 4 min)")
+    ap.add_argument("--outer-repeats", type=int, default=2,
+                    help="--meta-iteration: runs of each outer-step path (default 2)")
     add_out_argument(ap)
     args = ap.parse_args()
     torch.set_num_threads(1)
     have_ant = importlib.util.find_spec("aedist_ros.sim.ant") is not None
+    mb, what = ({"meta_batch_size": 10}, "ant_direction REDUCED meta-batch 10 (reference "
+                "40), 40 trajs x 200 steps") if args.quick else \
+        ({}, "ant_direction reference preset (40 tasks x 40 trajs x 200 steps)")
+    cores = parallel_bench.worker_counts()[-1]
+    if args.meta_iteration:
+        row, paths = bench_outer_paths(what, mb, max(1, args.outer_repeats))
+        emit({"machine": machine(), "meta_iteration": [row], "outer_step_paths": paths,
+              "load_average_end": parallel_bench.load()}, args.out)
+        return
     out: dict = {"machine": machine(f"{torch.get_num_threads()} torch thread(s)"),
                  "goal_ratio": 0.7, "sampler": [], "meta_iteration": []}
     out["sampler"].append(bench_sampler("point_goal", 20, 20, 100, args.rounds))
@@ -173,14 +311,10 @@ def main() -> None:
                                                  "preset (20 tasks x 20 trajs x 100 steps)", 2))
     out["meta_iteration"].append(bench_iteration(
         "point_goal", {"first_order": True}, "point_goal reference preset, first-order", 2))
-    if have_ant:
-        mb, what = ({"meta_batch_size": 10}, "ant_direction REDUCED meta-batch 10 (reference "
-                    "40), 40 trajs x 200 steps") if args.quick else \
-            ({}, "ant_direction reference preset (40 tasks x 40 trajs x 200 steps)")
-        for w in parallel_bench.worker_counts():      # 1: the path before the workers
-            out["meta_iteration"].append(bench_iteration(
-                "ant_direction", dict(mb, num_workers=w),
-                f"{what}, {w} worker(s), outer step on {w} torch thread(s)", outer_threads=w))
+    if have_ant:       # 1 worker, autograd graph: the path before the workers
+        runs = [(1, 1, "fisher_autograd")] + ([(cores, cores, "fisher_autograd")]
+                                              if cores > 1 else []) + [(cores, cores, "fisher")]
+        out["meta_iteration"] += bench_reference_iteration(what, mb, runs)
     rounds = max(1, args.rounds)
     out["parallel_sampler"] = [
         parallel_bench.bench_sampling("ant_direction", load_preset("ant_direction").env_kwargs,
