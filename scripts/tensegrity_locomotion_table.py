@@ -144,11 +144,33 @@ def main(argv=None) -> int:
         rows += [r for r in old if r["incline_deg"] not in args.inclines]
         rows.sort(key=lambda r: r["incline_deg"])
     table = {"env": ENV, "env_kwargs": KWARGS, "episodes": args.episodes,
-             "episode_seconds": 30.0, "bar_length_m": BAR, "rows": rows}
+             "episode_seconds": 30.0, "bar_length_m": BAR, "rows": rows,
+             "meta_summary": {m.stem: meta_summary(rows, m) for m in metas}}
     (out / "table.json").write_text(json.dumps(table, indent=2) + "\n")
     write_markdown(out, table)
     plot_curves(out, ex, found)
     return 0
+
+
+def meta_summary(rows: list[dict], meta: Path) -> dict:
+    """Issue 15's MAML figure for one meta-policy: over the table's inclines inside its
+    meta-training range, the mean speeds after 0..3 steps, the experts' mean, and the share of
+    the mean gap between meta-policy and experts that one adaptation step closes (>= 0.5)."""
+    dist = load_checkpoint(meta).config["env_kwargs"]["task_config"]["incline"]
+    low, high = float(dist["low"]), float(dist["high"])
+    key = f"meta:{meta.stem}"
+    inside = [r for r in rows if low <= r["incline_deg"] <= high and key in r and "expert" in r]
+    if not inside:
+        return {}
+    steps = [float(np.mean([r[key][str(k)]["speed_bar_lengths_s"] for r in inside]))
+             for k in range(4)]
+    expert = float(np.mean([r["expert"]["speed_bar_lengths_s"] for r in inside]))
+    gap = expert - steps[0]
+    share = (steps[1] - steps[0]) / gap if gap > 0 else None
+    return {"training_range_deg": [low, high], "inclines": [r["incline_deg"] for r in inside],
+            "mean_speed_by_steps": steps, "mean_expert_speed": expert,
+            "share_of_gap_closed_by_one_step": share, "target_share": 0.5,
+            "target_met": share is not None and share >= 0.5}
 
 
 def write_markdown(out: Path, table: dict) -> None:
@@ -196,6 +218,15 @@ def meta_markdown(table: dict, metas: list[str]) -> str:
             share = None if e is None or e <= v[0] else (v[1] - v[0]) / (e - v[0])
             lines.append(f"| {r['incline_deg']:g} | " + " | ".join(f(x) for x in v) +
                          f" | {f(e)} | {f(share)} |")
+        m = table.get("meta_summary", {}).get(meta[5:])
+        if m:
+            lines.append(
+                f"\nMean over the {len(m['inclines'])} inclines inside the meta-training range "
+                f"{m['training_range_deg'][0]:g}-{m['training_range_deg'][1]:g} deg: "
+                + ", ".join(f"{k} steps {v:.3f}" for k, v in enumerate(m["mean_speed_by_steps"]))
+                + f"; experts {m['mean_expert_speed']:.3f}; one step closes "
+                f"{f(m['share_of_gap_closed_by_one_step'])} of the gap (target 0.5: "
+                f"{'met' if m['target_met'] else 'not met'}).")
         text += "\n".join(lines) + "\n"
     return text
 
