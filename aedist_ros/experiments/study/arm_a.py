@@ -258,6 +258,19 @@ def _concat(parts) -> dict:
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
+def source_transitions(meta, cfg, seed: int, tasks: int, trajs: int) -> dict:
+    """The metrics' source data: the meta-policy's rollouts on ``tasks`` goals drawn from the
+    meta-training region, ``trajs`` each (the seed's stream), concatenated."""
+    src_rng = np.random.default_rng(stream_seed(STREAM["source"], seed))
+    src_goals = src_rng.uniform(REGION[0], REGION[1], size=(int(tasks), 2))
+    sampler = make_sampler(cfg, int(trajs), stream_seed(STREAM["source"], seed, 1))
+    try:
+        eps = sampler.sample(meta, [goal_task(g) for g in src_goals])
+    finally:
+        sampler.close()
+    return _concat([e.to_transitions() for e in eps])
+
+
 # -- job functions ---------------------------------------------------------------------------
 def train_config(preset: str, overrides: Mapping[str, Any], seed: int):
     """The meta-training config: ``preset`` with ``overrides``, the seed and 1 torch thread."""
@@ -311,16 +324,8 @@ def metric_job(inputs: Mapping[str, Any], deps: Mapping[str, Any], ctx) -> dict:
     cfg = _config(train)
     seed = int(inputs["seed"])
     meta = policy_from_json(train["policy"])
-    # the source: the meta-policy's rollouts on goals drawn from the meta-training region
-    src_rng = np.random.default_rng(stream_seed(STREAM["source"], seed))
-    src_goals = src_rng.uniform(REGION[0], REGION[1], size=(int(inputs["source_tasks"]), 2))
-    sampler = make_sampler(cfg, int(inputs["source_trajs"]),
-                           stream_seed(STREAM["source"], seed, 1))
-    try:
-        eps = sampler.sample(meta, [goal_task(g) for g in src_goals])
-    finally:
-        sampler.close()
-    source = _concat([e.to_transitions() for e in eps])
+    source = source_transitions(meta, cfg, seed, int(inputs["source_tasks"]),
+                                int(inputs["source_trajs"]))
     mseed = stream_seed(STREAM["metric"], seed) % (2 ** 31)
     mcfg = dict(inputs["metric_config"], seed=mseed)
     metrics = {pos: make_metric(inputs["kind"], **mcfg).fit(
