@@ -45,6 +45,8 @@ def test_diagnose_seed_smoke_on_a_random_policy():
                 assert abs(sum(row["blocks"].values()) - 1) < 1e-9
     corr = why_ae.correlations([out], [0, 1], np.array([0.0, 3.0]), np.array([0.5, 0.1]))
     assert "saturated_fraction" in corr and "ae" in corr
+    summ = why_ae.summary([out], [0, 1], np.array([0.0, 3.0]))
+    assert abs(sum(summ["variants"]["ae"]["target_block_shares"].values()) - 1) < 1e-9
 
 
 def test_bad_input_exits_2(tmp_path, capsys):

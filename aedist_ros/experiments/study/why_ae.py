@@ -191,6 +191,42 @@ def correlations(per_seed: list, indices, dist, G) -> dict:
     return out
 
 
+def _mean_or_none(values):
+    vals = [v for v in values if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def summary(per_seed: list, indices, dist) -> dict:
+    """Seed means the README quotes: the source's saturation and action std, the targets'
+    saturated fraction inside and outside the region, each variant's block shares (mean over
+    targets) and its per-tuple error by saturated coordinates on the held-out source."""
+    sat = np.array([[s["targets"][str(i)]["frac_displacement_saturated"] for i in indices]
+                    for s in per_seed]).mean(axis=0)
+    out = {"policy_action_std": float(np.mean([s["policy_action_std"] for s in per_seed])),
+           "source": {k: float(np.mean([s["source"][k] for s in per_seed]))
+                      for k in per_seed[0]["source"]},
+           "target_saturated_fraction": {
+               "inside": float(sat[dist == 0].mean()) if (dist == 0).any() else None,
+               "outside": float(sat[dist > 0].mean()) if (dist > 0).any() else None,
+               "min": float(sat.min()), "max": float(sat.max())},
+           "variants": {}}
+    for name, kind, *_ in VARIANTS:
+        rows = [s["variants"][name]["targets"][str(i)]["blocks"] for s in per_seed
+                for i in indices if s["variants"][name]["targets"][str(i)]["blocks"]]
+        v = {"target_block_shares": ({b: float(np.mean([r[b] for r in rows])) for b in BLOCKS}
+                                     if rows else None),
+             "source_heldout": _mean_or_none(
+                 [s["variants"][name]["source_heldout"] for s in per_seed])}
+        if kind != "recurrent":
+            errs = {p: [s["variants"][name]["source_by_saturation"][p]["error"]
+                        for s in per_seed if "source_by_saturation" in s["variants"][name]]
+                    for p in "012"}
+            v["source_error_by_saturated_coords"] = {p: _mean_or_none(es)
+                                                     for p, es in errs.items()}
+        out["variants"][name] = v
+    return out
+
+
 #: the handful of targets the README's table shows (4 inside, 5 outside at 0.6 .. 3.0)
 SHOWN = (0, 1, 2, 3, 59, 69, 79, 89, 99)
 
@@ -272,7 +308,8 @@ def main(argv=None) -> int:
            "seeds": seeds, "indices": indices,
            "goals": [targets[i] for i in indices], "distance": dist.tolist(),
            "G_seed_mean": [None if not math.isfinite(x) else float(x) for x in G],
-           "correlations": correlations(per_seed, indices, dist, G), "per_seed": per_seed}
+           "correlations": correlations(per_seed, indices, dist, G),
+           "summary": summary(per_seed, indices, dist), "per_seed": per_seed}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(doc, indent=1))
