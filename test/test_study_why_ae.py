@@ -57,3 +57,8 @@ def test_bad_input_exits_2(tmp_path, capsys):
     foreign.write_text(json.dumps({"format": "something else"}))
     assert why_ae.main(["--work", str(tmp_path), "--out", str(foreign), "--targets", "0"]) == 2
     assert json.loads(foreign.read_text()) == {"format": "something else"}
+
+
+def test_rounded_keeps_structure_and_maps_nonfinite_to_none():
+    doc = why_ae._rounded({"a": [0.123456789, float("nan")], "b": {"c": 12345.678}, "d": 3})
+    assert doc == {"a": [0.1235, None], "b": {"c": 12350.0}, "d": 3}

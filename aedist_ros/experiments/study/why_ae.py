@@ -202,6 +202,8 @@ def summary(per_seed: list, indices, dist) -> dict:
     targets) and its per-tuple error by saturated coordinates on the held-out source."""
     sat = np.array([[s["targets"][str(i)]["frac_displacement_saturated"] for i in indices]
                     for s in per_seed]).mean(axis=0)
+    act = np.array([[s["targets"][str(i)]["mean_abs_action"] for i in indices]
+                    for s in per_seed]).mean(axis=0)
     out = {"policy_action_std": float(np.mean([s["policy_action_std"] for s in per_seed])),
            "source": {k: float(np.mean([s["source"][k] for s in per_seed]))
                       for k in per_seed[0]["source"]},
@@ -209,6 +211,7 @@ def summary(per_seed: list, indices, dist) -> dict:
                "inside": float(sat[dist == 0].mean()) if (dist == 0).any() else None,
                "outside": float(sat[dist > 0].mean()) if (dist > 0).any() else None,
                "min": float(sat.min()), "max": float(sat.max())},
+           "target_mean_abs_action": {"min": float(act.min()), "max": float(act.max())},
            "variants": {}}
     for name, kind, *_ in VARIANTS:
         rows = [s["variants"][name]["targets"][str(i)]["blocks"] for s in per_seed
@@ -264,6 +267,17 @@ def table(doc: dict) -> str:
     return "\n".join(rows)
 
 
+def _rounded(obj, digits: int = 4):
+    """``obj`` with every float rounded to ``digits`` significant digits (a smaller file)."""
+    if isinstance(obj, float):
+        return float(f"{obj:.{digits}g}") if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _rounded(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_rounded(v, digits) for v in obj]
+    return obj
+
+
 def main(argv=None) -> int:
     """Command-line entry (see the module docstring)."""
     ap = argparse.ArgumentParser(prog="why_ae", description=__doc__.splitlines()[0])
@@ -312,7 +326,7 @@ def main(argv=None) -> int:
            "summary": summary(per_seed, indices, dist), "per_seed": per_seed}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
+    tmp.write_text(json.dumps(_rounded(doc), separators=(",", ":")))
     tmp.replace(out)
     print(table(doc))
     c = doc["correlations"]
