@@ -23,9 +23,10 @@
    with that outer step, and on every core with the hand-written curvature
    (``hvp_method: fisher``, the default; :mod:`aedist_ros.learn.curvature`).
 
-4. ``--meta-iteration`` runs only the reference ant_direction meta-iteration (meta-batch 40,
-   40 trajectories x 200 steps, second order) on every core with the default outer step (the
-   hand-written curvature): its wall-time split and the CPU seconds of every phase (this
+4. ``--meta-iteration`` runs only the reference ant_direction meta-iterations (meta-batch 40,
+   40 trajectories x 200 steps, second order; ``--iterations`` of them, 2 by default, the last
+   one reported as the steady state of a training run, every total listed in ``totals_s``) on
+   every core with the default outer step (the hand-written curvature): its wall-time split and the CPU seconds of every phase (this
    process and the sampler's workers). Then that iteration's outer step again from the same
    episodes and parameters, through autograd's graph (``fisher_autograd``, the path before)
    and through the curvature (``fisher``), alternately, ``--outer-repeats`` times each
@@ -34,7 +35,7 @@
    2-core machine.
 
 Usage: ``.venv/bin/python benchmarks/bench_learn.py [--rounds 3] [--quick]
-[--meta-iteration [--outer-repeats 2]] [--out FILE]``
+[--meta-iteration [--iterations 2] [--outer-repeats 2]] [--out FILE]``
 """
 from __future__ import annotations
 
@@ -164,8 +165,9 @@ class _CpuSplit:
 
 def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 1,
                     outer_threads: int | None = None, on_trainer=None) -> dict:
-    """Wall-time (and CPU-time) split of meta-iterations (after building the vector envs);
-    ``on_trainer(trainer)`` is called before the first iteration."""
+    """Wall-time (and CPU-time) split of the last of ``iterations`` meta-iterations (after
+    building the vector envs; ``totals_s`` lists every iteration's total, the first one
+    included); ``on_trainer(trainer)`` is called before the first iteration."""
     cfg = load_preset(preset, dict(overrides, eval_interval=0, checkpoint_interval=0))
     trainer = Trainer(cfg)
     if outer_threads is not None:
@@ -191,7 +193,9 @@ def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 
             "horizon": cfg.horizon, "first_order": cfg.first_order,
             "env_steps": steps, "time_sample_s": row["time_sample"],
             "time_inner_s": row["time_inner"], "time_outer_s": row["time_outer"],
-            "time_total_s": round(total, 3),
+            "time_total_s": round(total, 3), "iterations": len(rows),
+            "totals_s": [round(r["time_sample"] + r["time_inner"] + r["time_outer"], 3)
+                         for r in rows],
             "share_sample": round(row["time_sample"] / total, 3),
             "share_inner": round(row["time_inner"] / total, 3),
             "share_outer": round(row["time_outer"] / total, 3),
@@ -201,7 +205,8 @@ def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 
             "ls_steps": row["ls_steps"], "kl": row["kl"], "loss_after": row["loss_after"]}
 
 
-def bench_outer_paths(what: str, overrides: dict, repeats: int) -> tuple[dict, dict]:
+def bench_outer_paths(what: str, overrides: dict, repeats: int,
+                      iterations: int = 1) -> tuple[dict, dict]:
     """The reference meta-iteration (default path, every core), then its outer step re-run
     from the same inputs with each ``hvp_method``, alternately (see the module docstring)."""
     cap: dict = {}
@@ -219,7 +224,7 @@ def bench_outer_paths(what: str, overrides: dict, repeats: int) -> tuple[dict, d
     cores = parallel_bench.worker_counts()[-1]
     row = bench_iteration("ant_direction", dict(overrides, num_workers=cores),
                           _reference_label(what, cores, cores, "fisher"), outer_threads=cores,
-                          on_trainer=capture)
+                          on_trainer=capture, iterations=iterations)
     m, runs = cap["maml"], []
     old_threads = torch.get_num_threads()
     torch.set_num_threads(cap["threads"])
@@ -285,6 +290,9 @@ def main() -> None:
                     help="only the reference ant_direction meta-iteration on every core, then "
                     "its outer step through autograd's graph and through the hand-written "
                     "curvature, alternately (about 4 min)")
+    ap.add_argument("--iterations", type=int, default=2,
+                    help="--meta-iteration: meta-iterations run; the last one is reported, as "
+                         "in a training run (default 2; the first one's total is listed too)")
     ap.add_argument("--outer-repeats", type=int, default=2,
                     help="--meta-iteration: runs of each outer-step path (default 2)")
     add_out_argument(ap)
@@ -296,7 +304,8 @@ def main() -> None:
         ({}, "ant_direction reference preset (40 tasks x 40 trajs x 200 steps)")
     cores = parallel_bench.worker_counts()[-1]
     if args.meta_iteration:
-        row, paths = bench_outer_paths(what, mb, max(1, args.outer_repeats))
+        row, paths = bench_outer_paths(what, mb, max(1, args.outer_repeats),
+                                       max(1, args.iterations))
         emit({"machine": machine(), "meta_iteration": [row], "outer_step_paths": paths,
               "load_average_end": parallel_bench.load()}, args.out)
         return
