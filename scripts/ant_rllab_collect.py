@@ -191,15 +191,24 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict) -> dict:
     evals = [r["eval_returns"] for r in maml if r["eval_returns"]]
     proto_maml = [mean(e[j] for e in evals) for j in range(4)] if evals else [None] * 4
     rand0 = (checks.get("random_init") or {}).get("sampled", {}).get("mean_return")
+    random = [rand0, None, None, None]
+    proto = OUT / "protocol" / "adapt.json"
+    random_note = "random step 0: checks.json (40 tasks x 20 trajectories)"
+    if proto.is_file():   # adapt_maml --random (see README): the random-init row, 0-3 steps
+        rows = {r["method"]: r["mean"] for r in json.loads(proto.read_text())["table"]}
+        if "random" in rows:
+            random = [float(x) for x in rows["random"]]
+            random_note = ("random: protocol/adapt.json (adapt_maml --random, 40 held-out "
+                           "tasks x 20 trajectories, step sizes 0.1 then 0.05)")
     oracle = mean(r["expert_return"] for r in oracles) if oracles and all(
         r["expert_return"] is not None for r in oracles) else None
     return {
         "protocol": {"maml": proto_maml, "pretrained": [None] * 4,
-                     "random": [rand0, None, None, None], "oracle": oracle},
+                     "random": random, "oracle": oracle},
         "protocol_note": "maml: the trainer's periodic evaluation (eval.csv, 40 held-out tasks, "
                          "20 trajectories, step sizes 0.1 then 0.05) of the latest evaluated "
-                         "iteration, averaged over seeds; random step 0: checks.json (40 tasks "
-                         "x 20 trajectories); null: not measured yet",
+                         f"iteration, averaged over seeds; {random_note}; null: not measured "
+                         "yet",
         "oracle_training": [{k: v for k, v in r.items() if k != "curve"} for r in oracles],
         "budget": {"meta_iterations": sum(r["iterations"] for r in maml),
                    "env_steps": sum(r["env_steps"] for r in maml),
@@ -275,6 +284,10 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
               "reference's oracle is one policy with the direction in its observation.",
               "- MuJoCo >= 2 cannot reproduce the reference's MuJoCo 1.31 contacts exactly "
               "(`mjcf/ant_rllab.xml` documents the approximation).",
+              "- Random-init row: `adapt_maml --checkpoint <MAML last.safetensors> --random "
+              "--family ant_direction_rllab --tasks 40 --trajs 20 --steps 3 --step-sizes 0.1 "
+              "0.05 --out <dir>`, its adapt.json and adapt.md in `protocol/` (the same command "
+              "measured the MAML rows of the checkpoint it was given: `protocol/adapt.md`).",
               "- Resume in a fresh checkout: `.venv/bin/python scripts/ant_rllab_collect.py "
               "--restore`, then `bash scripts/ant_rllab_evidence.sh`.", ""]
     return "\n".join(lines)
