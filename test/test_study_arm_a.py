@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from aedist_ros.experiments.study import arm_a
+from aedist_ros.experiments.study import analysis, arm_a
 from aedist_ros.experiments.study.cli import main
 
 
@@ -60,8 +60,13 @@ def test_smoke_study_on_local_ray_with_two_cpus(tmp_path, capsys):
     assert doc["graph"]["executor"] == "ray" and doc["graph"]["num_cpus"] == 2
     assert doc["graph"]["failed"] == {} and doc["graph"]["done"] == doc["graph"]["jobs"]
     st = doc["stats"]
-    assert set(st["variants"]["expert_free"]["decision"]) == set(arm_a.METRIC_KINDS)
-    assert "Verdict" in (out / "arm_a.md").read_text()
+    # the decision is read on the seed's definition (docs/study_design.md, 15:20 amendment)
+    assert analysis.PRIMARY == "oracle"
+    assert set(st["variants"]["oracle"]["decision"]) == set(arm_a.METRIC_KINDS)
+    assert "decision" not in st["variants"]["expert_free"]
+    md = (out / "arm_a.md").read_text()
+    assert "Verdict" in md
+    assert md.index("## Primary endpoint: seed's definition") < md.index("## Variant")
     # a second run (direct, no Ray) finds every job in the cache and gives the same numbers
     rc = main(["--size", "smoke", "--work", str(work), "--out", str(out), "--executor",
                "direct", "--no-progress"])

@@ -15,11 +15,15 @@ import numpy as np
 
 from aedist_ros.experiments.study import stats as st
 
-#: variants scored by every metric job; the first is the primary endpoint's predictor
+#: variants scored by every metric job
 VARIANTS = ("expert_free", "oracle", "positions", "oracle_positions", "adapted1")
+#: the primary endpoint's predictor: the seed's definition, by docs/study_design.md's amendment
+#: of 2026-12-16 15:20 UTC (the expert-free AEDist is blind by construction on reward-only
+#: families); the decision, gate and positive control are read on it
+PRIMARY = "oracle"
 VARIANT_LABELS = {
-    "expert_free": "expert-free, no positions (primary)",
-    "oracle": "seed's definition: target expert (oracle) rollouts, no positions",
+    "expert_free": "expert-free, no positions",
+    "oracle": "seed's definition: target expert (oracle) rollouts, no positions (primary)",
     "positions": "expert-free, with absolute x, y",
     "oracle_positions": "oracle rollouts, with absolute x, y",
     "adapted1": "after one adaptation step on the target, no positions (amendment)",
@@ -113,7 +117,7 @@ def analyse_arm_a(inputs: Mapping[str, Any], deps: Mapping[str, Any]) -> dict:
         {"goal": targets[i], "distance": float(dist[i]),
          "G": None if not math.isfinite(G[i]) else float(G[i]),
          "zero_shot": None if not math.isfinite(Z[i]) else float(Z[i]),
-         "aedist": {k: _fin(seed_mean(values[k]["expert_free"])[i]) for k in kinds}}
+         "aedist": {k: _fin(seed_mean(values[k][PRIMARY])[i]) for k in kinds}}
         for i in range(nt)]
     results: dict = {}
     for v in VARIANTS:
@@ -138,23 +142,23 @@ def analyse_arm_a(inputs: Mapping[str, Any], deps: Mapping[str, Any]) -> dict:
             res["per_seed_std"] = float(np.std(per_seed)) if per_seed else None
             per_kind[k] = res
         entry = {"label": VARIANT_LABELS[v], "per_kind": per_kind}
-        if v == "expert_free":
+        if v == PRIMARY:
             entry["decision"] = st.decide_arm(per_kind)
         results[v] = entry
     out["variants"] = results
-    dec = results["expert_free"]["decision"]
+    dec = results[PRIMARY]["decision"]
     gate = dec.get("ae", {}).get("verdict") in (st.PREDICTS, st.ADDS_NOTHING)
     out["gate"] = {"ae_verdict": dec.get("ae", {}).get("verdict"), "passes": bool(gate)}
     out["positive_control"] = {
-        k: bool(results["expert_free"]["per_kind"].get(k) is not None
-                and results["expert_free"]["per_kind"][k]["rho"] < 0
+        k: bool(results[PRIMARY]["per_kind"].get(k) is not None
+                and results[PRIMARY]["per_kind"][k]["rho"] < 0
                 and dec[k]["p_holm"] is not None and dec[k]["p_holm"] < st.ALPHA)
         for k in kinds}
     return out
 
 
 def _yes_no(v: bool, a: Mapping[str, Any], kind: str) -> str:
-    if a["variants"]["expert_free"]["per_kind"].get(kind) is None:
+    if a["variants"][PRIMARY]["per_kind"].get(kind) is None:
         return ": missing"
     return ": yes" if v else ": no"
 
@@ -219,8 +223,8 @@ def markdown(doc: Mapping[str, Any]) -> str:
         lines += [f"Excluded by the design's rule (R_ref - R_random below 5 % of the median "
                   f"{_f(a['median_span'], 2)}): " + ", ".join(
                       f"t{e['target']:03d}" for e in a["excluded"]), ""]
-    for v, entry in a["variants"].items():
-        primary = v == "expert_free"
+    for v, entry in sorted(a["variants"].items(), key=lambda kv: kv[0] != PRIMARY):
+        primary = v == PRIMARY
         lines += [f"## {'Primary endpoint' if primary else 'Variant'}: {entry['label']}", "",
                   "| kind | rho | 95 % interval | half-width | 90 % interval | p (perm) | "
                   + ("p (Holm) | verdict | " if primary else "")
