@@ -26,13 +26,13 @@
 4. ``--meta-iteration`` runs only the reference ant_direction meta-iterations (meta-batch 40,
    40 trajectories x 200 steps, second order; ``--iterations`` of them, 2 by default, the last
    one reported as the steady state of a training run, every total listed in ``totals_s``) on
-   every core with the default outer step (the hand-written curvature): its wall-time split and the CPU seconds of every phase (this
-   process and the sampler's workers). Then that iteration's outer step again from the same
-   episodes and parameters, through autograd's graph (``fisher_autograd``, the path before)
-   and through the curvature (``fisher``), alternately, ``--outer-repeats`` times each
-   (``outer_step_paths``: wall and CPU seconds of each run, the median ratios; both paths
-   must take the same step: ``kl``, ``loss_after``, ``ls_steps``). About 4 minutes on the
-   2-core machine.
+   every core with the default outer step (the hand-written curvature): its wall-time split
+   and the CPU seconds of every phase (this process and the sampler's workers). Then that
+   iteration's outer step again from the same episodes and parameters, through autograd's
+   graph (``fisher_autograd``, the path before) and through the curvature (``fisher``),
+   alternately, ``--outer-repeats`` times each (``outer_step_paths``: wall and CPU seconds of
+   each run, the median ratios; both paths must take the same step: ``kl``, ``loss_after``,
+   ``ls_steps``). About 4 minutes on the 2-core machine.
 
 Usage: ``.venv/bin/python benchmarks/bench_learn.py [--rounds 3] [--quick]
 [--meta-iteration [--iterations 2] [--outer-repeats 2]] [--out FILE]``

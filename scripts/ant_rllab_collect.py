@@ -180,8 +180,22 @@ def collect_maml(runs: Path) -> list[dict]:
                      "pre_return_last": float(curve[-1]["pre_return"]) if curve else None,
                      "post_return_last": float(curve[-1]["post_return"]) if curve else None,
                      "eval_iteration": int(last["iteration"]) if last else None,
-                     "eval_returns": steps})
+                     "eval_returns": steps, "stalled": _stalled(curve)})
     return rows
+
+
+def _stalled(curve: list[dict]) -> list[dict]:
+    """Iterations with a phase over 10x its median and over 10 minutes: the process was
+    paused (SIGSTOP, for a quiet benchmark); their seconds count in the training wall time."""
+    out = []
+    for key in ("time_sample", "time_inner", "time_outer"):
+        vals = np.array([float(r[key]) for r in curve])
+        if len(vals) < 3:
+            continue
+        med = float(np.median(vals))
+        out += [{"iteration": int(r["iteration"]), "phase": key, "seconds": float(r[key]),
+                 "median": med} for r in curve if float(r[key]) > max(10 * med, 600.0)]
+    return sorted(out, key=lambda d: d["iteration"])
 
 
 def summary(oracles: list[dict], maml: list[dict], checks: dict) -> dict:
@@ -219,6 +233,17 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict) -> dict:
     }
 
 
+def _stalled_text(seeds: list[dict]) -> str:
+    st = [(r["seed"], d) for r in seeds for d in r.get("stalled", [])]
+    if not st:
+        return ""
+    total = sum(d["seconds"] - d["median"] for _, d in st)
+    return ("; about " f"{total:.0f} s of it paused for quiet benchmarks (a phase over 10x "
+            "its median and 10 minutes: "
+            + ", ".join(f"seed {sd} iteration {d['iteration']} {d['phase'][5:]} "
+                        f"{d['seconds']:.0f} s" for sd, d in st) + ")")
+
+
 def _f(x, nd=1):
     return "-" if x is None else f"{x:.{nd}f}"
 
@@ -248,7 +273,7 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
               "## Budget so far", "",
               f"- MAML: {b['meta_iterations']} meta-iterations, {b['env_steps']:,} env steps, "
               f"{b['wall_s']:.0f} s of training wall time (reference: 500-800 meta-iterations, "
-              "meta-batch 40)",
+              "meta-batch 40)" + _stalled_text(s["seeds"]),
               f"- oracles: {b['oracle_env_steps']:,} env steps (reference: 40 M)", ""]
     lines += ["## MAML runs", "", "| run | meta-batch | trajs/task | iterations | env steps | "
               "pre / post return, first iteration | last iteration |",
