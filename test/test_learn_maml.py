@@ -318,3 +318,18 @@ def test_step_checks_number_of_inner_steps():
         MAMLTRPO(pol, num_inner_steps=2).step(train, valid)
     stats = MAMLTRPO(pol, num_inner_steps=0).step([], valid)    # multi-task TRPO
     assert stats["accepted"]
+
+
+def test_from_config_takes_every_trpo_and_inner_setting():
+    from aedist_ros.learn.experts import ExpertConfig
+    policy = GaussianMLPPolicy(3, 2, (8,))
+    cfg = MAMLConfig(fast_lr=0.05, num_inner_steps=2, first_order=True, max_kl=0.02,
+                     cg_iters=7, cg_damping=1e-4, ls_backtrack_ratio=0.5, ls_max_steps=9,
+                     hvp_method="autograd")
+    m = MAMLTRPO.from_config(policy, cfg)
+    assert (m.fast_lr, m.num_inner_steps, m.first_order, m.max_kl, m.cg_iters, m.cg_damping,
+            m.ls_backtrack_ratio, m.ls_max_steps, m.hvp_method) == \
+        (0.05, 2, True, 0.02, 7, 1e-4, 0.5, 9, "autograd")
+    assert MAMLTRPO.from_config(policy, cfg, num_inner_steps=0).num_inner_steps == 0
+    e = MAMLTRPO.from_config(policy, ExpertConfig(max_kl=0.03), num_inner_steps=0)
+    assert e.num_inner_steps == 0 and e.max_kl == 0.03

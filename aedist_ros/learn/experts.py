@@ -421,10 +421,7 @@ def train_expert(task: Task, config: ExpertConfig, sampler: Optional[BatchSample
                                  config.env_kwargs)
             if config.init_checkpoint:
                 load_checkpoint(config.init_checkpoint, policy)
-        trpo = MAMLTRPO(policy, num_inner_steps=0, max_kl=config.max_kl,
-                        cg_iters=config.cg_iters, cg_damping=config.cg_damping,
-                        ls_backtrack_ratio=config.ls_backtrack_ratio,
-                        ls_max_steps=config.ls_max_steps, hvp_method=config.hvp_method)
+        trpo = MAMLTRPO.from_config(policy, config, num_inner_steps=0)
         curve: list[float] = []
         steps: list[int] = []
         total = 0

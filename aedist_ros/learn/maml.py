@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Mapping, Optional, Sequence, Union
+from typing import Any, Mapping, Optional, Sequence, Union
 
 import numpy as np
 import torch
@@ -235,6 +235,20 @@ class MAMLTRPO:
         self.ls_backtrack_ratio = float(ls_backtrack_ratio)
         self.ls_max_steps = int(ls_max_steps)
         self.hvp_method = hvp_method
+
+    @classmethod
+    def from_config(cls, policy: GaussianMLPPolicy, config: Any,
+                    num_inner_steps: Optional[int] = None) -> "MAMLTRPO":
+        """The optimiser a config describes: the TRPO settings of
+        :class:`~aedist_ros.learn.config.PolicyTRPOSpec` and, where the config has them, the
+        inner step's (``fast_lr``, ``num_inner_steps``, ``first_order``; a config without them
+        is plain TRPO). ``num_inner_steps`` overrides the config's."""
+        steps = getattr(config, "num_inner_steps", 0) if num_inner_steps is None \
+            else num_inner_steps
+        return cls(policy, getattr(config, "fast_lr", 0.1), steps,
+                   getattr(config, "first_order", False), config.max_kl, config.cg_iters,
+                   config.cg_damping, config.ls_backtrack_ratio, config.ls_max_steps,
+                   config.hvp_method)
 
     @property
     def uses_curvature(self) -> bool:

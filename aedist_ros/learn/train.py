@@ -117,10 +117,7 @@ class Trainer:
         if config.init_checkpoint:
             load_checkpoint(config.init_checkpoint, self.policy)
         self.num_inner_steps = 0 if config.algo == "pretrain" else config.num_inner_steps
-        self.maml = MAMLTRPO(self.policy, config.fast_lr, self.num_inner_steps,
-                             config.first_order, config.max_kl, config.cg_iters,
-                             config.cg_damping, config.ls_backtrack_ratio, config.ls_max_steps,
-                             config.hvp_method)
+        self.maml = MAMLTRPO.from_config(self.policy, config, self.num_inner_steps)
         self.eval_tasks = self.sampler.sample_tasks(config.eval_num_tasks,
                                                     make_rng(s_eval_tasks))
         self._eval_sampler: Optional[BatchSampler] = None
