@@ -222,8 +222,8 @@ def meta_markdown(table: dict, metas: list[str]) -> str:
         if m:
             lines.append(
                 f"\nMean over the {len(m['inclines'])} inclines inside the meta-training range "
-                f"{m['training_range_deg'][0]:g}-{m['training_range_deg'][1]:g} deg: "
-                + ", ".join(f"{k} steps {v:.3f}" for k, v in enumerate(m["mean_speed_by_steps"]))
+                f"{m['training_range_deg'][0]:g}-{m['training_range_deg'][1]:g} deg, after 0 / 1 "
+                "/ 2 / 3 steps: " + " / ".join(f"{v:.3f}" for v in m["mean_speed_by_steps"])
                 + f"; experts {m['mean_expert_speed']:.3f}; one step closes "
                 f"{f(m['share_of_gap_closed_by_one_step'])} of the gap (target 0.5: "
                 f"{'met' if m['target_met'] else 'not met'}).")
