@@ -9,6 +9,7 @@ from typing import Callable, Optional, Sequence
 
 import rclpy
 from rclpy.exceptions import NameValidationException, ParameterException
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -178,6 +179,11 @@ def run_nodes(factories: Sequence[Callable[[], object]], args: Optional[list] = 
             executor.spin()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        except RCLError:
+            # a SIGINT's shutdown of the context between the executor's checks: rcl refuses
+            # the next wait set; a normal stop, not an error (anything else is re-raised)
+            if rclpy.ok():
+                raise
         finally:
             for n in nodes:   # end long callbacks (training) instead of waiting for them
                 getattr(n, "request_stop", lambda: None)()
