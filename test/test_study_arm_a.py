@@ -91,3 +91,9 @@ def test_bad_input_exits_2_with_one_line(tmp_path, capsys):
     rc = main(["--size", "smoke", "--work", str(tmp_path / "w"), "--out", str(foreign)])
     assert rc == 2 and (foreign / "notes.txt").read_text() == "keep"
     assert not (foreign / "arm_a.json").exists()
+
+
+def test_train_config_uses_the_cpus_the_job_declared():
+    # the trainer's default is every core; a job declared with 1 CPU must not take 2
+    assert arm_a.train_config("point_goal", {}, 0).num_workers == 1
+    assert arm_a.train_config("point_goal", {}, 0, num_workers=2).num_workers == 2

@@ -148,3 +148,12 @@ def test_report_now_uses_the_cache_and_lists_the_rest(tmp_path):
     assert g.job_keys(kept)["report"] != g.job_keys(full)["report"]
     res = g.run_graph(kept, tmp_path)
     assert res.results["report"]["deps"] == ["a/1"] and sorted(res.cached) == ["a/1", "a/2"]
+
+
+def test_cpu_seconds_count_the_jobs_child_processes(tmp_path):
+    # a job whose work runs in a child process (as the sampler's workers do) is counted whole
+    jobs = [g.Job("child", f"{TOY}:child_cpu", {"cpu_s": 0.4})]
+    res = g.run_graph(jobs, tmp_path)
+    rec = res.records["child"]
+    assert rec["cpu_seconds"] >= 0.4
+    assert res.summary()["job_cpu_seconds"] >= 0.4

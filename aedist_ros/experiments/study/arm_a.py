@@ -272,17 +272,21 @@ def source_transitions(meta, cfg, seed: int, tasks: int, trajs: int) -> dict:
 
 
 # -- job functions ---------------------------------------------------------------------------
-def train_config(preset: str, overrides: Mapping[str, Any], seed: int):
-    """The meta-training config: ``preset`` with ``overrides``, the seed and 1 torch thread."""
+def train_config(preset: str, overrides: Mapping[str, Any], seed: int, num_workers: int = 1):
+    """The meta-training config: ``preset`` with ``overrides``, the seed, 1 torch thread and
+    ``num_workers`` sampler workers (the CPUs the job declared: without it the trainer would
+    take every core of the machine whatever Ray granted; results do not depend on it)."""
     from aedist_ros.learn.config import load_preset
-    return load_preset(preset, dict(overrides, seed=int(seed), torch_threads=1))
+    return load_preset(preset, dict(overrides, seed=int(seed), torch_threads=1,
+                                    num_workers=int(num_workers)))
 
 
 def train_job(inputs: Mapping[str, Any], deps: Mapping[str, Any], ctx) -> dict:
     """Meta-train one seed's point_goal policy (resumes from the job's scratch checkpoints)."""
     from aedist_ros.learn.train import Trainer
     torch.set_num_threads(1)
-    cfg = train_config(inputs["preset"], inputs["overrides"], inputs["seed"])
+    cfg = train_config(inputs["preset"], inputs["overrides"], inputs["seed"],
+                       num_workers=max(1, int(ctx.num_cpus)))
     out = ctx.scratch() / "train"
     trainer = Trainer(cfg, out_dir=out, resume=(out / "checkpoints" / "last.safetensors")
                       .exists())

@@ -35,6 +35,7 @@ import importlib
 import json
 import math
 import os
+import resource
 import socket
 import sys
 import time
@@ -241,8 +242,13 @@ def resolve(func: str) -> Callable:
 def execute(func: str, inputs: Mapping[str, Any], deps: Mapping[str, Any], workdir: str,
             key: str, num_cpus: float = 1.0, extra: Optional[Mapping[str, Any]] = None
             ) -> dict:
-    """Run one job and time it (wall and CPU seconds of this process); used by both executors."""
-    t0, c0 = time.perf_counter(), time.process_time()
+    """Run one job and time it; used by both executors.
+
+    CPU seconds are this process's (every thread) plus those of the child processes the job
+    started and waited for (the sampler's worker processes, subprocesses): a job that spreads
+    its work over processes is counted whole.
+    """
+    t0, c0 = time.perf_counter(), _cpu_seconds()
     deps = _resolve_deps(deps)
     ctx = JobContext(Path(workdir), key, float(num_cpus), dict(extra or {}))
     result = resolve(func)(dict(inputs), deps, ctx)
@@ -250,7 +256,13 @@ def execute(func: str, inputs: Mapping[str, Any], deps: Mapping[str, Any], workd
         raise TypeError(f"job function {func} returned {type(result).__name__}, not a dict")
     canonical(result)  # JSON-serialisable and finite, or raise here (inside the job)
     return {"result": result, "seconds": time.perf_counter() - t0,
-            "cpu_seconds": time.process_time() - c0}
+            "cpu_seconds": _cpu_seconds() - c0}
+
+
+def _cpu_seconds() -> float:
+    """User + system CPU seconds of this process and its waited-for children so far."""
+    child = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + child.ru_utime + child.ru_stime
 
 
 # -- progress ----------------------------------------------------------------------------------

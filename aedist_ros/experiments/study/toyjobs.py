@@ -25,3 +25,13 @@ def flaky(inputs: Mapping[str, Any], deps: Mapping[str, Any], ctx) -> dict:
     if calls < inputs["fail_times"]:
         raise RuntimeError(f"planned failure {calls + 1} of {inputs['fail_times']}")
     return {"value": inputs["value"] + sum(d["value"] for d in deps.values())}
+
+
+def child_cpu(inputs: Mapping[str, Any], deps: Mapping[str, Any], ctx) -> dict:
+    """Starts a child process that burns ``inputs['cpu_s']`` CPU seconds and waits for it."""
+    import subprocess
+    import sys
+    code = ("import time\nt = time.process_time()\n"
+            f"while time.process_time() - t < {float(inputs['cpu_s'])!r}:\n    pass\n")
+    subprocess.run([sys.executable, "-c", code], check=True)
+    return {"value": 0}
