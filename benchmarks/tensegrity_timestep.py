@@ -42,20 +42,31 @@ CONTROL_DT = 0.05
 CANDIDATES = {"Euler": (0.00125, 0.0015625, 0.002, 0.0025),
               "implicitfast": (0.00125, 0.002, 0.0025, 0.003125, 0.005),
               "RK4": (0.0025, 0.003125, 0.005, 0.00625)}
+#: the same with MuJoCo's ``refsafe`` flag disabled: the contacts keep their 2.5 ms time
+#: constant instead of having it clamped to 2 x timestep (stiffer contacts at a longer step,
+#: at the risk of the integrator's stability; the check decides)
+NO_REFSAFE = {"Euler": (0.002, 0.0025), "implicitfast": (0.0025,)}
 INCLINES = (-30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0)
 SINK_TOLERANCE = 0.02
 GAIT_INCLINES = (0.0, 10.0, 20.0)
 
 
-def variant_xml(integrator: str, timestep: float, directory: str) -> str:
-    """A copy of the shipped MJCF with another integrator and timestep; returns its path."""
+def variant_xml(integrator: str, timestep: float, directory: str, refsafe: bool = True) -> str:
+    """A copy of the shipped MJCF with another integrator and timestep (and, with
+    ``refsafe=False``, ``<flag refsafe="disable"/>``); returns its path."""
     with open(DEFAULT_MODEL_PATH) as fh:
         xml = fh.read()
     new, count = re.subn(r'<option timestep="[^"]*" integrator="[^"]*"',
                          f'<option timestep="{timestep!r}" integrator="{integrator}"', xml)
     if count != 1:
         raise RuntimeError("the MJCF's <option> line was not found")
-    path = os.path.join(directory, f"tensegrity_{integrator}_{timestep:.7f}.xml")
+    if not refsafe:
+        new, count = re.subn(r'(<option timestep="[^"]*"[^>]*?)\s*/>',
+                             r'\1><flag refsafe="disable"/></option>', new)
+        if count != 1:
+            raise RuntimeError("the MJCF's <option> element is not self-closing")
+    tag = "" if refsafe else "_norefsafe"
+    path = os.path.join(directory, f"tensegrity_{integrator}_{timestep:.7f}{tag}.xml")
     with open(path, "w") as fh:
         fh.write(new)
     return path
@@ -122,25 +133,27 @@ def main(argv=None) -> dict:
     t_start = time.time()
     with tempfile.TemporaryDirectory() as tmp:
         baseline = None
-        for integrator, steps in CANDIDATES.items():
-            for dt in steps:
-                fs = int(round(CONTROL_DT / dt))
-                path = variant_xml(integrator, dt, tmp)
-                runs = [stability(path, fs, inc, 100 + int(inc) + 1000 * k, seconds)
-                        for inc in INCLINES for k in range(args.seeds)]
-                row = {"integrator": integrator, "timestep_s": dt, "substeps": fs,
-                       "stable": all(r["stable"] for r in runs),
-                       "worst_sink_m": max(r["sink_m"] for r in runs),
-                       "unstable_runs": [r for r in runs if not r["stable"]],
-                       "step_cpu_us": step_cost_us(path, fs)}
-                if row["stable"]:
-                    row["gait"] = [gait_speed(inc, 20.0, 0, env_kwargs={
-                        "model_path": path, "frame_skip": fs})["speed_mps"]
-                        for inc in GAIT_INCLINES]
-                if integrator == "Euler" and dt == 0.00125:
-                    baseline = row
-                out["candidates"].append(row)
-                print(json.dumps(row), flush=True)
+        grid = [(i, dt, True) for i, steps in CANDIDATES.items() for dt in steps] + \
+            [(i, dt, False) for i, steps in NO_REFSAFE.items() for dt in steps]
+        for integrator, dt, refsafe in grid:
+            fs = int(round(CONTROL_DT / dt))
+            path = variant_xml(integrator, dt, tmp, refsafe)
+            runs = [stability(path, fs, inc, 100 + int(inc) + 1000 * k, seconds)
+                    for inc in INCLINES for k in range(args.seeds)]
+            row = {"integrator": integrator, "timestep_s": dt, "substeps": fs,
+                   "refsafe": refsafe,
+                   "stable": all(r["stable"] for r in runs),
+                   "worst_sink_m": max(r["sink_m"] for r in runs),
+                   "unstable_runs": [r for r in runs if not r["stable"]],
+                   "step_cpu_us": step_cost_us(path, fs)}
+            if row["stable"]:
+                row["gait"] = [gait_speed(inc, 20.0, 0, env_kwargs={
+                    "model_path": path, "frame_skip": fs})["speed_mps"]
+                    for inc in GAIT_INCLINES]
+            if integrator == "Euler" and dt == 0.00125 and refsafe:
+                baseline = row
+            out["candidates"].append(row)
+            print(json.dumps(row), flush=True)
     for row in out["candidates"]:
         row["cost_vs_shipped"] = round(row["step_cpu_us"] / baseline["step_cpu_us"], 3)
         if "gait" in row:
@@ -148,8 +161,14 @@ def main(argv=None) -> dict:
                                       for g, b in zip(row["gait"], baseline["gait"])]
     out["largest_stable_timestep_s"] = {
         integ: max([r["timestep_s"] for r in out["candidates"]
-                    if r["integrator"] == integ and r["stable"]], default=None)
+                    if r["integrator"] == integ and r["stable"] and r["refsafe"]],
+                   default=None)
         for integ in CANDIDATES}
+    out["largest_stable_timestep_no_refsafe_s"] = {
+        integ: max([r["timestep_s"] for r in out["candidates"]
+                    if r["integrator"] == integ and r["stable"] and not r["refsafe"]],
+                   default=None)
+        for integ in NO_REFSAFE}
     out["wall_s"] = round(time.time() - t_start, 1)
     out["load_average_end"] = round(os.getloadavg()[0], 2)
     return emit(out, args.out, indent=1)
