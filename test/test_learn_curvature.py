@@ -82,7 +82,13 @@ def test_trpo_step_is_the_same_step_either_way(first_order):
         results[method] = (stats, flat(x.detach() for x in p.parameters()))
     (s1, p1), (s2, p2) = results["fisher"], results["fisher_autograd"]
     assert s1["accepted"] and s1["ls_steps"] == s2["ls_steps"]
-    assert torch.allclose(p1, p2, rtol=0, atol=1e-10)
+    # the two paths round differently, and 10 CG iterations plus the step scaling amplify
+    # it: up to 4.3e-10 on one CPU model (AMD EPYC) against < 1e-10 on another, so the
+    # check is relative to the step itself (a wrong product would differ by O(1) of it)
+    p0 = flat(x.detach() for x in pol.parameters())
+    step = (p1 - p0).abs().max()
+    assert step > 1e-4
+    assert (p1 - p2).abs().max() <= 1e-7 * step
     for key in ("loss_before", "loss_after", "kl", "grad_norm", "expected_improvement"):
         assert s1[key] == pytest.approx(s2[key], rel=1e-8, abs=1e-12), key
 
