@@ -366,3 +366,43 @@ def test_reference_action_scale_random_policy_survives():
         lengths.append(t + 1)
         assert trunc and not term
     assert lengths == [200, 200, 200]
+
+
+@pytest.mark.parametrize("family", sorted(TASKS))
+@pytest.mark.parametrize("kwargs", [{}, {"action_scale": 150.0, "frame_skip": 2},
+                                    {"contact_forces_in_obs": True},
+                                    {"contact_cost_weight": 0.0, "horizon": 30}])
+def test_step_into_is_step_bit_for_bit(family, kwargs):
+    # the vector envs' path (no info dict, observation written into a buffer row) gives the
+    # same observation, reward and flags as step, bit for bit, up to a termination
+    a_env, b_env = AntEnv(task=TASKS[family], **kwargs), AntEnv(task=TASKS[family], **kwargs)
+    scale = b_env.action_scale
+    actions = np.random.default_rng(3).uniform(-1.5, 1.5, size=(80, 8)) * scale
+    actions[5] = 0.0                                      # exact zeros (signed-zero terms)
+    buf = np.full((3, b_env.observation_space.shape[0]), np.nan)
+    assert np.array_equal(a_env.reset(seed=4)[0], b_env.reset(seed=4)[0])
+    for a in actions:
+        obs, r, term, trunc, _ = a_env.step(a)
+        r2, term2, trunc2 = b_env.step_into(a, buf[1])
+        assert obs.tobytes() == buf[1].tobytes()
+        assert np.float64(r).tobytes() == np.float64(r2).tobytes()
+        assert (term, trunc) == (term2, trunc2) and type(r2) is float
+        assert np.isnan(buf[0]).all() and np.isnan(buf[2]).all()   # only its row written
+        if term or trunc:
+            break
+    with pytest.raises(ValueError, match="action must have shape"):
+        b_env.step_into(np.zeros(7), buf[1])
+    with pytest.raises(RuntimeError, match="before reset"):
+        AntEnv().step_into(np.zeros(8), buf[1])
+
+
+def test_task_env_default_step_into_matches_step():
+    for family in ("point_goal", "tensegrity_incline"):
+        a_env, b_env = make_env(family), make_env(family)
+        a_env.reset(seed=1)
+        b_env.reset(seed=1)
+        row = np.zeros(a_env.observation_space.shape[0])
+        for a in np.random.default_rng(0).uniform(-1, 1, (6,) + a_env.action_space.shape):
+            obs, r, term, trunc, _ = a_env.step(a)
+            assert b_env.step_into(a, row) == (r, term, trunc)
+            assert np.asarray(obs, dtype=np.float64).tobytes() == row.tobytes()

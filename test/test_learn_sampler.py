@@ -144,6 +144,43 @@ def test_linear_baseline_fits_linear_targets_exactly():
         LinearFeatureBaseline(reg_coeff=-1.0)
 
 
+def _reference_fit_predict(obs, returns, mask, reg=1e-5):
+    # the fit as first written (features concatenated from their parts, the mask product
+    # always taken): the fast path must give these values bit for bit
+    o = np.clip(obs, -10.0, 10.0)
+    u = np.broadcast_to((np.arange(obs.shape[1]) / 100.0)[:, None, None], obs.shape[:-1] + (1,))
+    x = torch.from_numpy(np.concatenate([o, o * o, u, u * u, u ** 3, np.ones_like(u)], -1))
+    m, y = torch.from_numpy(mask), torch.from_numpy(returns)
+    n, f = x.shape[0], x.shape[-1]
+    xf, mf, yf = x.reshape(n, -1, f), m.reshape(n, -1), y.reshape(n, -1)
+    xp, mp, yp = xf, mf, yf
+    valid = mf > 0
+    n_max = max(int(valid.sum(1).max()), 1)
+    if n_max < mf.shape[1]:
+        order = torch.argsort((~valid).to(torch.int8), dim=1, stable=True)[:, :n_max]
+        xp = torch.gather(xf, 1, order[..., None].expand(-1, -1, f))
+        mp, yp = torch.gather(mf, 1, order), torch.gather(yf, 1, order)
+    xmt = (xp * mp[..., None]).transpose(1, 2)
+    w = torch.linalg.solve(xmt @ xp + reg * torch.eye(f, dtype=torch.float64),
+                           (xmt @ yp[..., None])[..., 0])
+    return ((xf @ w[..., None])[..., 0].reshape(y.shape) * m).numpy(), x.numpy()
+
+
+@pytest.mark.parametrize("shape", [(3, 40, 6, 5), (1, 7, 1, 2), (2, 200, 40, 29)])
+def test_features_and_baseline_fit_are_the_reference_bit_for_bit(shape):
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=shape) * 6.0                    # some entries beyond the clip
+    returns = rng.normal(size=shape[:-1])
+    for ended in (False, True):
+        mask = np.ones(shape[:-1])
+        if ended:
+            mask[:, shape[1] // 2:, 0] = 0.0
+            mask[-1, 2:, :] = 0.0
+        ref, ref_x = _reference_fit_predict(obs, returns, mask)
+        assert features(obs).tobytes() == ref_x.tobytes()
+        assert fit_predict(obs, returns, mask).tobytes() == ref.tobytes()
+
+
 def test_episode_batch_from_arrays_validation():
     obs = np.zeros((5, 2, 3))
     with pytest.raises(ValueError, match="actions"):

@@ -21,12 +21,21 @@ OBS_CLIP = 10.0
 
 def features(obs: np.ndarray) -> np.ndarray:
     """Features ``(..., T, B, 2 * obs_dim + 4)`` for observations ``(..., T, B, obs_dim)``."""
-    obs = np.clip(np.asarray(obs, dtype=np.float64), -OBS_CLIP, OBS_CLIP)
+    obs = np.asarray(obs, dtype=np.float64)
+    d = obs.shape[-1]
     t_len = obs.shape[-3]
+    # built in place in one output array (the same values as clipping, squaring and
+    # concatenating the parts, without the intermediate arrays)
+    out = np.empty(obs.shape[:-1] + (2 * d + 4,))
+    s = out[..., :d]
+    np.clip(obs, -OBS_CLIP, OBS_CLIP, out=s)
+    np.multiply(s, s, out=out[..., d:2 * d])
     u = (np.arange(t_len, dtype=np.float64) / TIME_SCALE)[:, None, None]
-    u = np.broadcast_to(u, obs.shape[:-1] + (1,))
-    ones = np.ones_like(u)
-    return np.concatenate([obs, obs * obs, u, u * u, u ** 3, ones], axis=-1)
+    out[..., 2 * d:2 * d + 1] = u
+    out[..., 2 * d + 1:2 * d + 2] = u * u
+    out[..., 2 * d + 2:2 * d + 3] = u ** 3
+    out[..., 2 * d + 3] = 1.0
+    return out
 
 
 def fit_predict(obs: np.ndarray, returns: np.ndarray, mask: np.ndarray,
@@ -66,7 +75,8 @@ def fit_predict(obs: np.ndarray, returns: np.ndarray, mask: np.ndarray,
         order = torch.argsort((~valid).to(torch.int8), dim=1, stable=True)[:, :n_max]
         xp = torch.gather(xf, 1, order[..., None].expand(-1, -1, f))
         mp, yp = torch.gather(mf, 1, order), torch.gather(yf, 1, order)
-    xmt = (xp * mp[..., None]).transpose(1, 2)
+    # a mask of ones leaves the features as they are (x * 1.0 == x): skip the product then
+    xmt = (xp if bool((mp == 1.0).all()) else xp * mp[..., None]).transpose(1, 2)
     xtx = xmt @ xp                                             # (M, F, F)
     xty = (xmt @ yp[..., None])[..., 0]                        # (M, F)
     eye = torch.eye(f, dtype=torch.float64)

@@ -258,6 +258,7 @@ _mju_dot, _mju_copy = mujoco.mju_dot, mujoco.mju_copy
 _mj_step, _mj_rnePostConstraint = mujoco.mj_step, mujoco.mj_rnePostConstraint
 _mj_getState = mujoco.mj_getState
 _F64 = np.dtype(np.float64)
+_multiply = np.multiply
 _clip = getattr(getattr(getattr(np, "_core", None), "umath", None), "clip", None) or np.clip
 # the contact clip bounds as 0-d float64 arrays: the clip ufunc then skips converting two
 # Python floats every call (about 0.5 us); the result is the same float64 clip
@@ -361,6 +362,9 @@ class AntEnv(TaskEnv):
                              f"{action_scale!r}")
         self.action_scale = float(action_scale)
         self._inv_scale = 1.0 / self.action_scale
+        # the same factor as a 0-d float64 array (the ufunc then converts no Python float)
+        self._inv_scale_arr = None if self._inv_scale == 1.0 else \
+            np.array(self._inv_scale, dtype=np.float64)
         self._scale2 = self.action_scale * self.action_scale
         self.ctrl_cost_weight = check_weight("ctrl_cost_weight", ctrl_cost_weight)
         self.contact_cost_weight = check_weight("contact_cost_weight", contact_cost_weight)
@@ -537,9 +541,10 @@ class AntEnv(TaskEnv):
             self._reject_action(a)
         qpos, ctrl, m, d, ix, iz = self._hot
         x0 = qpos[ix]
-        ctrl[:] = a
-        if self._inv_scale != 1.0:
-            ctrl *= self._inv_scale
+        if self._inv_scale_arr is None:
+            ctrl[:] = a
+        else:  # a * (1 / action_scale), written into ctrl (one ufunc call)
+            _multiply(a, self._inv_scale_arr, ctrl)
         _mj_step(m, d, self.frame_skip)
         if self._need_cfrc:
             _mj_rnePostConstraint(m, d)  # fills cfrc_ext (mj_step leaves it empty)
@@ -576,6 +581,58 @@ class AntEnv(TaskEnv):
         else:
             obs = self._observation()
         return obs, reward, not (self._zlo <= z <= self._zhi), t >= self.horizon, info
+
+    def step_into(self, action: np.ndarray, obs_out: np.ndarray) -> tuple[float, bool, bool]:
+        """:meth:`step` without the info dict, the observation written into ``obs_out`` (a
+        C-contiguous float64 row): the vector envs' path (:mod:`aedist_ros.sim.parallel`).
+
+        The same physics and the same float operations in the same order as :meth:`step`
+        (the reward is the left-to-right sum of the terms, as ``sum(terms.values())``), so the
+        observation, reward and flags are bitwise those of :meth:`step` (tested)."""
+        if self._t < 0:
+            raise RuntimeError("AntEnv.step() called before reset(); call reset() first")
+        a = action
+        if type(a) is not np.ndarray or a.dtype is not _F64:
+            a = np.asarray(a, dtype=np.float64)
+        if a.shape != self._act_shape:
+            raise ValueError(f"action must have shape {self._act_shape}, got {a.shape}")
+        c_ctrl = self.ctrl_cost_weight * _mju_dot(a, a) / self._scale2
+        if not math.isfinite(c_ctrl):
+            self._reject_action(a)
+        qpos, ctrl, m, d, ix, iz = self._hot
+        x0 = qpos[ix]
+        if self._inv_scale_arr is None:
+            ctrl[:] = a
+        else:  # a * (1 / action_scale), written into ctrl (one ufunc call)
+            _multiply(a, self._inv_scale_arr, ctrl)
+        _mj_step(m, d, self.frame_skip)
+        if self._need_cfrc:
+            _mj_rnePostConstraint(m, d)
+            cbuf = self._cbuf
+            _clip(self._cfrc, _CLIP_LO, _CLIP_HI, cbuf)
+            c_contact = self.contact_cost_weight * _mju_dot(cbuf, cbuf)
+        else:
+            c_contact = 0.0
+        x = qpos[ix]
+        z = qpos[iz]
+        v_x = (x - x0) / self.dt
+        code = self._code
+        if code == _DIRECTION:
+            reward = 0 + self._p0 * v_x
+        elif code == _VELOCITY:
+            reward = 0 + -abs(v_x - self._p0) + VELOCITY_BONUS
+        else:
+            reward = 0 + -(abs(x - self._p0) + abs(qpos[self._iy] - self._p1)) + GOAL_BONUS
+        reward = reward + -c_ctrl + -c_contact + SURVIVE_REWARD
+        t = self._t = self._t + 1
+        if self._obs_parts and not self.contact_forces_in_obs:
+            _mj_getState(m, d, obs_out, self._obs_sig)     # [qpos, qvel] straight into the row
+        elif self._obs_parts:
+            _mj_getState(m, d, self._obs_head, self._obs_sig)
+            obs_out[:] = self._obs_buf
+        else:
+            obs_out[:] = self._observation()
+        return reward, not (self._zlo <= z <= self._zhi), t >= self.horizon
 
     def _reject_action(self, a: np.ndarray) -> None:
         self.check_action(a)  # raises for NaN / inf entries, naming how many

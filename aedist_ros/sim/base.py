@@ -203,6 +203,16 @@ class TaskEnv(gym.Env):
                              "all entries must be finite")
         return a
 
+    # -- batched stepping --------------------------------------------------------------------
+    def step_into(self, action: np.ndarray, obs_out: np.ndarray) -> tuple[float, bool, bool]:
+        """:meth:`step` for vector envs: writes the observation into ``obs_out`` (a float64
+        row of the batch's buffer) and returns ``(reward, terminated, truncated)`` without the
+        info dict. The same values as :meth:`step`, bit for bit; envs may override it with a
+        faster path that skips building the info (:class:`~aedist_ros.sim.ant.AntEnv`)."""
+        obs, reward, terminated, truncated, _ = self.step(action)
+        obs_out[:] = obs
+        return reward, terminated, truncated
+
     # -- hooks -------------------------------------------------------------------------------
     def _sample_task(self, rng: np.random.Generator) -> Task:  # pragma: no cover - abstract
         raise NotImplementedError

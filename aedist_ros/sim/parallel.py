@@ -97,6 +97,10 @@ class _Slice:
         self.bufs = bufs
         self.seeds: list[Optional[int]] = [None] * len(self.envs)
         self.t = 0
+        # per env, bound once: its index, its step_into and its rows of the action and
+        # observation buffers (views: no array is built on the step path)
+        self._rows = [(k, int(i), env.step_into, bufs["act"][i], bufs["obs"][i])
+                      for k, (env, i) in enumerate(zip(self.envs, self.index))]
 
     def set_tasks(self, tasks: Sequence[Task]) -> None:
         for env, task in zip(self.envs, tasks):
@@ -114,26 +118,26 @@ class _Slice:
 
     def step(self) -> None:
         b = self.bufs
-        act, obs, rew, term, trunc, active = (b["act"], b["obs"], b["rew"], b["term"],
-                                              b["trunc"], b["active"])
+        rew, term, trunc, active = b["rew"], b["term"], b["trunc"], b["active"]
         t = self.t
         self.t += 1
-        for k, (i, env) in enumerate(zip(self.index, self.envs)):
-            if not active[i]:
+        alive = active[self.index].tolist()
+        for (k, i, step_into, a_row, o_row), on in zip(self._rows, alive):
+            if not on:
                 rew[i] = 0.0
                 term[i] = 1
                 trunc[i] = 0
                 continue
             try:
-                o, r, te, tr, _ = env.step(act[i])
+                r, te, tr = step_into(a_row, o_row)
             except Exception as exc:  # noqa: BLE001 - reported with the env and its seed
                 raise _EnvFailure(k, t, f"{type(exc).__name__}: {exc}") from None
-            obs[i] = o
             rew[i] = r
-            term[i] = bool(te)
-            trunc[i] = bool(tr)
+            term[i] = te
+            trunc[i] = tr
             if te or tr:
                 active[i] = 0
+        obs = b["obs"]
         # one vectorised finiteness check per step; the culprit is looked up only on failure
         idx = self.index
         if not (np.isfinite(obs[idx]).all() and np.isfinite(rew[idx]).all()):
