@@ -125,7 +125,9 @@ def test_killed_worker_is_reported_with_its_envs_and_seeds_and_stops_cleanly():
     with pytest.raises(WorkerError) as exc:
         s.sample(pol, tasks)
     msg = str(exc.value)
-    assert "worker 1" in msg and "killed by signal 9" in msg and "envs 1..3" in msg
+    idx = venv._index[1]            # the pipelined sampler keeps fewer envs in this process
+    assert "worker 1" in msg and "killed by signal 9" in msg
+    assert f"{len(idx)} envs in {idx[0]}..{idx[-1]}" in msg
     assert "point_goal[goal=" in msg and "reset seeds" in msg
     assert all(p.poll() is not None for p in procs)          # every worker is gone
     eps = s.sample(pol, tasks)                                # a fresh pool afterwards
@@ -205,3 +207,80 @@ def test_blocking_and_spinning_waits_give_the_same_steps():
             par.close()
     for other in out[1:]:
         assert all(np.array_equal(x, y) for x, y in zip(out[0], other))
+
+
+@needs_two
+@pytest.mark.parametrize("family,kwargs,tasks,trajs,horizon,hidden", [
+    ("ant_direction", {}, 3, 5, 60, (100, 100)),      # normalised actions: early terminations
+    ("ant_direction", {"action_scale": 150.0, "frame_skip": 2}, 4, 3, 12, (16,)),
+    ("point_goal", {}, 5, 2, 15, (16, 16))])
+def test_pipelined_rollouts_are_the_plain_ones_bit_for_bit(family, kwargs, tasks, trajs,
+                                                           horizon, hidden):
+    # two halves of the tasks in flight (this process computing one half's actions while the
+    # workers step the other, fewer envs in this process) against the plain loop: the same
+    # episodes, noise and reset seeds; also with deterministic actions and adapted params
+    out = []
+    for pipe in (False, True):
+        s = BatchSampler(family, trajs, horizon, kwargs, seed=5, num_workers=2, pipeline=pipe)
+        try:
+            ts = s.sample_tasks(tasks, np.random.default_rng(2))
+            torch.manual_seed(0)
+            pol = GaussianMLPPolicy(s.obs_dim, s.act_dim, hidden=hidden)
+            adapted = {k: v + 0.01 * torch.randn_like(v)
+                       for k, v in pol.expand_params(tasks).items()}
+            out.append([s.sample(pol, ts), s.sample(pol, ts, params=adapted),
+                        s.sample(pol, ts, deterministic=True)])
+            if pipe:                                      # fewer envs in this process
+                assert len(s.vector_env(tasks)._own.envs) < tasks * trajs / 2
+        finally:
+            s.close()
+    ended = 0
+    for rounds_a, rounds_b in zip(*out):
+        for a, b in zip(rounds_a, rounds_b):
+            ended += int((a.mask[-1] == 0).sum())
+            for name in ("obs", "actions", "rewards", "mask", "next_obs", "terminated",
+                         "advantages"):
+                assert torch.equal(getattr(a, name), getattr(b, name)), name
+    if family == "ant_direction" and not kwargs:
+        assert ended > 0                                  # the early-end paths were taken
+
+
+def test_uneven_env_assignment_and_parts_in_flight():
+    from aedist_ros.sim.parallel import assign_envs
+    idx = assign_envs(10, 2, 0.4)
+    assert sorted(np.concatenate(idx).tolist()) == list(range(10)) and len(idx[0]) == 4
+    assert [len(i) for i in assign_envs(9, 3)] == [3, 3, 3]        # round-robin by default
+    assert len(assign_envs(7, 3, 0.2)[0]) == 1
+    with pytest.raises(ValueError, match=r"own_share must be a number in \(0, 1\]"):
+        ParallelVectorEnv(FAMILIES["point_goal"], "point_goal", {}, 2, 1, own_share=1.5)
+    kw = {"action_scale": 150.0, "frame_skip": 2}
+    n = 6
+    ref = make_vector_env("ant_direction", n, **kw)
+    par = ParallelVectorEnv(FAMILIES["ant_direction"], "ant_direction", kw, n, COUNTS[-1],
+                            own_share=0.3 if COUNTS[-1] > 1 else None)
+    try:
+        tasks = ref.envs[0].sample_tasks(n, np.random.default_rng(0))
+        ref.set_tasks(tasks)
+        par.set_tasks(tasks)
+        assert np.array_equal(ref.reset(seed=3), par.reset(seed=3))
+        rng = np.random.default_rng(1)
+        for _ in range(8):
+            a = rng.standard_normal((n, 8))
+            par.step_send(a[:2], 0, 2)
+            par.step_send(a[2:], 2, n)
+            with pytest.raises(ValueError, match="overlap a part"):
+                par.step_send(a[:3], 0, 3)
+            with pytest.raises(RuntimeError, match="still in flight"):
+                par.reset(seed=1)
+            assert par.in_flight == 2
+            first, second = par.step_finish(), par.step_finish()
+            for x, y, z in zip(ref.step(a)[:4], first, second):
+                assert np.array_equal(x, np.concatenate([y, z]))
+        with pytest.raises(RuntimeError, match="without a part in flight"):
+            par.step_finish()
+        par.step_send(np.zeros((n, 8)))
+        par.drain()
+        assert par.in_flight == 0
+    finally:
+        par.close()
+        ref.close()

@@ -35,6 +35,11 @@ from aedist_ros.seeding import make_rng
 from aedist_ros.sim import Task, env_class
 from aedist_ros.sim.parallel import ParallelVectorEnv, WorkerError, check_num_workers
 
+#: this process's work per time step besides stepping envs (policy forward, noise, buffers)
+#: as a share of stepping all the batch's envs, measured for the reference Ant batch; with
+#: the pipeline, this process keeps ``(1 - (w - 1) * PIPELINE_SERIAL) / w`` of the envs
+PIPELINE_SERIAL = 0.08
+
 ParamsArg = Union[None, Mapping[str, torch.Tensor], Sequence[Mapping[str, torch.Tensor]]]
 
 
@@ -235,6 +240,11 @@ class BatchSampler:
     num_workers:
         Workers stepping the environments, 1 .. the machine's cores (default 1: all in this
         process). Results do not depend on it. Out of range: ValueError naming the range.
+    pipeline:
+        With several workers and at least 2 tasks per chunk (default True): split the tasks
+        into two halves and compute one half's actions while the workers step the other
+        half, this process keeping a smaller share of the envs (:data:`PIPELINE_SERIAL`);
+        the same episodes bit for bit as without (tested), only the overlap differs.
     """
 
     def __init__(self, family: str, trajs_per_task: int, horizon: int,
@@ -242,8 +252,9 @@ class BatchSampler:
                  gae_lambda: float = 1.0, baseline_reg: float = 1e-5,
                  normalize_advantages: bool = True, max_envs: Optional[int] = None,
                  seed: Optional[int] = None, rng: Optional[np.random.Generator] = None,
-                 num_workers: int = 1) -> None:
+                 num_workers: int = 1, pipeline: bool = True) -> None:
         self.num_workers = check_num_workers(num_workers)
+        self.pipeline = bool(pipeline)
         for name, v in (("trajs_per_task", trajs_per_task), ("horizon", horizon)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
@@ -277,8 +288,14 @@ class BatchSampler:
     def _venv(self, n: int) -> ParallelVectorEnv:
         if n not in self._venvs:
             entry = f"{self.cls.__module__}:{self.cls.__qualname__}"
+            share = None
+            if self.pipeline and self.num_workers > 1:
+                # this process also computes the actions: it keeps fewer envs, so that its
+                # own envs plus that work take as long as another worker's envs
+                share = max(0.05, 1.0 - (self.num_workers - 1) * PIPELINE_SERIAL) \
+                    / self.num_workers
             self._venvs[n] = ParallelVectorEnv(entry, self.family, self.env_kwargs, n,
-                                               self.num_workers)
+                                               self.num_workers, own_share=share)
         return self._venvs[n]
 
     def vector_env(self, num_tasks: int) -> ParallelVectorEnv:
@@ -351,6 +368,12 @@ class BatchSampler:
         n = c * b
         d, a_dim = self.obs_dim, self.act_dim
         venv = self._venv(n)
+        if self.pipeline and venv.num_workers > 1 and c >= 2 and _plain_mlp(policy):
+            try:
+                return self._rollout_pipelined(venv, policy, tasks, sp, deterministic)
+            finally:
+                if venv.in_flight:
+                    venv.drain()
         venv.set_tasks([task for task in tasks for _ in range(b)])
         obs = venv.reset(seed=int(self.rng.integers(0, 2 ** 31 - 1)))
         obs_buf = np.zeros((t_len, n, d))
@@ -386,12 +409,116 @@ class BatchSampler:
         bufs = (obs_buf, act_buf, rew_buf, mask_buf, nxt_buf, term_buf)
         return tuple(task_major(x) for x in bufs)
 
+    def _rollout_pipelined(self, venv, policy, tasks, sp, deterministic):
+        """:meth:`_rollout`'s episodes, two halves of the tasks in flight: while the workers
+        step one half, this process computes the other half's actions (and steps its own
+        share). The same noise draw per time step (one ``(c, b, A)`` draw, drawn exactly when
+        the plain loop draws it), the same per-task forward, the same buffers."""
+        c, b, t_len = len(tasks), self.trajs_per_task, self.horizon
+        n = c * b
+        d, a_dim = self.obs_dim, self.act_dim
+        venv.set_tasks([task for task in tasks for _ in range(b)])
+        cur = venv.reset(seed=int(self.rng.integers(0, 2 ** 31 - 1)))
+        obs_buf = np.zeros((t_len, n, d))
+        nxt_buf = np.zeros((t_len, n, d))
+        act_buf = np.zeros((t_len, n, a_dim))
+        rew_buf = np.zeros((t_len, n))
+        mask_buf = np.zeros((t_len, n))
+        term_buf = np.zeros((t_len, n), dtype=bool)
+        std = np.exp(sp["log_std"].double().numpy())[:, None, :]     # (c, 1, A)
+        dtype = policy.dtype
+        half = c // 2
+        tasks_of = ((0, half), (half, c))
+        rows = tuple((t0 * b, t1 * b) for t0, t1 in tasks_of)
+        noise = [None]
+        active_at = [None, None]
+        # the forward of each half runs on slices of full-batch buffers: the same memory
+        # offsets (alignment) for every matrix product as the plain loop's full-batch forward,
+        # so the same kernels and the same bits (a product's rounding can depend on them)
+        x_full = torch.empty((c, b, d), dtype=dtype)
+        hidden = [torch.empty((c, b, h), dtype=dtype) for h in policy.hidden]
+        mean_full = torch.empty((c, b, a_dim), dtype=dtype)
+        act_fn = policy._act
+
+        def forward(p: int) -> np.ndarray:
+            (t0, t1), (lo, hi) = tasks_of[p], rows[p]
+            sl = slice(t0, t1)
+            x = x_full[sl]
+            x.view(hi - lo, d).copy_(torch.from_numpy(cur[lo:hi]))
+            for (wn, bn), buf in zip(policy._layer_names, hidden):
+                out = buf[sl]
+                torch.baddbmm(sp[bn][sl].unsqueeze(1), x, sp[wn][sl].transpose(1, 2), out=out)
+                x = out.copy_(act_fn(out))
+            out = mean_full[sl]
+            torch.baddbmm(sp["mu.bias"][sl].unsqueeze(1), x, sp["mu.weight"][sl].transpose(1, 2),
+                          out=out)
+            return out.double().numpy()
+
+        def draw():
+            if not deterministic:
+                noise[0] = self.rng.standard_normal((c, b, a_dim))
+
+        def send(p: int, t: int) -> None:
+            (t0, t1), (lo, hi) = tasks_of[p], rows[p]
+            active = venv.active[lo:hi]
+            active_at[p] = active
+            mask_buf[t, lo:hi] = active
+            obs_buf[t, lo:hi] = cur[lo:hi]
+            with torch.no_grad():
+                mean = forward(p)
+            if deterministic:
+                act = mean.reshape(hi - lo, a_dim)
+            else:
+                act = (mean + std[t0:t1] * noise[0][t0:t1]).reshape(hi - lo, a_dim)
+            act_buf[t, lo:hi] = act
+            venv.step_send(act, lo, hi)
+
+        def finish(p: int, t: int) -> bool:
+            lo, hi = rows[p]
+            o, rew, term, _ = venv.step_finish()
+            cur[lo:hi] = o
+            rew_buf[t, lo:hi] = rew
+            nxt_buf[t, lo:hi] = o
+            term_buf[t, lo:hi] = term & active_at[p]
+            return t + 1 < t_len and bool(venv.active[lo:hi].any())
+
+        draw()                              # after a reset every env is active
+        send(0, 0)
+        send(1, 0)
+        t = 0
+        while True:
+            more = finish(0, t)
+            if more:                        # some env runs on: the plain loop draws now
+                draw()
+                send(0, t + 1)
+            more_1 = finish(1, t)
+            if not more:
+                if not more_1:
+                    break                   # no env runs on: the plain loop stops here
+                draw()
+                send(0, t + 1)
+            send(1, t + 1)
+            t += 1
+
+        def task_major(x):
+            x = x.reshape((t_len, c, b) + x.shape[2:])
+            return np.moveaxis(x, 1, 0)
+        bufs = (obs_buf, act_buf, rew_buf, mask_buf, nxt_buf, term_buf)
+        return tuple(task_major(x) for x in bufs)
+
     def close(self) -> None:
         """Close every environment the sampler created."""
         for venv in self._venvs.values():
             venv.close()
         self._venvs.clear()
         self.env.close()
+
+
+def _plain_mlp(policy) -> bool:
+    """Whether ``policy``'s stacked forward is :class:`GaussianMLPPolicy`'s own (the pipelined
+    rollout replays it layer by layer into its buffers)."""
+    return isinstance(policy, GaussianMLPPolicy) and \
+        type(policy).mean_log_std_stacked is GaussianMLPPolicy.mean_log_std_stacked
 
 
 def _accepts(cls: type, name: str) -> bool:

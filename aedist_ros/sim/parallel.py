@@ -37,6 +37,7 @@ the project's machine threads gave less than processes (``benchmarks/RESULTS.md`
 """
 from __future__ import annotations
 
+import collections
 import json
 import mmap
 import os
@@ -81,6 +82,21 @@ def resolve_num_workers(value: Optional[int], name: str = "num_workers") -> int:
     return available_cores() if value is None else check_num_workers(value, name)
 
 
+def assign_envs(n: int, workers: int, own_share: Optional[float] = None) -> list:
+    """Env indices of each worker: round-robin (env ``i`` to worker ``i % workers``), or
+    with ``own_share`` worker 0 (the calling process) gets that fraction of the envs, spread
+    evenly over the index range (so every contiguous part of the batch is split in about that
+    ratio), and the others share the rest round-robin. Every worker keeps at least one env."""
+    if own_share is None or workers == 1:
+        return [np.arange(k, n, workers) for k in range(workers)]
+    i = np.arange(n)
+    own = np.floor((i + 1) * own_share) > np.floor(i * own_share)
+    others = np.flatnonzero(~own)
+    if len(others) < workers - 1 or not own.any():
+        return [np.arange(k, n, workers) for k in range(workers)]
+    return [np.flatnonzero(own)] + [others[k::workers - 1] for k in range(workers - 1)]
+
+
 def _make_envs(entry: str, family: str, env_kwargs: Mapping[str, Any], count: int):
     import importlib
     module, cls_name = entry.split(":")
@@ -116,13 +132,21 @@ class _Slice:
             active[i] = 1
         self.t = 0
 
-    def step(self) -> None:
+    def step(self, lo: int = 0, hi: Optional[int] = None) -> None:
+        """Step this worker's envs with index in ``[lo, hi)`` (default: all); a step that
+        starts at env 0 begins the next time step (error messages count those)."""
         b = self.bufs
         rew, term, trunc, active = b["rew"], b["term"], b["trunc"], b["active"]
-        t = self.t
-        self.t += 1
-        alive = active[self.index].tolist()
-        for (k, i, step_into, a_row, o_row), on in zip(self._rows, alive):
+        if lo <= 0:
+            self.t += 1
+        t = self.t - 1
+        k0, k1 = 0, len(self._rows)
+        if lo > 0 or hi is not None:
+            k0 = int(np.searchsorted(self.index, lo))
+            k1 = k1 if hi is None else int(np.searchsorted(self.index, hi))
+        idx = self.index[k0:k1]
+        alive = active[idx].tolist()
+        for (k, i, step_into, a_row, o_row), on in zip(self._rows[k0:k1], alive):
             if not on:
                 rew[i] = 0.0
                 term[i] = 1
@@ -139,11 +163,10 @@ class _Slice:
                 active[i] = 0
         obs = b["obs"]
         # one vectorised finiteness check per step; the culprit is looked up only on failure
-        idx = self.index
         if not (np.isfinite(obs[idx]).all() and np.isfinite(rew[idx]).all()):
             bad = ~(np.isfinite(obs[idx]).all(axis=1) & np.isfinite(rew[idx]))
-            k = int(np.flatnonzero(bad)[0])
-            i = int(idx[k])
+            k = k0 + int(np.flatnonzero(bad)[0])
+            i = int(self.index[k])
             raise _EnvFailure(k, t, "returned a non-finite observation or reward "
                                     f"(reward {rew[i]!r}, "
                                     f"{int((~np.isfinite(obs[i])).sum())} non-finite "
@@ -255,7 +278,7 @@ def worker_main(argv: Optional[Sequence[str]] = None) -> None:  # pragma: no cov
         cmd = msg[0]
         try:
             if cmd == "step":
-                sl.step()
+                sl.step(*msg[1:])
             elif cmd == "reset":
                 sl.reset(msg[1])
             elif cmd == "tasks":
@@ -291,6 +314,7 @@ class _Worker:
         self.k = k
         self.seq = seq
         self.sent = 0                   # commands written (the set-up message not counted)
+        self.replied = -1               # replies read (the 'ready' message is reply 0)
         self.send_conn = connection.Connection(p_write, readable=False)
         self.recv_conn = connection.Connection(p_read, writable=False)
         _send(self.send_conn, cfg)
@@ -356,7 +380,8 @@ class ParallelVectorEnv:
     """
 
     def __init__(self, entry: str, family: str, env_kwargs: Optional[Mapping[str, Any]],
-                 num_envs: int, num_workers: int = 1, spin_us: float = SPIN_US) -> None:
+                 num_envs: int, num_workers: int = 1, spin_us: float = SPIN_US,
+                 own_share: Optional[float] = None) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) \
                 or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -364,6 +389,9 @@ class ParallelVectorEnv:
         if isinstance(spin_us, bool) or not isinstance(spin_us, (int, float, np.number)) \
                 or not 0.0 <= float(spin_us) <= 1e5:
             raise ValueError(f"spin_us must be a number in [0, 100000], got {spin_us!r}")
+        if own_share is not None and (isinstance(own_share, bool) or not isinstance(
+                own_share, (int, float, np.number)) or not 0.0 < float(own_share) <= 1.0):
+            raise ValueError(f"own_share must be a number in (0, 1] or None, got {own_share!r}")
         self.spin_s = float(spin_us) * 1e-6
         self.num_envs = n = int(num_envs)
         self.num_workers = w = min(num_workers, n)
@@ -372,7 +400,8 @@ class ParallelVectorEnv:
         self._closed = False
         self._error: Optional[str] = None
         self.workers: list[_Worker] = []
-        self._index = [np.arange(k, n, w) for k in range(w)]
+        self._index = assign_envs(n, w, own_share)
+        self._pending: collections.deque = collections.deque()
         envs = _make_envs(entry, family, self.env_kwargs, len(self._index[0]))
         first = envs[0]
         self.single_observation_space = first.observation_space
@@ -435,7 +464,7 @@ class ParallelVectorEnv:
 
     def set_tasks(self, tasks: Sequence[Task]) -> None:
         """Give environment ``i`` task ``tasks[i]`` (exactly ``num_envs`` tasks)."""
-        self._check_open()
+        self._check_idle()
         tasks = list(tasks)
         if len(tasks) != self.num_envs:
             raise ValueError(f"set_tasks needs exactly {self.num_envs} tasks, got {len(tasks)}")
@@ -447,7 +476,7 @@ class ParallelVectorEnv:
 
     def reset(self, seed: Optional[int] = None) -> np.ndarray:
         """Reset every environment (env ``i`` gets seed ``seed + i``); returns (n, obs_dim)."""
-        self._check_open()
+        self._check_idle()
         self._seed = None if seed is None else int(seed)
         for wk in self.workers:
             wk.send(["reset", self._seed])
@@ -457,23 +486,48 @@ class ParallelVectorEnv:
 
     def step(self, actions: np.ndarray):
         """Step active environments; see :meth:`VectorTaskEnv.step` (no reward-term infos)."""
+        self.step_send(actions)
+        return self.step_finish() + ({},)
+
+    def step_send(self, actions: np.ndarray, lo: int = 0, hi: Optional[int] = None) -> None:
+        """Start stepping envs ``lo .. hi - 1`` (default: all) with ``actions`` (their rows):
+        the worker processes begin at once; this process steps its own share of them in the
+        matching :meth:`step_finish`. Several parts may be in flight (finished in the order
+        sent), so the caller can compute one part's actions while the workers step another:
+        the same steps as :meth:`step` on every env, only the overlap differs."""
         self._check_open()
+        hi = self.num_envs if hi is None else int(hi)
+        lo = int(lo)
+        if not 0 <= lo < hi <= self.num_envs:
+            raise ValueError(f"env range [{lo}, {hi}) is not within [0, {self.num_envs})")
+        if any(p_lo < hi and lo < p_hi for p_lo, p_hi in self._pending):
+            raise ValueError(f"envs [{lo}, {hi}) overlap a part still being stepped")
         actions = np.asarray(actions, dtype=np.float64)
-        expect = (self.num_envs, self.act_dim)
+        expect = (hi - lo, self.act_dim)
         if actions.shape != expect:
             raise ValueError(f"actions must have shape {expect}, got {actions.shape}")
-        b = self._b
-        b["act"][:] = actions
+        self._b["act"][lo:hi] = actions
+        msg = ["step"] if (lo, hi) == (0, self.num_envs) else ["step", lo, hi]
         for wk in self.workers:
-            wk.send(["step"])
+            wk.send(msg)
+        self._pending.append((lo, hi))
+
+    def step_finish(self):
+        """Finish the oldest part :meth:`step_send` started: step this process's envs of it,
+        wait for the workers; returns that part's ``obs, rewards, terminated, truncated``."""
+        self._check_open()
+        if not self._pending:
+            raise RuntimeError("step_finish without a part in flight; call step_send first")
+        lo, hi = self._pending.popleft()
         t0 = time.perf_counter()
-        self._run_own(self._own.step)
-        # the others stepped as many envs as this process: while the spin is on, wait for
-        # them a quarter of this process's own step longer before blocking
+        self._run_own(self._own.step, lo, hi)
+        # the others stepped about as many envs as this process: while the spin is on, wait
+        # for them a quarter of this process's own step longer before blocking
         extra = 0.25 * (time.perf_counter() - t0) if self.spin_s > 0.0 else 0.0
         self._gather("step", extra_s=extra)
-        return (b["obs"].copy(), b["rew"].copy(), b["term"].astype(bool),
-                b["trunc"].astype(bool), {})
+        b = self._b
+        return (b["obs"][lo:hi].copy(), b["rew"][lo:hi].copy(), b["term"][lo:hi].astype(bool),
+                b["trunc"][lo:hi].astype(bool))
 
     def close(self) -> None:
         """Shut the workers down (idempotent) and close the local environments."""
@@ -493,6 +547,22 @@ class ParallelVectorEnv:
             pass
 
     # -- internals ---------------------------------------------------------------------------
+    @property
+    def in_flight(self) -> int:
+        """Parts :meth:`step_send` started that :meth:`step_finish` has not finished."""
+        return len(self._pending)
+
+    def drain(self) -> None:
+        """Finish every part in flight, discarding its results (after an error of the
+        caller's own between :meth:`step_send` and :meth:`step_finish`)."""
+        while self._pending and not self._closed:
+            self.step_finish()
+
+    def _check_idle(self) -> None:
+        self._check_open()
+        if self._pending:
+            raise RuntimeError("a step is still in flight; call step_finish first")
+
     def _check_open(self) -> None:
         if self._closed:
             why = f" after a worker failure: {self._error}" if self._error else ""
@@ -509,7 +579,7 @@ class ParallelVectorEnv:
         # drain the other workers' replies first so none is left mid-message, then stop all
         try:
             if drain:
-                self._gather("stop", raise_errors=False)
+                self._gather("stop", raise_errors=False, drain=True)
         finally:
             self._error = msg
             self.close()
@@ -519,13 +589,16 @@ class ParallelVectorEnv:
         idx = self._index[k]
         seeds = "unset" if self._seed is None else \
             f"{self._seed + int(idx[0])}..{self._seed + int(idx[-1])} (seed + env index)"
-        span = f"envs {int(idx[0])}..{int(idx[-1])} step {self.num_workers}"
+        uniform = len(idx) < 2 or bool((np.diff(idx) == self.num_workers).all())
+        span = f"envs {int(idx[0])}..{int(idx[-1])} step {self.num_workers}" if uniform else \
+            f"{len(idx)} envs in {int(idx[0])}..{int(idx[-1])}"
         tasks = sorted({t.name for t in (self._tasks[int(i)] for i in idx) if t is not None})
         shown = ", ".join(tasks[:3]) + (f" and {len(tasks) - 3} more" if len(tasks) > 3 else "")
         return (f"worker {k} (pid {self.workers[k - 1].pid}; {span}; tasks "
                 f"{shown or 'unset'}; reset seeds {seeds})")
 
-    def _gather(self, what: str, raise_errors: bool = True, extra_s: float = 0.0) -> None:
+    def _gather(self, what: str, raise_errors: bool = True, extra_s: float = 0.0,
+                drain: bool = False) -> None:
         """Wait for one reply from every worker; a dead worker or an error is fatal.
 
         The replies are read in worker order (all are needed; no selector per step), each
@@ -537,15 +610,18 @@ class ParallelVectorEnv:
         seq = self._b["seq"]
         end = time.perf_counter() + self.spin_s + extra_s
         for wk in self.workers:
-            _spin(seq, wk.k, _REPLY, wk.sent, end - time.perf_counter())
-            try:
-                msg = _recv(wk.recv_conn)
-            except (EOFError, OSError, ValueError):
-                errors.append(f"{self._describe_worker(wk.k)} died "
-                              f"({wk.exit_status()}) during {what}")
-                continue
-            if msg[0] == "error":
-                errors.append(f"worker {wk.k}: {msg[2]}")
+            # one reply (the next one due), or with ``drain`` every reply still due
+            for _ in range(wk.sent - wk.replied if drain else 1):
+                _spin(seq, wk.k, _REPLY, wk.replied + 1, end - time.perf_counter())
+                wk.replied += 1
+                try:
+                    msg = _recv(wk.recv_conn)
+                except (EOFError, OSError, ValueError):
+                    errors.append(f"{self._describe_worker(wk.k)} died "
+                                  f"({wk.exit_status()}) during {what}")
+                    break
+                if msg[0] == "error":
+                    errors.append(f"worker {wk.k}: {msg[2]}")
         if errors and raise_errors:
             self._fail("; ".join(errors), drain=False)
 
