@@ -32,10 +32,13 @@
    graph (``fisher_autograd``, the path before) and through the curvature (``fisher``),
    alternately, ``--outer-repeats`` times each (``outer_step_paths``: wall and CPU seconds of
    each run, the median ratios; both paths must take the same step: ``kl``, ``loss_after``,
-   ``ls_steps``). About 4 minutes on the 2-core machine.
+   ``ls_steps``). Last (``sampler_paths``, ``--sampler-repeats``), the reference sampling
+   with the pipelined rollout (the default, :class:`~aedist_ros.learn.sampler.BatchSampler`'s
+   ``pipeline``) and the plain loop, alternately: wall and CPU seconds, the same episodes.
+   About 6 minutes on the 2-core machine.
 
 Usage: ``.venv/bin/python benchmarks/bench_learn.py [--rounds 3] [--quick]
-[--meta-iteration [--iterations 2] [--outer-repeats 2]] [--out FILE]``
+[--meta-iteration [--iterations 2] [--outer-repeats 2] [--sampler-repeats 2]] [--out FILE]``
 """
 from __future__ import annotations
 
@@ -185,7 +188,8 @@ def bench_iteration(preset: str, overrides: dict, label: str, iterations: int = 
     steps = rows[-1]["env_steps"] - (rows[-2]["env_steps"] if len(rows) > 1 else 0)
     trainer.sampler.close()
     return {"label": label, "preset": preset, "family": cfg.family,
-            "num_workers": trainer.num_workers, "outer_torch_threads": trainer.outer_threads,
+            "num_workers": trainer.num_workers, "sampler_pipeline": trainer.sampler.pipeline,
+            "outer_torch_threads": trainer.outer_threads,
             "hvp_method": cfg.hvp_method, "outer_path": "curvature" if
             trainer.maml.uses_curvature else "autograd graph",
             "load_average_before": load0, "load_average": parallel_bench.load(),
@@ -257,6 +261,54 @@ def bench_outer_paths(what: str, overrides: dict, repeats: int,
     return row, paths
 
 
+def bench_sampler_paths(overrides: dict, repeats: int) -> dict:
+    """The reference sampling (one ``BatchSampler.sample`` call of the preset's meta-batch,
+    every core) with the pipelined rollout (the default) and the plain loop, alternately,
+    ``repeats`` calls each, from the same seed and policy: wall and CPU seconds (this process
+    and the workers) and whether both sampled the same episodes, bit for bit."""
+    cfg = load_preset("ant_direction", overrides)
+    cores = parallel_bench.worker_counts()[-1]
+    samplers = {pipe: BatchSampler(cfg.family, cfg.trajs_per_task, cfg.horizon, cfg.env_kwargs,
+                                   seed=cfg.seed, num_workers=cores, pipeline=pipe)
+                for pipe in (True, False)}
+    first = samplers[True]
+    torch.manual_seed(cfg.seed)
+    policy = GaussianMLPPolicy(first.obs_dim, first.act_dim, cfg.hidden_sizes, cfg.activation,
+                               cfg.init_std)
+    tasks = first.sample_tasks(cfg.meta_batch_size, np.random.default_rng(cfg.seed))
+    runs, same = [], True
+    try:
+        for s in samplers.values():
+            s.sample(policy, tasks)                    # warm-up: builds the envs and workers
+        for r in range(repeats):
+            eps = {}
+            for pipe in ((True, False) if r % 2 == 0 else (False, True)):
+                s = samplers[pipe]
+                load0 = parallel_bench.load()
+                c0 = parallel_bench.cpu_seconds(parallel_bench._pids(s))
+                t0 = time.perf_counter()
+                eps[pipe] = s.sample(policy, tasks)
+                wall = time.perf_counter() - t0
+                runs.append({"pipeline": pipe, "wall_s": round(wall, 3), "cpu_s": round(
+                    parallel_bench.cpu_seconds(parallel_bench._pids(s)) - c0, 3),
+                    "load_average_before": load0, "load_average": parallel_bench.load()})
+            same = same and all(torch.equal(a.obs, b.obs) and torch.equal(a.actions, b.actions)
+                                for a, b in zip(eps[True], eps[False]))
+    finally:
+        for s in samplers.values():
+            s.close()
+
+    def ratio(key):
+        plain = [r[key] for r in runs if not r["pipeline"]]
+        piped = [r[key] for r in runs if r["pipeline"]]
+        return round(statistics.median(a / b for a, b in zip(plain, piped)), 3)
+    return {"what": f"one BatchSampler.sample call, {len(tasks)} tasks x {cfg.trajs_per_task} "
+                    f"trajectories x {cfg.horizon} steps, {cores} worker(s): pipelined "
+                    "rollout (default) and plain loop alternately",
+            "runs": runs, "same_episodes": same, "speedup_wall_median": ratio("wall_s"),
+            "speedup_cpu_median": ratio("cpu_s")}
+
+
 def _reference_label(what: str, workers: int, threads: int, hvp: str) -> str:
     path = "hand-written curvature" if hvp == "fisher" else "autograd graph"
     return (f"{what}, {workers} worker(s), outer step on {threads} torch thread(s) through "
@@ -295,6 +347,10 @@ def main() -> None:
                          "in a training run (default 2; the first one's total is listed too)")
     ap.add_argument("--outer-repeats", type=int, default=2,
                     help="--meta-iteration: runs of each outer-step path (default 2)")
+    ap.add_argument("--sampler-repeats", type=int, default=2,
+                    help="--meta-iteration: then the reference sampling with the pipelined "
+                         "rollout and the plain loop, alternately, this many calls each "
+                         "(default 2; 0: skip)")
     add_out_argument(ap)
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -306,8 +362,10 @@ def main() -> None:
     if args.meta_iteration:
         row, paths = bench_outer_paths(what, mb, max(1, args.outer_repeats),
                                        max(1, args.iterations))
+        sampling = bench_sampler_paths(mb, max(0, args.sampler_repeats)) \
+            if args.sampler_repeats > 0 else None
         emit({"machine": machine(), "meta_iteration": [row], "outer_step_paths": paths,
-              "load_average_end": parallel_bench.load()}, args.out)
+              "sampler_paths": sampling, "load_average_end": parallel_bench.load()}, args.out)
         return
     out: dict = {"machine": machine(f"{torch.get_num_threads()} torch thread(s)"),
                  "goal_ratio": 0.7, "sampler": [], "meta_iteration": []}

@@ -1,8 +1,9 @@
 """Step a batch of task environments on several cores: :class:`ParallelVectorEnv`.
 
 The batch's ``num_envs`` environments are dealt to ``num_workers`` workers round-robin
-(environment ``i`` belongs to worker ``i % num_workers``). Worker 0 is the calling process
-itself; workers ``1 .. num_workers - 1`` are child processes (``python -m
+(environment ``i`` belongs to worker ``i % num_workers``), or with ``own_share`` worker 0 gets
+that fraction of them, spread over the index range (:func:`assign_envs`). Worker 0 is the
+calling process itself; workers ``1 .. num_workers - 1`` are child processes (``python -m
 aedist_ros.sim.parallel``: a fresh interpreter, no fork of a threaded parent, no re-import of
 the caller's main module), each owning its environments for the life of the vector env.
 Actions go to the workers and observations, rewards and flags come back through one shared
@@ -18,6 +19,11 @@ direction), while a worker left idle for longer (the policy forward, a TRPO step
 the kernel and uses no CPU. The pipe stays the only channel that is waited on: a counter that
 is never bumped (a dead worker) only ends the spin, and the blocking read then reports end of
 file, so nothing can hang on a lost wake-up.
+
+A step can also go in parts: :meth:`ParallelVectorEnv.step_send` starts envs ``lo .. hi - 1``
+(the workers begin at once) and :meth:`ParallelVectorEnv.step_finish` steps this process's
+share of the oldest part and waits for it, so a caller can compute one part's actions while
+the workers step another (the pipelined :class:`~aedist_ros.learn.sampler.BatchSampler`).
 
 Results do not depend on ``num_workers``: environment ``i`` is always built the same way,
 gets reset seed ``seed + i`` (as :class:`~aedist_ros.sim.base.VectorTaskEnv`) and steps with
