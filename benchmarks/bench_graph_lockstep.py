@@ -9,7 +9,12 @@ Several tasks run once per ``--step-threads`` value (sim_node's ``step_threads``
 each task as its action arrives, 2 steps the awaiting tasks together on two threads).
 Prints one JSON object.
 
+``--emit-ab N`` instead runs 4 tensegrity tasks N times with sim_node's publishing as before
+(a fresh message object per publish) and N times as now (one message per topic, refilled),
+alternately, beside ping-pong: ``emit_ab`` lists the rates and the median ratio.
+
     python benchmarks/bench_graph_lockstep.py [--seconds 5] [--tasks 1 4] [--step-threads 1 2]
+    python benchmarks/bench_graph_lockstep.py --emit-ab 3 [--seconds 4]
 """
 from __future__ import annotations
 
@@ -76,12 +81,56 @@ def lockstep_rate(family_spec: str, n_tasks: int, seconds: float, obs_dim: int,
             "tasks": n_tasks, "step_threads": step_threads}
 
 
+def _fresh_message_emit(self, kind: str, record) -> None:
+    """sim_node's ``_emit`` before the refilled messages: new message objects per publish."""
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    from aedist_ros.nodes import sim_node
+    from aedist_ros.ros import codec
+    if kind == "clock":
+        sec, nanosec = sim_node._sec_nsec(record)
+        self.pub_clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+    else:
+        self.pubs[kind].publish(codec.to_msg(*sim_node._ENCODERS[kind](record)))
+
+
+def emit_ab(rounds: int, seconds: float, ping: float) -> dict:
+    """4 tensegrity tasks, sim_node publishing with fresh messages / refilled ones, ABBA."""
+    import statistics
+
+    from aedist_ros.nodes.sim_node import SimNode
+    spec = "tensegrity_incline:incline=10"
+    from aedist_ros.graph_tasks import parse_task_spec
+    from aedist_ros.sim import make_env
+    env = make_env("tensegrity_incline", task=parse_task_spec(spec))
+    od, ad = env.observation_space.shape[0], env.action_space.shape[0]
+    refilled = SimNode._emit
+    rates: dict = {"fresh_messages": [], "refilled_messages": []}
+    try:
+        for r in range(rounds):
+            order = ("fresh_messages", "refilled_messages") if r % 2 == 0 else \
+                ("refilled_messages", "fresh_messages")
+            for name in order:
+                SimNode._emit = _fresh_message_emit if name == "fresh_messages" else refilled
+                rates[name].append(round(lockstep_rate(spec, 4, seconds, od, ad)["steps_per_s"],
+                                         1))
+    finally:
+        SimNode._emit = refilled
+    return {"task": "tensegrity_incline", "tasks": 4, "step_threads": 1, "rates": rates,
+            "ratio_to_pingpong": {k: [round(v / ping, 3) for v in vs] for k, vs in rates.items()},
+            "speedup_median": round(statistics.median(
+                b / a for a, b in zip(rates["fresh_messages"], rates["refilled_messages"])), 3)}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--tasks", type=int, nargs="+", default=[1, 4])
     p.add_argument("--step-threads", type=int, nargs="+", default=[1, 2],
                    help="sim_node step_threads values for runs of several tasks")
+    p.add_argument("--emit-ab", type=int, default=0, metavar="N",
+                   help="only 4 tensegrity tasks, publishing as before / as now, N runs each")
     add_out_argument(p)
     args = p.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -90,6 +139,11 @@ def main(argv=None) -> int:
     ping = pingpong_rate(args.seconds, 80)
     out = {"machine": machine(), "pingpong_rt_per_s": ping,
            "seconds": args.seconds, "runs": []}
+    if args.emit_ab > 0:
+        out["emit_ab"] = emit_ab(args.emit_ab, args.seconds, ping)
+        out["pingpong_rt_per_s_end"] = pingpong_rate(args.seconds, 80)
+        emit(out, args.out)
+        return 0
     for spec, od, ad in (("point_goal:goal=(0.3,-0.2)", 2, 2),
                          ("tensegrity_incline:incline=10", None, None)):
         if od is None:

@@ -198,3 +198,15 @@ def test_subscribers_of_per_step_topics_keep_all():
     assert qos("reliable_deep").history == HistoryPolicy.KEEP_LAST
     assert qos("reliable_deep").depth == 1000
     assert "subscribers keep_all" in T.markdown_table()
+
+
+def test_refilled_message_serialises_like_a_fresh_one():
+    pytest.importorskip("rclpy")
+    from rclpy.serialization import serialize_message
+    reused = None
+    for label, data in (("aedist/observation/1;task=a", np.arange(5.0)),
+                        ("aedist/reward/1;task=b;terms=x,y", np.array([1.0, 2.0, -0.5])),
+                        ("aedist/observation/1;task=a", np.zeros(0))):
+        reused = codec.to_msg(label, data, reused)
+        assert serialize_message(reused) == serialize_message(codec.to_msg(label, data))
+        assert len(reused.layout.dim) == 1

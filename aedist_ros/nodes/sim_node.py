@@ -32,6 +32,12 @@ _ENCODERS = {"observation": codec.encode_observation, "transition": codec.encode
              "reward": codec.encode_reward, "episode_return": codec.encode_episode_return}
 
 
+def _sec_nsec(t: float) -> tuple[int, int]:
+    """Seconds and nanoseconds of a sim time ``t`` (s), as ``builtin_interfaces/Time``."""
+    sec = int(t)
+    return sec, int(round((t - sec) * 1e9)) % 1_000_000_000
+
+
 class SimNode(Node):
     """Hosts the configured tasks through :class:`aedist_ros.lockstep.LockstepEngine`."""
 
@@ -50,6 +56,7 @@ class SimNode(Node):
             ("observation", T.OBSERVATION), ("transition", T.TRANSITION),
             ("reward", T.REWARD), ("episode_return", T.EPISODE_RETURN))}
         self.pub_clock = hot_publisher(self, Clock, T.CLOCK, "clock")
+        self._out_msgs: dict = {}       # one message per topic, refilled by every _emit
         self.engine = LockstepEngine(
             slots, self._emit, mode=cfg["mode"], action_timeout_s=cfg["action_timeout_s"],
             fallback=cfg["fallback"], max_episodes=cfg["max_episodes"],
@@ -107,16 +114,18 @@ class SimNode(Node):
                 self._free_timer = steady_timer(self, self._free_period(), self._free_tick)
 
     def _emit(self, kind: str, record) -> None:
+        # one message object per topic, refilled for every publish (rclpy serialises it in
+        # publish; the engine emits under self.lock): no message built on the lockstep path
+        msgs = self._out_msgs
         if kind == "clock":
-            self.pub_clock.publish(Clock(clock=self._stamp(record)))
+            msg = msgs.get(kind)
+            if msg is None:
+                msg = msgs[kind] = Clock()
+            msg.clock.sec, msg.clock.nanosec = _sec_nsec(record)
+            self.pub_clock.publish(msg)
         else:
-            self.pubs[kind].publish(codec.to_msg(*_ENCODERS[kind](record)))
-
-    @staticmethod
-    def _stamp(t: float):
-        from builtin_interfaces.msg import Time
-        sec = int(t)
-        return Time(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+            msg = msgs[kind] = codec.to_msg(*_ENCODERS[kind](record), msgs.get(kind))
+            self.pubs[kind].publish(msg)
 
     # -- callbacks --------------------------------------------------------------------------
     def _on_action(self, msg) -> None:

@@ -313,13 +313,23 @@ def decode_task_list(msg: Any) -> TaskList:
 
 # -- rclpy message construction ---------------------------------------------------------------
 def to_msg(label: str, data: np.ndarray, msg: Optional[Any] = None):
-    """Fill (or create) a ``std_msgs/Float64MultiArray`` from ``(label, data)``."""
+    """Fill (or create) a ``std_msgs/Float64MultiArray`` from ``(label, data)``.
+
+    A ``msg`` filled before (one dimension) is refilled in place, its dimension object kept:
+    the same message as a fresh one, without building two message objects per publish (a
+    publisher may reuse one message: rclpy serialises it in ``publish``)."""
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
     import array
 
     msg = msg if msg is not None else Float64MultiArray()
     data = np.ascontiguousarray(data, dtype=np.float64)
-    msg.layout.dim = [MultiArrayDimension(label=label, size=data.size, stride=data.size)]
+    dims = msg.layout.dim
+    if len(dims) == 1:
+        dim = dims[0]
+        dim.label = label
+        dim.size = dim.stride = data.size
+    else:
+        msg.layout.dim = [MultiArrayDimension(label=label, size=data.size, stride=data.size)]
     msg.layout.data_offset = 0
     msg.data = array.array("d", data.tobytes())
     return msg
