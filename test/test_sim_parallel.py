@@ -210,12 +210,13 @@ def test_blocking_and_spinning_waits_give_the_same_steps():
 
 
 @needs_two
-@pytest.mark.parametrize("family,kwargs,tasks,trajs,horizon,hidden", [
-    ("ant_direction", {}, 3, 5, 60, (100, 100)),      # normalised actions: early terminations
-    ("ant_direction", {"action_scale": 150.0, "frame_skip": 2}, 4, 3, 12, (16,)),
-    ("point_goal", {}, 5, 2, 15, (16, 16))])
+@pytest.mark.parametrize("family,kwargs,tasks,trajs,horizon,hidden,act", [
+    ("ant_direction", {}, 3, 5, 60, (100, 100), "relu"),    # normalised: early terminations
+    ("ant_direction", {"action_scale": 150.0, "frame_skip": 2}, 4, 3, 12, (16,), "relu"),
+    ("point_goal", {}, 5, 2, 15, (16, 16), "tanh"),
+    ("point_goal", {}, 2, 3, 10, (), "relu")])
 def test_pipelined_rollouts_are_the_plain_ones_bit_for_bit(family, kwargs, tasks, trajs,
-                                                           horizon, hidden):
+                                                           horizon, hidden, act):
     # two halves of the tasks in flight (this process computing one half's actions while the
     # workers step the other, fewer envs in this process) against the plain loop: the same
     # episodes, noise and reset seeds; also with deterministic actions and adapted params
@@ -225,7 +226,7 @@ def test_pipelined_rollouts_are_the_plain_ones_bit_for_bit(family, kwargs, tasks
         try:
             ts = s.sample_tasks(tasks, np.random.default_rng(2))
             torch.manual_seed(0)
-            pol = GaussianMLPPolicy(s.obs_dim, s.act_dim, hidden=hidden)
+            pol = GaussianMLPPolicy(s.obs_dim, s.act_dim, hidden=hidden, activation=act)
             adapted = {k: v + 0.01 * torch.randn_like(v)
                        for k, v in pol.expand_params(tasks).items()}
             out.append([s.sample(pol, ts), s.sample(pol, ts, params=adapted),
@@ -284,3 +285,19 @@ def test_uneven_env_assignment_and_parts_in_flight():
     finally:
         par.close()
         ref.close()
+
+
+@needs_two
+def test_pipelined_rollouts_of_a_float64_policy_are_the_plain_ones():
+    out = []
+    for pipe in (False, True):
+        s = BatchSampler("point_goal", 3, 12, seed=2, num_workers=2, pipeline=pipe)
+        try:
+            torch.manual_seed(1)
+            pol = GaussianMLPPolicy(s.obs_dim, s.act_dim, hidden=(8,)).double()
+            ts = s.sample_tasks(4, np.random.default_rng(0))
+            out.append(s.sample(pol, ts) + s.sample(pol, ts, deterministic=True))
+        finally:
+            s.close()
+    for a, b in zip(*out):
+        assert torch.equal(a.obs, b.obs) and torch.equal(a.actions, b.actions)
