@@ -9,10 +9,12 @@ parameters), so policy inference costs little next to stepping the environments.
 
 With ``num_workers > 1`` the environments are stepped by that many workers (the calling
 process and ``num_workers - 1`` worker processes, :class:`~aedist_ros.sim.parallel.
-ParallelVectorEnv`); the policy forward stays one batched pass over all environments in the
-calling process, and the results are bitwise the same for every ``num_workers`` (environment
-``i`` always gets reset seed ``seed + i`` and row ``i`` of the actions; the action noise is
-drawn for the whole batch at once). A worker that fails raises
+ParallelVectorEnv`); the policy forward stays in the calling process, batched over all
+environments, or (``pipeline``, the default with several workers) over each half of the tasks
+while the workers step the other half, and the results are bitwise the same for every
+``num_workers`` and either way (environment ``i`` always gets reset seed ``seed + i`` and row
+``i`` of the actions; the action noise is drawn for the whole batch at once; the halves'
+products run on the same memory as the whole batch's). A worker that fails raises
 :class:`~aedist_ros.sim.parallel.WorkerError` naming the environment, task and reset seed.
 
 Each task's rollouts come back as an :class:`EpisodeBatch` of time-major tensors ``(T, B, .)``
