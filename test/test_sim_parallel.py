@@ -231,8 +231,10 @@ def test_pipelined_rollouts_are_the_plain_ones_bit_for_bit(family, kwargs, tasks
                        for k, v in pol.expand_params(tasks).items()}
             out.append([s.sample(pol, ts), s.sample(pol, ts, params=adapted),
                         s.sample(pol, ts, deterministic=True)])
-            if pipe:                                      # fewer envs in this process
-                assert len(s.vector_env(tasks)._own.envs) < tasks * trajs / 2
+            if pipe:                                      # at most its share of the envs
+                assert len(s.vector_env(tasks)._own.envs) <= tasks * trajs / 2
+                r = s.serial_ratio()
+                assert 0.0 <= r <= 0.3 and s.serial_ratio(pol, 10) == r   # measured once
         finally:
             s.close()
     ended = 0

@@ -38,9 +38,11 @@ from aedist_ros.sim import Task, env_class
 from aedist_ros.sim.parallel import ParallelVectorEnv, WorkerError, check_num_workers
 
 #: this process's work per time step besides stepping envs (policy forward, noise, buffers)
-#: as a share of stepping all the batch's envs, measured for the reference Ant batch; with
-#: the pipeline, this process keeps ``(1 - (w - 1) * PIPELINE_SERIAL) / w`` of the envs
-PIPELINE_SERIAL = 0.08
+#: in units of the policy forward alone (measured on the reference Ant batch: 2.3 ms of which
+#: the forward 1.0 ms); with the pipeline this process keeps ``(1 - (w - 1) * r) / w`` of the
+#: envs, ``r`` that work over the time to step the batch's envs (:meth:`BatchSampler.
+#: serial_ratio`), so that its own envs plus that work take as long as another worker's envs
+PIPELINE_SERIAL = 2.3
 
 ParamsArg = Union[None, Mapping[str, torch.Tensor], Sequence[Mapping[str, torch.Tensor]]]
 
@@ -245,7 +247,7 @@ class BatchSampler:
     pipeline:
         With several workers and at least 2 tasks per chunk (default True): split the tasks
         into two halves and compute one half's actions while the workers step the other
-        half, this process keeping a smaller share of the envs (:data:`PIPELINE_SERIAL`);
+        half, this process keeping a smaller share of the envs (:meth:`serial_ratio`);
         the same episodes bit for bit as without (tested), only the overlap differs.
     """
 
@@ -283,26 +285,61 @@ class BatchSampler:
         self.act_dim = int(np.prod(self.env.action_space.shape))
         self.obs_names = tuple(self.env.obs_names)
         self._venvs: dict[int, ParallelVectorEnv] = {}
+        self._serial_ratio: Optional[float] = None
 
     def _make_env(self):
         return self.cls(family=self.family, **self.env_kwargs)
 
-    def _venv(self, n: int) -> ParallelVectorEnv:
+    def _venv(self, n: int, policy=None) -> ParallelVectorEnv:
         if n not in self._venvs:
             entry = f"{self.cls.__module__}:{self.cls.__qualname__}"
             share = None
-            if self.pipeline and self.num_workers > 1:
+            piped = policy is None or _plain_mlp(policy)
+            if self.pipeline and self.num_workers > 1 and piped:
                 # this process also computes the actions: it keeps fewer envs, so that its
                 # own envs plus that work take as long as another worker's envs
-                share = max(0.05, 1.0 - (self.num_workers - 1) * PIPELINE_SERIAL) \
-                    / self.num_workers
+                r = self.serial_ratio(policy, n)
+                share = max(0.05, 1.0 - (self.num_workers - 1) * r) / self.num_workers
             self._venvs[n] = ParallelVectorEnv(entry, self.family, self.env_kwargs, n,
                                                self.num_workers, own_share=share)
         return self._venvs[n]
 
-    def vector_env(self, num_tasks: int) -> ParallelVectorEnv:
-        """The vector env used for ``num_tasks`` tasks (``num_tasks * trajs_per_task`` envs)."""
-        return self._venv(num_tasks * self.trajs_per_task)
+    def vector_env(self, num_tasks: int, policy: Optional[GaussianMLPPolicy] = None
+                   ) -> ParallelVectorEnv:
+        """The vector env used for ``num_tasks`` tasks (``num_tasks * trajs_per_task`` envs);
+        ``policy`` (default: a 100 x 100 MLP) sizes the pipeline's split (:meth:`serial_ratio`)."""
+        return self._venv(num_tasks * self.trajs_per_task, policy)
+
+    def serial_ratio(self, policy: Optional[GaussianMLPPolicy] = None, n: int = 1600) -> float:
+        """This process's own work per time step of ``n`` envs (the policy forward, times
+        :data:`PIPELINE_SERIAL` for noise and buffers) over the time to step them, from a
+        short timing of this sampler's spare env (a few zero-action steps) and of the forward
+        (``policy``, default a 100 x 100 MLP), measured once per sampler, in [0, 0.3]. It only
+        sets how many envs this process keeps with the pipeline, never what is sampled."""
+        if self._serial_ratio is None:
+            import time
+            env, clock = self.env, time.perf_counter
+            env.reset(seed=0)
+            zero = np.zeros(self.act_dim)
+            t0 = clock()
+            for k in range(8):
+                _, _, term, trunc, _ = env.step(zero)
+                if term or trunc:
+                    env.reset(seed=k + 1)
+            t_env = (clock() - t0) / 8
+            pol = policy if policy is not None else GaussianMLPPolicy(self.obs_dim, self.act_dim)
+            m = max(1, n // self.trajs_per_task)
+            x = torch.zeros((m, self.trajs_per_task, self.obs_dim), dtype=pol.dtype)
+            with torch.no_grad():
+                sp = {k: v.detach() for k, v in pol.expand_params(m).items()}
+                best = float("inf")
+                for _ in range(3):
+                    t0 = clock()
+                    pol.mean_log_std_stacked(x, sp)
+                    best = min(best, clock() - t0)
+            ratio = PIPELINE_SERIAL * best / max(m * self.trajs_per_task * t_env, 1e-9)
+            self._serial_ratio = float(min(0.3, max(0.0, ratio)))
+        return self._serial_ratio
 
     def sample_tasks(self, n: int, rng: Optional[np.random.Generator] = None) -> list[Task]:
         """Draw ``n`` tasks of the family (MAML's ``sample_tasks``)."""
@@ -369,7 +406,7 @@ class BatchSampler:
         c, b, t_len = len(tasks), self.trajs_per_task, self.horizon
         n = c * b
         d, a_dim = self.obs_dim, self.act_dim
-        venv = self._venv(n)
+        venv = self._venv(n, policy)
         if self.pipeline and venv.num_workers > 1 and c >= 2 and _plain_mlp(policy):
             try:
                 return self._rollout_pipelined(venv, policy, tasks, sp, deterministic)
