@@ -3,7 +3,7 @@
 Two long-lived server processes sample the reference ant_direction batch (``--tasks`` x
 ``--trajs`` trajectories x ``--horizon`` steps, the preset's torque actions, ``--workers``
 workers, the same policy and seeds): one imports the package from ``--baseline`` (a checkout
-of the commit to compare against, e.g. ``git worktree add /tmp/base HEAD~3``), the other from
+of the commit to compare against, e.g. ``git worktree add ../base HEAD~3``), the other from
 this repository. Each builds its envs once; then they sample alternately, ABBA order, one
 ``BatchSampler.sample`` call at a time (the other server waits), ``--rounds`` calls each. Every
 call reports its wall and CPU seconds (the server and its workers) and a digest of the
