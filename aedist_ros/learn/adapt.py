@@ -3,7 +3,8 @@
 Protocol (Finn et al. 2017 / cbfinn/maml_rl; ``shared/reference/maml-rl.md``)
     From a starting policy, on each held-out test task: sample ``trajs_per_task``
     trajectories, record their mean return (step 0), take one vanilla policy-gradient step on
-    those trajectories (REINFORCE with the per-task linear baseline, on all parameters), sample
+    those trajectories (REINFORCE with the per-task linear baseline, on the parameters the main
+    checkpoint's ``inner_params`` names: all by default, the same for every row), sample
     fresh trajectories with the adapted policy (step 1), and so on up to ``num_steps`` steps.
     Step ``k`` uses ``step_sizes[k]`` (the last entry repeats; default 0.1 first, 0.05 after).
     Gradient steps are first order (nothing differentiates through them here). This is exactly
@@ -62,7 +63,7 @@ import torch
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
 from aedist_ros.learn.config import MAMLConfig
 from aedist_ros.learn.gait_policy import policy_from_spec
-from aedist_ros.learn.maml import adapt_stacked
+from aedist_ros.learn.maml import adapt_stacked, check_inner_params, inner_param_names
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler
 from aedist_ros.seeding import make_rng
@@ -351,13 +352,15 @@ def _clean(v: Any) -> Any:
 # -- the protocol ----------------------------------------------------------------------------
 def adaptation_returns(policy: GaussianMLPPolicy, sampler: BatchSampler, tasks: Sequence[Task],
                        num_steps: int, step_sizes: Sequence[float] = (0.1, 0.05),
-                       params: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       params: Any = None, inner_params: str = "all"
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Run the protocol for one starting point; returns ``(returns, return_std, env_steps)``,
     each ``(num_steps + 1, len(tasks))`` (see :class:`MethodResult`).
 
     ``params``: None (the policy's own parameters for every task), one parameter dict, or a
-    list of one dict per task (e.g. per-task experts). Same sampling and step sequence as
-    :func:`~aedist_ros.learn.maml.evaluate_adaptation`.
+    list of one dict per task (e.g. per-task experts). ``inner_params``: which parameters the
+    steps adapt (:data:`~aedist_ros.learn.maml.INNER_PARAMS`). Same sampling and step sequence
+    as :func:`~aedist_ros.learn.maml.evaluate_adaptation`.
     """
     tasks = list(tasks)
     k_max = _check_int("num_steps", num_steps, 0)
@@ -383,7 +386,8 @@ def adaptation_returns(policy: GaussianMLPPolicy, sampler: BatchSampler, tasks: 
         if k < k_max:
             lr = float(step_sizes[min(k, len(step_sizes) - 1)])
             with torch.enable_grad():
-                p = adapt_stacked(policy, p, eps, lr, first_order=True)
+                p = adapt_stacked(policy, p, eps, lr, first_order=True,
+                                  inner_params=inner_params)
             p = OrderedDict((name, v.detach()) for name, v in p.items())
     return rets, stds, steps
 
@@ -412,7 +416,7 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
                  step_sizes: Sequence[float] = (0.1, 0.05), seed: int = 0,
                  tasks: Optional[Sequence[Task]] = None, horizon: Optional[int] = None,
                  max_envs: Optional[int] = None, oracle_steps: int = 0,
-                 progress: bool = False) -> ProtocolResult:
+                 inner_params: Optional[str] = None, progress: bool = False) -> ProtocolResult:
     """Run the adaptation protocol for every requested starting point.
 
     Parameters
@@ -443,6 +447,9 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
         Override the checkpoint's horizon / the sampler's environment batch limit.
     oracle_steps:
         Adaptation steps evaluated for the oracle (default 0, as in the reference table).
+    inner_params:
+        Which parameters every row's steps adapt (:data:`~aedist_ros.learn.maml.INNER_PARAMS`);
+        default: the main checkpoint's ``inner_params`` (the inner step it was trained with).
     progress:
         Print one line per method on stderr.
     """
@@ -468,6 +475,9 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
         raise FamilyMismatchError(f"checkpoint {str(checkpoint)!r} was trained on family "
                                   f"{cfg.family!r}, but family {family!r} was requested")
     family = cfg.family
+    inner_params = check_inner_params(cfg.inner_params if inner_params is None
+                                      else inner_params)
+    inner_param_names(main_policy.param_names(), inner_params)
     starts: list[tuple[str, GaussianMLPPolicy, str, dict]] = [
         (_row_name(cfg), main_policy, str(checkpoint),
          {"algo": cfg.algo, "state": main_ckpt.state})]
@@ -537,7 +547,8 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
         for name, pol, src, info in starts:
             t0 = time.perf_counter()
             sampler.rng = make_rng(rollout_seed)
-            r, sd, st = adaptation_returns(pol, sampler, tasks, num_steps, step_sizes)
+            r, sd, st = adaptation_returns(pol, sampler, tasks, num_steps, step_sizes,
+                                           inner_params=inner_params)
             methods[name] = MethodResult(name, src, r, sd, st, info=info)
             timings[name] = round(time.perf_counter() - t0, 3)
             if progress:
@@ -553,7 +564,8 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
                                  "all experts of one library must share one")
             sampler.rng = make_rng(rollout_seed)
             r, sd, st = adaptation_returns(pols[0], sampler, tasks, oracle_steps, step_sizes,
-                                           params=[library.params(t) for t in tasks])
+                                           params=[library.params(t) for t in tasks],
+                                           inner_params=inner_params)
             used = [library.resolve(t).name for t in tasks]
             methods["oracle"] = MethodResult(
                 "oracle", f"experts {str(library.root)!r}", r, sd, st, expert_tasks=used,
@@ -578,7 +590,7 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
                 "oracle_steps": oracle_steps, "gamma": cfg.gamma, "gae_lambda": cfg.gae_lambda,
                 "baseline_reg": cfg.baseline_reg, "env_kwargs": cfg.env_kwargs,
                 "normalize_advantages": cfg.normalize_advantages,
-                "first_order_steps": True, "timings_s": timings,
+                "first_order_steps": True, "inner_params": inner_params, "timings_s": timings,
                 "wall_s": round(time.perf_counter() - t_start, 3)}
     return ProtocolResult(family=family, tasks=list(tasks), num_steps=num_steps,
                           trajs_per_task=trajs_per_task, horizon=h, step_sizes=step_sizes,
@@ -613,6 +625,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-envs", type=int, help="at most this many environments at once")
     p.add_argument("--oracle-steps", type=int, default=0,
                    help="adaptation steps evaluated for the oracle (default 0)")
+    p.add_argument("--inner-params",
+                   help="parameters the steps adapt (all, mu_bias, mu_bias_log_std; default: "
+                        "the main checkpoint's inner_params, the inner step it was trained "
+                        "with)")
     p.add_argument("--out", help="output directory (adapt.json, adapt.md, curves.json)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--quiet", action="store_true", help="no per-method progress lines")
@@ -642,7 +658,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                            num_tasks=args.tasks, num_steps=args.steps,
                            trajs_per_task=args.trajs, step_sizes=args.step_sizes,
                            seed=args.seed, horizon=args.horizon, max_envs=args.max_envs,
-                           oracle_steps=args.oracle_steps, progress=not args.quiet)
+                           oracle_steps=args.oracle_steps, inner_params=args.inner_params,
+                           progress=not args.quiet)
         paths = res.save(args.out) if args.out else {}
     except (ValueError, TypeError, FileNotFoundError, KeyError) as exc:
         msg = " ".join(str(exc).split())

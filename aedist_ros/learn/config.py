@@ -22,6 +22,8 @@ ALGOS = ("maml", "pretrain")
 ACTIVATION_NAMES = ("relu", "tanh")
 #: KL Hessian-vector product methods (all exact; see MAMLTRPO)
 HVP_METHOD_NAMES = ("fisher", "fisher_autograd", "autograd")
+#: parameter subsets the inner step can adapt (aedist_ros.learn.maml.INNER_PARAMS' keys)
+INNER_PARAMS_NAMES = ("all", "mu_bias", "mu_bias_log_std")
 
 
 class ConfigError(SpecError):
@@ -160,11 +162,19 @@ class MAMLConfig(PolicyTRPOSpec):
     num_iterations: int = 100
     """Meta-iterations (outer steps) in total; resuming continues up to this number."""
     fast_lr: float = 0.1
-    """Inner VPG step size alpha (on all parameters, log-std included)."""
+    """Inner VPG step size alpha (on the parameters ``inner_params`` names)."""
     num_inner_steps: int = 1
     """Inner VPG steps per task, each on freshly sampled trajectories (>= 1 for 'maml')."""
     first_order: bool = False
     """First-order MAML (inner gradients treated as constants) instead of second order."""
+    inner_params: str = "all"
+    """Which parameters the inner VPG step adapts (aedist_ros.learn.maml.INNER_PARAMS): 'all'
+    (every parameter, log-std included), 'mu_bias' (only the policy's output bias: for the
+    gait-residual policy, whose output weights start at 0, the state-independent gait) or
+    'mu_bias_log_std' (output bias and log-std). The outer TRPO step always updates every
+    parameter; the exact 'fisher' curvature handles every choice. The adaptation protocol
+    (train_maml's evaluation, adapt_maml, evaluate_policy --adapt-steps) reads it from the
+    checkpoint's config, so it adapts the same parameters as training did."""
 
     # -- evaluation -------------------------------------------------------------------------
     eval_interval: int = 0
@@ -187,6 +197,7 @@ class MAMLConfig(PolicyTRPOSpec):
         """Check every field; raise :class:`ConfigError` saying what is wrong and allowed."""
         super().check(where)
         _choice("algo", self.algo, ALGOS)
+        _choice("inner_params", self.inner_params, INNER_PARAMS_NAMES)
         _at_least("meta_batch_size", self.meta_batch_size, 1,
                   "a meta-batch needs at least one task")
         for name in ("eval_num_tasks", "eval_trajs_per_task"):

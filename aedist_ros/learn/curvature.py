@@ -16,8 +16,11 @@ The alternative (``hvp_method='fisher_autograd'``) differentiates autograd's gra
 second-order inner step twice per product, about twice the arithmetic plus the graph's
 bookkeeping. The meta-gradient is ``sum_i A_i^T g_i`` the same way (``g_i``: the surrogate's
 gradient wrt task ``i``'s adapted parameters). With ``first_order`` the inner steps count as
-constants (``A_i = I``). Same values as the autograd paths up to rounding (tested against
-them and against finite differences).
+constants (``A_i = I``). An inner step on a subset of the parameters (``inner_params``, e.g.
+only ``mu.bias``) is ``theta - alpha P g`` with ``P`` the 0/1 diagonal projection onto that
+subset, so each factor becomes ``I - alpha P H_ik`` (forward: ``v - alpha P (H v)``) and its
+transpose ``I - alpha H_ik P`` (backward: ``w - alpha H (P w)``): still exact. Same values as
+the autograd paths up to rounding (tested against them and against finite differences).
 
 Supported: :class:`GaussianMLPPolicy` (and subclasses that keep its stacked forward) with
 ``relu`` or ``tanh`` hidden layers; :func:`supports` says whether a policy qualifies.
@@ -193,13 +196,18 @@ class MLPCurvature:
     adapted:
         The adapted parameters the validation episodes were sampled with (stacked dict, by
         name); default: computed here (the same values up to rounding).
+    inner_params:
+        Which parameters the inner steps move (:data:`aedist_ros.learn.maml.INNER_PARAMS`;
+        default ``'all'``).
 
     Attributes: ``adapted`` (stacked dict by name), ``mean``/``log_std`` of the adapted
     policy on the validation observations (``(M, N, A)``, ``(M, 1, A)``).
     """
 
     def __init__(self, policy: GaussianMLPPolicy, train_steps: Sequence, valid,
-                 fast_lr: float, first_order: bool, adapted=None) -> None:
+                 fast_lr: float, first_order: bool, adapted=None,
+                 inner_params: str = "all") -> None:
+        from aedist_ros.learn.maml import inner_param_names  # local: maml imports this module
         if not supports(policy):
             raise ValueError("MLPCurvature needs a GaussianMLPPolicy with relu or tanh "
                              f"hidden layers, got {type(policy).__name__}")
@@ -215,6 +223,10 @@ class MLPCurvature:
             ["mu.weight", "mu.bias", "log_std"]
         self._perm = [order.index(n) for n in names]
         self._sizes = [own[n].numel() for n in names]
+        moved = inner_param_names(names, inner_params)
+        #: per parameter in layer order: whether the inner steps move it (the projection P)
+        self._moves = [n in moved for n in order]
+        self._all_move = all(self._moves)
         with torch.no_grad():
             theta = _expand([own[n].detach() for n in order], m)
             need_steps = not first_order or adapted is None
@@ -224,7 +236,8 @@ class MLPCurvature:
                                 hessian=not first_order)
                 if not first_order:
                     self.inner.append(rf)
-                theta = [p - self.fast_lr * g for p, g in zip(theta, rf.grad)]
+                theta = [p - self.fast_lr * g if mv else p
+                         for p, g, mv in zip(theta, rf.grad, self._moves)]
             if adapted is not None:
                 theta = [adapted[n].detach() for n in order]
             self._theta = theta
@@ -240,14 +253,23 @@ class MLPCurvature:
             self._w_ls = (2.0 / m) * (mask.sum(1) / count)[:, None]
 
     # -- chain rule through the inner steps ------------------------------------------------
+    def _project(self, v: list) -> list:
+        """``P v``: the entries of the parameters the inner steps do not move set to 0."""
+        if self._all_move:
+            return v
+        return [a if mv else torch.zeros_like(a) for a, mv in zip(v, self._moves)]
+
     def _forward_chain(self, v: list) -> list:
+        # v <- (I - alpha P H) v
         for rf in self.inner:
-            v = [a - self.fast_lr * b for a, b in zip(v, rf.hvp(v))]
+            v = [a - self.fast_lr * b if mv else a
+                 for a, b, mv in zip(v, rf.hvp(v), self._moves)]
         return v
 
     def _backward_chain(self, w: list) -> torch.Tensor:
+        # w <- (I - alpha H P) w
         for rf in reversed(self.inner):
-            w = [a - self.fast_lr * b for a, b in zip(w, rf.hvp(w))]
+            w = [a - self.fast_lr * b for a, b in zip(w, rf.hvp(self._project(w)))]
         return torch.cat([w[j].sum(0).reshape(-1) for j in self._perm])
 
     def _unflatten(self, v: torch.Tensor) -> list:

@@ -14,8 +14,9 @@
   default task.
 * ``--env-kwargs k=v``: constructor arguments (values parsed as YAML), e.g. ``control=landing``.
 * ``--adapt-steps K``: first adapt the policy with K VPG steps on the task (sampled rollouts;
-  step sizes and batch from the checkpoint's config: ``eval_step_sizes`` or ``fast_lr``,
-  ``trajs_per_task``), as MAML's evaluation does; 0 (default) evaluates the checkpoint as is.
+  step sizes, batch and adapted parameters from the checkpoint's config: ``eval_step_sizes`` or
+  ``fast_lr``, ``trajs_per_task``, ``inner_params``), as MAML's evaluation does; 0 (default)
+  evaluates the checkpoint as is.
 
 Every episode runs the deterministic mean action; the same number of episodes with sampled
 actions is reported beside them (``sampled``). Distance is the centre of mass's displacement
@@ -150,7 +151,7 @@ def load_policy(path: str, env):
 
 def adapt_params(policy, ckpt, env, steps: int, seed: int):
     """``steps`` first-order VPG steps on the env's task (MAML's evaluation protocol)."""
-    from aedist_ros.learn.maml import adapt
+    from aedist_ros.learn.maml import adapt, inner_param_names
     from aedist_ros.learn.policy import detach_params
     from aedist_ros.learn.sampler import BatchSampler
     params = detach_params(policy.params())
@@ -158,6 +159,11 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int):
         return params
     cfg = ckpt.config or {}
     sizes = cfg.get("eval_step_sizes") or [cfg.get("fast_lr", 0.1)]
+    inner = cfg.get("inner_params", "all")
+    try:
+        inner_param_names(params.keys(), inner)
+    except ValueError as exc:
+        raise UsageError(f"checkpoint config: {exc}") from None
     task = env.task
     kwargs = {k: getattr(env, k) for k in ("control", "episode_seconds") if hasattr(env, k)}
     kwargs = {**dict(cfg.get("env_kwargs") or {}), **kwargs}
@@ -168,7 +174,8 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int):
         for k in range(steps):
             eps = sampler.sample(policy, [task], params=params)[0]
             lr = float(sizes[min(k, len(sizes) - 1)])
-            params = detach_params(adapt(policy, params, eps, lr, first_order=True))
+            params = detach_params(adapt(policy, params, eps, lr, first_order=True,
+                                         inner_params=inner))
     finally:
         sampler.close()
     return params

@@ -1,11 +1,14 @@
 """MAML-TRPO (Finn et al. 2017, as run in cbfinn/maml_rl), batched over tasks.
 
 Inner loop
-    ``num_inner_steps`` vanilla policy-gradient steps on *all* parameters (log-std included):
-    ``theta' = theta - alpha * grad L_in(theta)`` with the REINFORCE surrogate
-    ``L_in = -mean_valid(log pi(a|s) * A)``. :func:`adapt` returns new parameter tensors and
-    never writes into the policy; with ``first_order=False`` the update keeps its graph
-    (``create_graph=True``) so the meta-gradient differentiates through it.
+    ``num_inner_steps`` vanilla policy-gradient steps on the parameters ``inner_params`` names
+    (:data:`INNER_PARAMS`; default ``'all'``: every parameter, log-std included; ``'mu_bias'``:
+    only the output bias, the gait-residual policy's state-independent gait):
+    ``theta' = theta - alpha * P grad L_in(theta)`` (``P`` keeps the named parameters' entries)
+    with the REINFORCE surrogate ``L_in = -mean_valid(log pi(a|s) * A)``. :func:`adapt`
+    returns new parameter tensors and never writes into the policy; with
+    ``first_order=False`` the update keeps its graph (``create_graph=True``) so the
+    meta-gradient differentiates through it.
 
 Outer loop
     TRPO on the post-adaptation surrogate
@@ -101,6 +104,45 @@ def _as_stacked(episodes, dtype) -> StackedEpisodes:
 #: ways to compute the KL Hessian-vector product (all exact; see :class:`MAMLTRPO`)
 HVP_METHODS = ("fisher", "fisher_autograd", "autograd")
 
+#: which parameters the inner step adapts (name -> parameter names; None: all of them).
+#: ``mu_bias``: the output bias only; for the gait-residual policy, whose output weights are 0,
+#: that is the gait itself (the 50 numbers the gait search moves), the same in every state.
+#: ``mu_bias_log_std``: the output bias and the log-std. The other parameters pass through the
+#: inner step unchanged (and, second order, still shape its gradient).
+INNER_PARAMS: "OrderedDict[str, Optional[tuple]]" = OrderedDict(
+    [("all", None), ("mu_bias", ("mu.bias",)), ("mu_bias_log_std", ("mu.bias", "log_std"))])
+
+
+def check_inner_params(inner_params: str) -> str:
+    """``inner_params`` if it names an entry of :data:`INNER_PARAMS`, else ValueError."""
+    if not isinstance(inner_params, str) or inner_params not in INNER_PARAMS:
+        raise ValueError(f"unknown inner_params {inner_params!r}; allowed: "
+                         f"{', '.join(INNER_PARAMS)}")
+    return inner_params
+
+
+def inner_param_names(names, inner_params: str = "all") -> tuple:
+    """The parameter names among ``names`` that the inner step ``inner_params`` moves."""
+    subset = INNER_PARAMS[check_inner_params(inner_params)]
+    names = list(names)
+    if subset is None:
+        return tuple(names)
+    missing = [n for n in subset if n not in names]
+    if missing:
+        raise ValueError(f"inner_params {inner_params!r} needs parameter(s) "
+                         f"{', '.join(missing)}, the policy has {', '.join(names)}")
+    return tuple(n for n in names if n in subset)
+
+
+def _inner_step(params, loss, step_size, first_order, inner_params):
+    """``params`` with the named subset moved by ``-step_size * grad loss`` (new tensors for
+    the moved ones; the others are the same tensors)."""
+    moved = inner_param_names(params.keys(), inner_params)
+    grads = torch.autograd.grad(loss, [params[n] for n in moved],
+                                create_graph=not first_order)
+    g = dict(zip(moved, grads))
+    return OrderedDict((n, p - step_size * g[n] if n in g else p) for n, p in params.items())
+
 
 # -- inner loop ------------------------------------------------------------------------------
 def inner_loss(policy: GaussianMLPPolicy, params: Optional[Mapping[str, torch.Tensor]],
@@ -126,32 +168,34 @@ def _require_grad(params: Mapping[str, torch.Tensor]) -> "OrderedDict[str, torch
 
 
 def adapt(policy: GaussianMLPPolicy, params: Optional[Mapping[str, torch.Tensor]],
-          episodes: EpisodeBatch, step_size: float = 0.1, first_order: bool = False
-          ) -> "OrderedDict[str, torch.Tensor]":
-    """One VPG step on one task: ``theta - step_size * grad inner_loss(theta)``.
+          episodes: EpisodeBatch, step_size: float = 0.1, first_order: bool = False,
+          inner_params: str = "all") -> "OrderedDict[str, torch.Tensor]":
+    """One VPG step on one task: ``theta - step_size * P grad inner_loss(theta)``, ``P`` the
+    parameters ``inner_params`` names (:data:`INNER_PARAMS`; the others are passed through).
 
     Returns NEW tensors (``params`` and the policy are untouched). ``first_order=False`` keeps
     the graph of the gradient (``create_graph=True``) so the result can be differentiated
     through; ``first_order=True`` treats the gradient as a constant.
     """
     _check_step(step_size)
+    check_inner_params(inner_params)
     params = _require_grad(policy._check(params))
     loss = inner_loss(policy, params, episodes)
-    grads = torch.autograd.grad(loss, list(params.values()), create_graph=not first_order)
-    return OrderedDict((n, p - step_size * g) for (n, p), g in zip(params.items(), grads))
+    return _inner_step(params, loss, step_size, first_order, inner_params)
 
 
 def adapt_stacked(policy: GaussianMLPPolicy, stacked: Mapping[str, torch.Tensor],
                   episodes: Union[StackedEpisodes, Sequence[EpisodeBatch]], step_size: float,
-                  first_order: bool = False) -> "OrderedDict[str, torch.Tensor]":
-    """One VPG step on each of ``M`` tasks at once (stacked parameters in and out)."""
+                  first_order: bool = False, inner_params: str = "all"
+                  ) -> "OrderedDict[str, torch.Tensor]":
+    """One VPG step on each of ``M`` tasks at once (stacked parameters in and out; the
+    parameters ``inner_params`` names move, see :func:`adapt`)."""
     _check_step(step_size)
+    check_inner_params(inner_params)
     st = _as_stacked(episodes, policy.dtype)
     stacked = _require_grad(stacked)
     losses = inner_losses_stacked(policy, stacked, st)
-    grads = torch.autograd.grad(losses.sum(), list(stacked.values()),
-                                create_graph=not first_order)
-    return OrderedDict((n, p - step_size * g) for (n, p), g in zip(stacked.items(), grads))
+    return _inner_step(stacked, losses.sum(), step_size, first_order, inner_params)
 
 
 def _check_step(step_size: float) -> None:
@@ -202,17 +246,23 @@ class MAMLTRPO:
         How the meta-gradient and the KL Hessian-vector products are computed (all exact, the
         same values up to rounding): ``'fisher'`` (default, fastest): the ``J^T F J`` form by
         hand-written batched products through the inner steps
-        (:class:`~aedist_ros.learn.curvature.MLPCurvature`) where the policy is supported,
-        else as ``'fisher_autograd'``: the ``J^T F J`` form through autograd's graph of the
-        inner step (see :meth:`kl_hvp`); ``'autograd'``: the KL gradient differentiated
-        again.
+        (:class:`~aedist_ros.learn.curvature.MLPCurvature`, which handles every
+        ``inner_params`` exactly) where the policy is supported, else as
+        ``'fisher_autograd'``: the ``J^T F J`` form through autograd's graph of the inner step
+        (see :meth:`kl_hvp`); ``'autograd'``: the KL gradient differentiated again.
+    inner_params:
+        Which parameters the inner step adapts (:data:`INNER_PARAMS`: ``'all'`` default,
+        ``'mu_bias'``, ``'mu_bias_log_std'``); the outer step updates every parameter.
     """
 
     def __init__(self, policy: GaussianMLPPolicy, fast_lr: float = 0.1,
                  num_inner_steps: int = 1, first_order: bool = False, max_kl: float = 0.01,
                  cg_iters: int = 10, cg_damping: float = 1e-5, ls_backtrack_ratio: float = 0.8,
-                 ls_max_steps: int = 15, hvp_method: str = "fisher") -> None:
+                 ls_max_steps: int = 15, hvp_method: str = "fisher",
+                 inner_params: str = "all") -> None:
         _check_step(fast_lr)
+        check_inner_params(inner_params)
+        inner_param_names(policy.param_names(), inner_params)
         if isinstance(num_inner_steps, bool) or not isinstance(num_inner_steps, int) \
                 or num_inner_steps < 0:
             raise ValueError(f"num_inner_steps must be an integer >= 0, got {num_inner_steps!r}")
@@ -235,20 +285,21 @@ class MAMLTRPO:
         self.ls_backtrack_ratio = float(ls_backtrack_ratio)
         self.ls_max_steps = int(ls_max_steps)
         self.hvp_method = hvp_method
+        self.inner_params = inner_params
 
     @classmethod
     def from_config(cls, policy: GaussianMLPPolicy, config: Any,
                     num_inner_steps: Optional[int] = None) -> "MAMLTRPO":
         """The optimiser a config describes: the TRPO settings of
         :class:`~aedist_ros.learn.config.PolicyTRPOSpec` and, where the config has them, the
-        inner step's (``fast_lr``, ``num_inner_steps``, ``first_order``; a config without them
-        is plain TRPO). ``num_inner_steps`` overrides the config's."""
+        inner step's (``fast_lr``, ``num_inner_steps``, ``first_order``, ``inner_params``; a
+        config without them is plain TRPO). ``num_inner_steps`` overrides the config's."""
         steps = getattr(config, "num_inner_steps", 0) if num_inner_steps is None \
             else num_inner_steps
         return cls(policy, getattr(config, "fast_lr", 0.1), steps,
                    getattr(config, "first_order", False), config.max_kl, config.cg_iters,
                    config.cg_damping, config.ls_backtrack_ratio, config.ls_max_steps,
-                   config.hvp_method)
+                   config.hvp_method, getattr(config, "inner_params", "all"))
 
     @property
     def uses_curvature(self) -> bool:
@@ -263,14 +314,16 @@ class MAMLTRPO:
         """One inner step on one task (see :func:`adapt`); defaults from the constructor."""
         return adapt(self.policy, params, episodes,
                      self.fast_lr if step_size is None else step_size,
-                     self.first_order if first_order is None else first_order)
+                     self.first_order if first_order is None else first_order,
+                     self.inner_params)
 
     def adapt_step(self, stacked: Mapping[str, torch.Tensor],
                    episodes: Sequence[EpisodeBatch], first_order: Optional[bool] = None
                    ) -> "OrderedDict[str, torch.Tensor]":
         """One inner step for all tasks from stacked parameters (used between samplings)."""
         fo = self.first_order if first_order is None else first_order
-        return adapt_stacked(self.policy, stacked, episodes, self.fast_lr, fo)
+        return adapt_stacked(self.policy, stacked, episodes, self.fast_lr, fo,
+                             self.inner_params)
 
     def adapt_tasks(self, train_episodes, params: Optional[Mapping[str, torch.Tensor]] = None,
                     first_order: Optional[bool] = None, num_tasks: Optional[int] = None
@@ -410,7 +463,8 @@ class MAMLTRPO:
         weights = self._weights(task_weights, m)
         if self.uses_curvature:
             train = [_as_stacked(e, policy.dtype) for e in _normalize_train(train_episodes)]
-            cur = MLPCurvature(policy, train, valid, self.fast_lr, self.first_order, adapted)
+            cur = MLPCurvature(policy, train, valid, self.fast_lr, self.first_order, adapted,
+                               inner_params=self.inner_params)
             with torch.no_grad():
                 loss, _, _, old, _ = self._objective(cur.adapted, valid, None, weights)
             g = cur.grad(weights)
@@ -453,8 +507,10 @@ class MAMLTRPO:
 # -- evaluation ------------------------------------------------------------------------------
 def evaluate_adaptation(policy: GaussianMLPPolicy, sampler: BatchSampler, tasks,
                         num_steps: int = 3, step_sizes: Sequence[float] = (0.1, 0.05),
-                        params: Optional[Mapping[str, torch.Tensor]] = None) -> np.ndarray:
-    """Few-shot evaluation: mean return after 0..``num_steps`` VPG steps on each task.
+                        params: Optional[Mapping[str, torch.Tensor]] = None,
+                        inner_params: str = "all") -> np.ndarray:
+    """Few-shot evaluation: mean return after 0..``num_steps`` VPG steps on each task (on the
+    parameters ``inner_params`` names, as in training).
 
     Step ``k`` (0-based) uses ``step_sizes[k]`` (the last entry repeats: 0.1 first, 0.05
     after, as in the reference). Each step resamples ``sampler.trajs_per_task`` trajectories
@@ -474,6 +530,7 @@ def evaluate_adaptation(policy: GaussianMLPPolicy, sampler: BatchSampler, tasks,
         if k < num_steps:
             lr = float(step_sizes[min(k, len(step_sizes) - 1)])
             with torch.enable_grad():
-                p = adapt_stacked(policy, p, eps, lr, first_order=True)
+                p = adapt_stacked(policy, p, eps, lr, first_order=True,
+                                  inner_params=inner_params)
             p = OrderedDict((n, v.detach()) for n, v in p.items())
     return out

@@ -15,7 +15,7 @@ from typing import Optional
 
 import numpy as np
 
-from aedist_ros.learn.maml import adapt
+from aedist_ros.learn.maml import adapt, inner_param_names
 from aedist_ros.learn.policy import GaussianMLPPolicy, detach_params
 from aedist_ros.learn.sampler import EpisodeBatch
 
@@ -91,11 +91,15 @@ class OnlineAdapter:
     gamma, gae_lambda: discount and GAE lambda of the inner-loop advantages.
     seed: action noise of task ``t`` comes from ``seed`` and a hash of ``t`` (order-free).
     deterministic: serve the mean action.
+    inner_params: which parameters a step adapts (:data:`aedist_ros.learn.maml.INNER_PARAMS`;
+    the meta-policy's training config says which, ``'all'`` by default).
     """
 
     def __init__(self, policy: GaussianMLPPolicy, adapt_after: int = 2, max_steps: int = 1,
                  step_size: float = 0.1, gamma: float = 0.99, gae_lambda: float = 1.0,
-                 seed: int = 0, deterministic: bool = False) -> None:
+                 seed: int = 0, deterministic: bool = False, inner_params: str = "all") -> None:
+        inner_param_names(policy.param_names(), inner_params)
+        self.inner_params = inner_params
         if adapt_after < 0 or max_steps < 1 or not step_size > 0:
             raise ValueError(f"need adapt_after >= 0, max_steps >= 1 and step_size > 0; got "
                              f"{adapt_after}, {max_steps}, {step_size}")
@@ -185,7 +189,8 @@ class OnlineAdapter:
         alpha = self.step_size if st.steps_taken == 0 else self.step_size / 2
         batch = self._batch(episodes)
         base = st.params if st.params is not None else self.policy.params()
-        new = adapt(self.policy, base, batch, step_size=alpha, first_order=True)
+        new = adapt(self.policy, base, batch, step_size=alpha, first_order=True,
+                    inner_params=self.inner_params)
         st.params = detach_params(new)
         st.fast = None
         st.steps_taken += 1

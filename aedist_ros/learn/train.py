@@ -281,7 +281,7 @@ class Trainer:
         k = cfg.eval_inner_steps if num_steps is None else int(num_steps)
         res = evaluate_adaptation(self.policy, self._eval_sampler,
                                   self.eval_tasks if tasks is None else tasks, k,
-                                  cfg.eval_step_sizes)
+                                  cfg.eval_step_sizes, inner_params=cfg.inner_params)
         if tasks is None:
             row = {"iteration": self.iteration, "env_steps": self.env_steps}
             row.update({f"return_step{j}": float(res[j].mean()) for j in range(k + 1)})

@@ -52,7 +52,8 @@ class PolicyNode(Node):
             policy, adapt_after=int(cfg["adapt_after_episodes"]),
             max_steps=int(cfg["adapt_steps"]), step_size=float(cfg["adapt_step_size"]),
             gamma=(mconf or MAMLConfig).gamma, gae_lambda=(mconf or MAMLConfig).gae_lambda,
-            seed=int(cfg["seed"]), deterministic=bool(cfg["deterministic"]))
+            seed=int(cfg["seed"]), deterministic=bool(cfg["deterministic"]),
+            inner_params=getattr(mconf, "inner_params", "all"))
         self.family = mconf.family if mconf else ""
         self.dropped = 0
         self.served = 0
