@@ -7,7 +7,11 @@ Every learned row is :func:`aedist_ros.learn.evaluate.evaluate` -- the code of t
 root)::
 
     python scripts/tensegrity_locomotion_table.py [--out results/tensegrity_locomotion]
-        [--episodes 3] [--inclines 0 5 10 15 17.5 20 22 24 25 30]
+        [--episodes 3] [--inclines 0 5 10 15 17.5 20 22 24 25 30] [--only-meta STEM ...]
+
+``--only-meta maml_bias_s0`` evaluates only those meta-policies of ``meta/`` (0-3 steps at
+each incline) and merges their columns into the existing ``table.json`` (every other number
+kept as it is); the summaries of every meta-policy are recomputed from the merged rows.
 
 Rows: ``scripted`` (the open-loop tuned gait of ``tensegrity_demo``), ``landing_zero`` (the
 gait-residual policy at initialisation: the scripted pattern and timing under landing control,
@@ -117,6 +121,56 @@ def incline_row(inc, out, ex, found, init, metas, episodes) -> dict:
     return row
 
 
+def meta_columns(inc, metas, episodes) -> dict:
+    """The ``meta:<stem>`` columns of one incline (0-3 adaptation steps)."""
+    task = f"tensegrity_incline:incline={inc:g}"
+    cols = {}
+    for meta in metas:
+        cols[f"meta:{meta.stem}"] = {
+            str(k): speed_row(evaluate(str(meta), ENV, task, KWARGS, k, episodes))
+            for k in range(4)}
+    print(json.dumps({"incline_deg": inc, **cols}), file=sys.stderr, flush=True)
+    return cols
+
+
+def only_meta(out: Path, args, all_metas: list[Path]) -> int:
+    """``--only-meta``: new meta-policy columns merged into the existing table.json."""
+    table_path = out / "table.json"
+    if not table_path.is_file():
+        print(f"tensegrity_locomotion_table: --only-meta needs an existing {table_path}",
+              file=sys.stderr)
+        return 2
+    by_stem = {m.stem: m for m in all_metas}
+    missing = [s for s in args.only_meta if s not in by_stem]
+    if missing:
+        print(f"tensegrity_locomotion_table: --only-meta {', '.join(missing)}: not in "
+              f"{out / 'meta'} (there: {', '.join(sorted(by_stem)) or 'none'})",
+              file=sys.stderr)
+        return 2
+    metas = [by_stem[s] for s in args.only_meta]
+    table = json.loads(table_path.read_text())
+    rows = {r["incline_deg"]: r for r in table["rows"]}
+    unknown = [inc for inc in args.inclines if inc not in rows]
+    if unknown:
+        print(f"tensegrity_locomotion_table: --only-meta: inclines {unknown} have no row in "
+              f"{table_path}", file=sys.stderr)
+        return 2
+    jobs = [(inc, metas, table["episodes"]) for inc in args.inclines]
+    if args.jobs > 1:
+        from multiprocessing import Pool
+        with Pool(args.jobs) as pool:
+            cols = pool.starmap(meta_columns, jobs)
+    else:
+        cols = [meta_columns(*j) for j in jobs]
+    for inc, c in zip(args.inclines, cols):
+        rows[inc].update(c)
+    present = [m for m in all_metas if any(f"meta:{m.stem}" in r for r in table["rows"])]
+    table["meta_summary"] = {m.stem: meta_summary(table["rows"], m) for m in present}
+    table_path.write_text(json.dumps(table, indent=2) + "\n")
+    write_markdown(out, table)
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="results/tensegrity_locomotion")
@@ -126,8 +180,14 @@ def main(argv=None) -> int:
                    help="keep the rows of table.json for inclines not given in --inclines")
     p.add_argument("--inclines", type=float, nargs="+",
                    default=[0.0, 5.0, 10.0, 15.0, 17.5, 20.0, 22.0, 24.0, 25.0, 30.0])
+    p.add_argument("--only-meta", nargs="+", metavar="STEM",
+                   help="evaluate only these meta-policies of meta/ and merge them into the "
+                        "existing table.json")
     args = p.parse_args(argv)
     out = Path(args.out)
+    if args.only_meta:
+        metas = sorted((out / "meta").glob("*.safetensors")) if (out / "meta").is_dir() else []
+        return only_meta(out, args, metas)
     found = searched_gaits(out)
     ex = experts_by_incline(out, found)
     init = out / "checkpoints" / "init_gait_residual.safetensors"

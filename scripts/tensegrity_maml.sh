@@ -8,6 +8,9 @@
 # Usage: bash scripts/tensegrity_maml.sh [SEED] [ITERATIONS]   (defaults 0, the preset's 40);
 # ALGO=pretrain trains the 'pretrained' baseline instead (multi-task TRPO on the same tasks and
 # warm start, no inner step) into runs/tensegrity_maml/pretrain_s<SEED>/.
+# PRESET=tensegrity_locomotion_bias NAME=bias: another preset (params/maml/<PRESET>.yaml; here
+# the inner step on the gait only), run under runs/tensegrity_maml/<NAME>_s<SEED>/ (pretrain:
+# pretrain_<NAME>_s<SEED>/); defaults tensegrity_locomotion and no name (s<SEED>/).
 # Output (git-ignored): runs/tensegrity_maml/s<SEED>/ and s<SEED>.log; long: it starts itself in
 # the background (scripts/background.sh, nice 10; 15 for pretrain) and prints the PID.
 set -euo pipefail
@@ -20,9 +23,11 @@ export OMP_NUM_THREADS=1
 out=runs/tensegrity_maml
 mkdir -p "$out"
 algo=${ALGO:-maml}
-run=$out/s$seed
+preset=${PRESET:-tensegrity_locomotion}
+name=${NAME:+${NAME}_}s$seed
+run=$out/$name
 nice_value=10
-if [ "$algo" = pretrain ]; then run=$out/pretrain_s$seed; nice_value=15; fi
+if [ "$algo" = pretrain ]; then run=$out/pretrain_$name; nice_value=15; fi
 if [ -f "$run.pid" ] && kill -0 "$(cat "$run.pid")" 2>/dev/null; then
   echo "tensegrity $algo seed $seed: already running (pid $(cat "$run.pid"))"
   exit 0
@@ -30,6 +35,6 @@ fi
 resume=
 [ -f "$run/checkpoints/last.safetensors" ] && resume=--resume
 bash scripts/background.sh $nice_value "$run.log" "$venv/bin/train_maml" \
-  --preset tensegrity_locomotion --algo "$algo" --out "$run" --seed "$seed" \
+  --preset "$preset" --algo "$algo" --out "$run" --seed "$seed" \
   --set "init_checkpoint=$init" ${iters:+--set num_iterations=$iters} --no-progress $resume > "$run.pid"
 echo "tensegrity $algo seed $seed: started (pid $(cat "$run.pid")), log $run.log"

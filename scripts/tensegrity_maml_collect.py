@@ -5,9 +5,10 @@ MAML, ``pretrain_s<S>/``: the pretrained baseline) and writes
 ``results/tensegrity_locomotion/maml/<run>/``: ``checkpoints/last.safetensors`` (parameters,
 RNG streams, iteration: what ``train_maml --resume`` continues from), ``config.json``,
 ``curve.csv``/``curve.json``/``curve.png`` and ``eval.csv``/``eval.json`` when evaluated; and
-``results/tensegrity_locomotion/meta/<maml|pretrained>_s<S>.safetensors`` (the last
-parameters), which ``scripts/tensegrity_locomotion_table.py`` evaluates before and after 1-3
-adaptation steps. Usage::
+``results/tensegrity_locomotion/meta/<maml|pretrained>_<run>.safetensors`` (the last
+parameters; ``<run>`` is the run's name without its ``pretrain_`` prefix: ``s0`` ->
+``maml_s0``, ``pretrain_s0`` -> ``pretrained_s0``, ``bias_s0`` -> ``maml_bias_s0``), which
+``scripts/tensegrity_locomotion_table.py`` evaluates before and after 1-3 adaptation steps. Usage::
 
     .venv/bin/python scripts/tensegrity_maml_collect.py [--runs runs/tensegrity_maml] [--restore]
 """
@@ -32,6 +33,13 @@ def copy_run(src: Path, dst: Path) -> list[str]:
     return copied
 
 
+def meta_name(run: str) -> str:
+    """The meta-policy's file stem for run directory ``run``."""
+    if run.startswith("pretrain_"):
+        return f"pretrained_{run[len('pretrain_'):]}"
+    return f"maml_{run}"
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", default="runs/tensegrity_maml")
@@ -50,9 +58,8 @@ def main(argv=None) -> int:
         copied = copy_run(run, store / run.name)
         last = run / "checkpoints" / "last.safetensors"
         if last.is_file():
-            kind = "pretrained" if run.name.startswith("pretrain") else "maml"
             (OUT / "meta").mkdir(exist_ok=True)
-            shutil.copy2(last, OUT / "meta" / f"{kind}_{run.name.split('_')[-1]}.safetensors")
+            shutil.copy2(last, OUT / "meta" / f"{meta_name(run.name)}.safetensors")
         print(f"{run.name}: {', '.join(copied)}")
     return 0
 
