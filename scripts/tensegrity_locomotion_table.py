@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from aedist_ros.learn.checkpoint import load_checkpoint
-from aedist_ros.learn.evaluate import evaluate
+from aedist_ros.learn.evaluate import evaluate, evaluate_steps
 from aedist_ros.sim.gait import gait_speed
 
 ENV = "aedist_ros/TensegrityLocomotion-v0"
@@ -122,13 +122,15 @@ def incline_row(inc, out, ex, found, init, metas, episodes) -> dict:
 
 
 def meta_columns(inc, metas, episodes) -> dict:
-    """The ``meta:<stem>`` columns of one incline (0-3 adaptation steps)."""
+    """The ``meta:<stem>`` columns of one incline (0-3 adaptation steps; the mean-action
+    speeds of ``evaluate_policy --adapt-steps K`` for K = 0..3, from one 3-step adaptation:
+    :func:`~aedist_ros.learn.evaluate.evaluate_steps`; no sampled episodes)."""
     task = f"tensegrity_incline:incline={inc:g}"
     cols = {}
     for meta in metas:
         cols[f"meta:{meta.stem}"] = {
-            str(k): speed_row(evaluate(str(meta), ENV, task, KWARGS, k, episodes))
-            for k in range(4)}
+            str(k): speed_row(res)
+            for k, res in enumerate(evaluate_steps(str(meta), ENV, task, KWARGS, 3, episodes))}
     print(json.dumps({"incline_deg": inc, **cols}), file=sys.stderr, flush=True)
     return cols
 

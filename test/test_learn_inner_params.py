@@ -193,8 +193,12 @@ def test_from_config_and_protocols_use_the_configs_subset(tmp_path, capsys):
     policy_, ckpt = tr.policy, SimpleNamespace(config=cfg.to_dict())
     before = {k: v.detach().clone() for k, v in policy_.params().items()}
     after = adapt_params(policy_, ckpt, env, 2, 0)
-    env.close()
     assert [k for k in after if not torch.equal(after[k], before[k])] == ["mu.bias"]
+    # ... with the checkpoint's advantage settings (raw advantages: another step)
+    raw = SimpleNamespace(config={**cfg.to_dict(), "normalize_advantages": False})
+    after_raw = adapt_params(policy_, raw, env, 2, 0)
+    env.close()
+    assert not torch.allclose(after_raw["mu.bias"], after["mu.bias"])
     # the evaluate_adaptation path with the subset never moves the rest either
     s = BatchSampler("point_goal", 2, 5, seed=0)
     try:

@@ -209,6 +209,23 @@ def test_evaluate_policy_adapt_steps(ckpt, capsys):
     assert out["adapt_steps"] == 1 and "sampled" not in out
 
 
+def test_evaluate_steps_equals_separate_adapt_steps_runs(tmp_path):
+    from aedist_ros.learn.evaluate import evaluate, evaluate_steps
+    torch.manual_seed(1)
+    pol = make_policy("gait_residual", 45, 50, (8,), "tanh", 0.3, SHORT)
+    kw = {"control": "landing", "episode_seconds": 2.0}
+    ck = str(save_checkpoint(tmp_path / "m.safetensors", pol,
+                             {"env_kwargs": kw, "trajs_per_task": 2, "inner_params": "mu_bias",
+                              "normalize_advantages": False, "eval_step_sizes": [0.5]}))
+    env_id, task = "aedist_ros/TensegrityLocomotion-v0", "tensegrity_incline:incline=15"
+    steps = evaluate_steps(ck, env_id, task, kw, 2, 1)
+    assert [r["adapt_steps"] for r in steps] == [0, 1, 2]
+    for k in range(3):
+        ref = evaluate(ck, env_id, task, kw, k, 1, sampled=False)
+        assert steps[k]["episodes"] == ref["episodes"], k
+    assert steps[0]["episodes"] != steps[2]["episodes"]
+
+
 @pytest.mark.parametrize("args, message", [
     (["--env", "aedist_ros/TensegrityLocomotion-v0", "--env-kwargs", "control=landing",
       "--task", "tensegrity_incline:incline=45"], "incline must be in [-30, 30], got 45"),

@@ -14,9 +14,10 @@
   default task.
 * ``--env-kwargs k=v``: constructor arguments (values parsed as YAML), e.g. ``control=landing``.
 * ``--adapt-steps K``: first adapt the policy with K VPG steps on the task (sampled rollouts;
-  step sizes, batch and adapted parameters from the checkpoint's config: ``eval_step_sizes`` or
-  ``fast_lr``, ``trajs_per_task``, ``inner_params``), as MAML's evaluation does; 0 (default)
-  evaluates the checkpoint as is.
+  step sizes, batch, advantages and adapted parameters from the checkpoint's config:
+  ``eval_step_sizes`` or ``fast_lr``, ``trajs_per_task``, ``gamma``, ``gae_lambda``,
+  ``baseline_reg``, ``normalize_advantages``, ``inner_params``), as MAML's evaluation does; 0
+  (default) evaluates the checkpoint as is.
 
 Every episode runs the deterministic mean action; the same number of episodes with sampled
 actions is reported beside them (``sampled``). Distance is the centre of mass's displacement
@@ -149,12 +150,18 @@ def load_policy(path: str, env):
     return policy, ckpt
 
 
-def adapt_params(policy, ckpt, env, steps: int, seed: int):
-    """``steps`` first-order VPG steps on the env's task (MAML's evaluation protocol)."""
+def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None):
+    """``steps`` first-order VPG steps on the env's task (MAML's evaluation protocol).
+
+    ``each_step(k, params)``, if given, is called with the parameters after ``k`` steps for
+    every ``k`` in ``0..steps`` (the first ``k`` steps of a longer adaptation are the same
+    steps as a ``k``-step one: same sampler seed and sequence)."""
     from aedist_ros.learn.maml import adapt, inner_param_names
     from aedist_ros.learn.policy import detach_params
     from aedist_ros.learn.sampler import BatchSampler
     params = detach_params(policy.params())
+    if each_step is not None:
+        each_step(0, params)
     if steps == 0:
         return params
     cfg = ckpt.config or {}
@@ -169,13 +176,19 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int):
     kwargs = {**dict(cfg.get("env_kwargs") or {}), **kwargs}
     horizon = int(getattr(env, "horizon", cfg.get("horizon", 200)))
     sampler = BatchSampler(task.family, int(cfg.get("trajs_per_task", 10)), horizon, kwargs,
-                           gamma=float(cfg.get("gamma", 0.99)), seed=seed)
+                           gamma=float(cfg.get("gamma", 0.99)),
+                           gae_lambda=float(cfg.get("gae_lambda", 1.0)),
+                           baseline_reg=float(cfg.get("baseline_reg", 1e-5)),
+                           normalize_advantages=bool(cfg.get("normalize_advantages", True)),
+                           seed=seed)
     try:
         for k in range(steps):
             eps = sampler.sample(policy, [task], params=params)[0]
             lr = float(sizes[min(k, len(sizes) - 1)])
             params = detach_params(adapt(policy, params, eps, lr, first_order=True,
                                          inner_params=inner))
+            if each_step is not None:
+                each_step(k + 1, params)
     finally:
         sampler.close()
     return params
@@ -256,6 +269,39 @@ def evaluate(checkpoint: str, env_id: str, task: Optional[str] = None,
                      for i in range(episodes)]
             out["sampled"] = {"episodes": srows, "mean": mean_row(srows)}
         return out
+    finally:
+        env.close()
+
+
+def evaluate_steps(checkpoint: str, env_id: str, task: Optional[str] = None,
+                   env_kwargs: Optional[dict] = None, max_steps: int = 3, episodes: int = 1,
+                   seed: int = 0) -> list[dict[str, Any]]:
+    """``[evaluate(..., adapt_steps=k, sampled=False) for k in 0..max_steps]`` from one
+    adaptation run (each ``k``-step policy is the first ``k`` steps of the ``max_steps`` one, so
+    the results are the same at about half the sampling)."""
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 0:
+        raise UsageError(f"max_steps must be an integer >= 0, got {max_steps!r}")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise UsageError(f"--episodes must be an integer >= 1, got {episodes!r}")
+    env_kwargs = dict(env_kwargs or {})
+    env = make_env(env_id, env_kwargs, task, seed)
+    outs: list[dict[str, Any]] = []
+    try:
+        policy, ckpt = load_policy(checkpoint, env)
+
+        def measure(k, params):
+            rows = [run_episode(env, policy, params, True, seed + i, np.random.default_rng(0))
+                    for i in range(episodes)]
+            outs.append({"env": env_id, "env_kwargs": env_kwargs,
+                         "task": getattr(getattr(env, "task", None), "name", None),
+                         "checkpoint": str(checkpoint),
+                         "policy_class": ckpt.policy_spec.get("policy_class", "gaussian_mlp"),
+                         "adapt_steps": k, "seed": seed, "deterministic": True,
+                         "episodes": rows, "mean": mean_row(rows)})
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            adapt_params(policy, ckpt, env, max_steps, seed, each_step=measure)
+        return outs
     finally:
         env.close()
 
