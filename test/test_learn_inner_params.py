@@ -130,7 +130,7 @@ def test_fisher_curvature_equals_autograd_for_the_subset(subset, steps, first_or
     hvp_ref = maml.kl_hvp(ad, valid, params, "fisher_autograd", post=post)
     cur = MLPCurvature(pol, [StackedEpisodes.from_list(e, torch.float64) for e in train],
                        StackedEpisodes.from_list(valid, torch.float64), 0.3, first_order,
-                       inner_params=subset)
+                       moved=inner_param_names(pol.param_names(), subset))
     for name, a in ad.items():
         assert torch.allclose(cur.adapted[name], a.detach(), rtol=0, atol=1e-13), name
     assert torch.allclose(cur.grad(weights), g_ref, rtol=1e-10, atol=1e-13)

@@ -196,9 +196,9 @@ class MLPCurvature:
     adapted:
         The adapted parameters the validation episodes were sampled with (stacked dict, by
         name); default: computed here (the same values up to rounding).
-    inner_params:
-        Which parameters the inner steps move (:data:`aedist_ros.learn.maml.INNER_PARAMS`;
-        default ``'all'``).
+    moved:
+        Names of the parameters the inner steps move (default None: all of them; MAML-TRPO
+        passes :func:`aedist_ros.learn.maml.inner_param_names` of its ``inner_params``).
 
     Attributes: ``adapted`` (stacked dict by name), ``mean``/``log_std`` of the adapted
     policy on the validation observations (``(M, N, A)``, ``(M, 1, A)``).
@@ -206,8 +206,7 @@ class MLPCurvature:
 
     def __init__(self, policy: GaussianMLPPolicy, train_steps: Sequence, valid,
                  fast_lr: float, first_order: bool, adapted=None,
-                 inner_params: str = "all") -> None:
-        from aedist_ros.learn.maml import inner_param_names  # local: maml imports this module
+                 moved: Optional[Sequence[str]] = None) -> None:
         if not supports(policy):
             raise ValueError("MLPCurvature needs a GaussianMLPPolicy with relu or tanh "
                              f"hidden layers, got {type(policy).__name__}")
@@ -223,7 +222,12 @@ class MLPCurvature:
             ["mu.weight", "mu.bias", "log_std"]
         self._perm = [order.index(n) for n in names]
         self._sizes = [own[n].numel() for n in names]
-        moved = inner_param_names(names, inner_params)
+        if moved is None:
+            moved = names
+        unknown = sorted(set(moved) - set(names))
+        if unknown:
+            raise ValueError(f"moved names unknown parameters {unknown}; the policy has "
+                             f"{', '.join(names)}")
         #: per parameter in layer order: whether the inner steps move it (the projection P)
         self._moves = [n in moved for n in order]
         self._all_move = all(self._moves)

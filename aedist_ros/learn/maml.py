@@ -464,7 +464,8 @@ class MAMLTRPO:
         if self.uses_curvature:
             train = [_as_stacked(e, policy.dtype) for e in _normalize_train(train_episodes)]
             cur = MLPCurvature(policy, train, valid, self.fast_lr, self.first_order, adapted,
-                               inner_params=self.inner_params)
+                               moved=inner_param_names(policy.param_names(),
+                                                       self.inner_params))
             with torch.no_grad():
                 loss, _, _, old, _ = self._objective(cur.adapted, valid, None, weights)
             g = cur.grad(weights)
