@@ -33,7 +33,7 @@ def _params(path, **aedist):
             "task_ids": list(POINT_TASKS), "task_specs": list(POINT_TASKS.values()),
             "mode": "lockstep", "horizon": 40, "max_episodes": 6, "seed": 3,
             "env_kwargs": json.dumps({"goal_tolerance": 0.0}), "min_subscribers": 2,
-            "start_delay_s": 1.5}},
+            "min_action_publishers": 1, "start_delay_s": 1.5}},
         "policy_node": {"ros__parameters": {"adapt_after_episodes": 3, "seed": 1}},
         "aedist_node": {"ros__parameters": dict({
             "metric": "ae", "source": "near_a", "min_source_samples": 60,

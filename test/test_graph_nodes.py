@@ -103,6 +103,34 @@ def test_lockstep_waits_for_the_policys_action_writer_before_the_first_state():
         assert sim.counters["lockstep_timeouts"] == 0
 
 
+def test_lockstep_waits_until_the_action_writers_node_reads_the_observations():
+    """Another reader of the observations (a recorder) does not stand in for the policy's:
+    the sim starts once the node that writes actions has a matched observation reader, so
+    the policy's first observation is never published before it can be received."""
+    from std_msgs.msg import Float64MultiArray
+    from aedist_ros.nodes.common import qos
+    from aedist_ros.nodes.sim_node import SimNode
+    from aedist_ros.ros import topics as T
+
+    with ros_graph() as g:
+        sim = g.add(SimNode(context=g.context, parameter_overrides=[
+            Parameter("task_ids", value=["a"]), Parameter("task_specs", value=POINT[:1]),
+            Parameter("min_subscribers", value=1), Parameter("min_action_publishers", value=1),
+            Parameter("start_delay_s", value=0.0)]))
+        _reader_of_states(g, "recorder_like", [])
+        policy = g.node("policy_like")
+        policy.create_publisher(Float64MultiArray, T.ACTION, qos("reliable_deep"))
+        wait_for(lambda: sim.sub_action.get_publisher_count() >= 1 and
+                 sim.pubs["observation"].get_subscription_count() >= 1, 20,
+                 what="the action writer and a reader of the observations")
+        with sim.lock:
+            assert not sim._ready() and not sim.started
+        got = []
+        policy.create_subscription(Float64MultiArray, T.OBSERVATION, got.append,
+                                   qos("reliable_deep"))
+        wait_for(lambda: sim.started and got, 20, what="the first state after the policy reads")
+
+
 def test_aedist_node_drops_malformed_and_mismatched_transitions_and_keeps_scoring():
     from std_msgs.msg import Float64MultiArray
     from aedist_ros.nodes.aedist_node import AEDistNode

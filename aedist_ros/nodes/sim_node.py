@@ -149,12 +149,26 @@ class SimNode(Node):
         ``start_delay_s`` has passed since all of that first held."""
         if self.pubs["observation"].get_subscription_count() < 1 or \
                 self.pubs["transition"].get_subscription_count() < self.cfg["min_subscribers"] \
-                or self.sub_action.get_publisher_count() < self.cfg["min_action_publishers"]:
+                or self.sub_action.get_publisher_count() < self.cfg["min_action_publishers"] \
+                or not self._actors_read_observations():
             self.ready_since = None
             return False
         if self.ready_since is None:
             self.ready_since = time.monotonic()
         return time.monotonic() - self.ready_since >= self.cfg["start_delay_s"]
+
+    def _actors_read_observations(self) -> bool:
+        """Every node that publishes actions has an observation reader this node's writer has
+        matched: another reader of the observations (a recorder) does not stand in for the
+        policy's, whose first observation would otherwise be lost (and its step time out)."""
+        actors = {(i.node_namespace, i.node_name)
+                  for i in self.get_publishers_info_by_topic(self.sub_action.topic_name)}
+        if not actors:
+            return True
+        readers = self.get_subscriptions_info_by_topic(self.pubs["observation"].topic_name)
+        have = {(i.node_namespace, i.node_name) for i in readers}
+        return actors <= have and \
+            self.pubs["observation"].get_subscription_count() >= len(readers)
 
     def _lockstep_tick(self) -> None:
         with self.lock:
