@@ -415,12 +415,8 @@ class BatchSampler:
                     venv.drain()
         venv.set_tasks([task for task in tasks for _ in range(b)])
         obs = venv.reset(seed=int(self.rng.integers(0, 2 ** 31 - 1)))
-        obs_buf = np.zeros((t_len, n, d))
-        nxt_buf = np.zeros((t_len, n, d))
-        act_buf = np.zeros((t_len, n, a_dim))
-        rew_buf = np.zeros((t_len, n))
-        mask_buf = np.zeros((t_len, n))
-        term_buf = np.zeros((t_len, n), dtype=bool)
+        obs_buf, act_buf, rew_buf, mask_buf, nxt_buf, term_buf = bufs = \
+            _rollout_buffers(t_len, n, d, a_dim)
         std = np.exp(sp["log_std"].double().numpy())[:, None, :]     # (c, 1, A)
         dtype = policy.dtype
         for t in range(t_len):
@@ -441,12 +437,7 @@ class BatchSampler:
             rew_buf[t] = rew
             nxt_buf[t] = obs
             term_buf[t] = term & active
-
-        def task_major(x):
-            x = x.reshape((t_len, c, b) + x.shape[2:])
-            return np.moveaxis(x, 1, 0)
-        bufs = (obs_buf, act_buf, rew_buf, mask_buf, nxt_buf, term_buf)
-        return tuple(task_major(x) for x in bufs)
+        return _task_major(bufs, c, b)
 
     def _rollout_pipelined(self, venv, policy, tasks, sp, deterministic):
         """:meth:`_rollout`'s episodes, two halves of the tasks in flight: while the workers
@@ -458,12 +449,8 @@ class BatchSampler:
         d, a_dim = self.obs_dim, self.act_dim
         venv.set_tasks([task for task in tasks for _ in range(b)])
         cur = venv.reset(seed=int(self.rng.integers(0, 2 ** 31 - 1)))
-        obs_buf = np.zeros((t_len, n, d))
-        nxt_buf = np.zeros((t_len, n, d))
-        act_buf = np.zeros((t_len, n, a_dim))
-        rew_buf = np.zeros((t_len, n))
-        mask_buf = np.zeros((t_len, n))
-        term_buf = np.zeros((t_len, n), dtype=bool)
+        obs_buf, act_buf, rew_buf, mask_buf, nxt_buf, term_buf = bufs = \
+            _rollout_buffers(t_len, n, d, a_dim)
         std = np.exp(sp["log_std"].double().numpy())[:, None, :]     # (c, 1, A)
         dtype = policy.dtype
         half = c // 2
@@ -538,12 +525,7 @@ class BatchSampler:
                 send(0, t + 1)
             send(1, t + 1)
             t += 1
-
-        def task_major(x):
-            x = x.reshape((t_len, c, b) + x.shape[2:])
-            return np.moveaxis(x, 1, 0)
-        bufs = (obs_buf, act_buf, rew_buf, mask_buf, nxt_buf, term_buf)
-        return tuple(task_major(x) for x in bufs)
+        return _task_major(bufs, c, b)
 
     def close(self) -> None:
         """Close every environment the sampler created."""
@@ -551,6 +533,19 @@ class BatchSampler:
             venv.close()
         self._venvs.clear()
         self.env.close()
+
+
+def _rollout_buffers(t_len: int, n: int, d: int, a_dim: int) -> tuple:
+    """Zeroed time-major buffers of a rollout: obs, actions, rewards, mask, next obs,
+    terminations (the order :meth:`BatchSampler._rollout` returns them in)."""
+    return (np.zeros((t_len, n, d)), np.zeros((t_len, n, a_dim)), np.zeros((t_len, n)),
+            np.zeros((t_len, n)), np.zeros((t_len, n, d)), np.zeros((t_len, n), dtype=bool))
+
+
+def _task_major(bufs, c: int, b: int) -> tuple:
+    """``(T, c * b, ...)`` buffers as ``(c, T, b, ...)`` views (task-major)."""
+    return tuple(np.moveaxis(x.reshape((x.shape[0], c, b) + x.shape[2:]), 1, 0)
+                 for x in bufs)
 
 
 def _plain_mlp(policy) -> bool:
