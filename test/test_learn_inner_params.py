@@ -6,7 +6,6 @@ adapts the subset the checkpoint's config names."""
 from collections import OrderedDict
 from types import SimpleNamespace
 
-import numpy as np
 import pytest
 import torch
 
@@ -15,7 +14,7 @@ from aedist_ros.learn.curvature import MLPCurvature
 from aedist_ros.learn.maml import (INNER_PARAMS, MAMLTRPO, StackedEpisodes, adapt,
                                    adapt_stacked, evaluate_adaptation, inner_param_names)
 from aedist_ros.learn.policy import GaussianMLPPolicy
-from aedist_ros.learn.sampler import EpisodeBatch
+from test_learn_curvature import episodes  # the same toy episodes
 from aedist_ros.learn.trpo import flat, flat_grad
 
 torch.set_num_threads(1)
@@ -26,21 +25,6 @@ def policy(seed=0, activation="tanh"):
     torch.manual_seed(seed)
     return GaussianMLPPolicy(3, 2, hidden=(6, 5), activation=activation,
                              init_std=0.8).double()
-
-
-def batch(rng, t=7, b=3, end=None):
-    mask = np.ones((t, b))
-    if end is not None:
-        mask[end:, 0] = 0.0
-    return EpisodeBatch.from_arrays(rng.normal(size=(t, b, 3)), rng.normal(size=(t, b, 2)),
-                                    rng.normal(size=(t, b)), mask, dtype=torch.float64)
-
-
-def episodes(steps, m=3, seed=0):
-    rng = np.random.default_rng(seed)
-    train = [[batch(rng, end=3 + k if i == 0 else None) for i in range(m)]
-             for k in range(steps)]
-    return train, [batch(rng, end=5 if i == 1 else None) for i in range(m)]
 
 
 def test_names_agree_and_default_is_all():
