@@ -16,8 +16,10 @@ Lockstep mode
 Free mode
     :meth:`free_tick` steps every task with the latest action received.
 
-Each step emits ``transition``, ``reward`` and ``clock`` (the slowest task's sim time); the
-next state goes out as an ``observation`` carrying the step's reward. At the end of an episode
+Each step emits ``transition`` and ``reward``, then ``clock`` when the sim time of the slowest
+unfinished task has advanced past the last one emitted (so /clock is monotonic between resets
+and one per round with several tasks, not one per task step: the repeats carried nothing);
+the next state goes out as an ``observation`` carrying the step's reward. At the end of an episode
 the final state is emitted too (done = TERMINATED or TRUNCATED, no action expected) with the
 ``episode_return``; after ``max_episodes`` episodes (0 = never) a task is finished.
 Counters: ``steps``, ``episodes``, ``lockstep_timeouts``, ``dropped_actions`` (unknown task
@@ -111,6 +113,7 @@ class LockstepEngine:
         self.dt = float(env.dt) if hasattr(env, "dt") else 0.05
         self.paused = bool(paused)
         self.started = False
+        self._clock_out: Optional[float] = None   # the last clock emitted (None: none yet)
         self.counters = {"steps": 0, "episodes": 0, "lockstep_timeouts": 0,
                          "dropped_actions": 0, "stale_actions": 0}
         for s in self.slots:
@@ -215,6 +218,7 @@ class LockstepEngine:
         for s in self.slots:
             s.episode, s.sim_time, s.finished = 0, 0.0, False
             s.reset()
+        self._clock_out = None
         if self.started and self.mode == "lockstep" and not self.paused:
             self._await_all()
 
@@ -265,6 +269,14 @@ class LockstepEngine:
         a = env.check_action(np.clip(action, env.action_space.low, env.action_space.high))
         return (a,) + tuple(env.step(a))
 
+    def _emit_clock(self) -> None:
+        """Emit the slowest unfinished task's sim time if it advanced (the module docstring)."""
+        t = min(x.sim_time for x in self.slots if not x.finished) \
+            if not self.finished else max(x.sim_time for x in self.slots)
+        if self._clock_out is None or t > self._clock_out:
+            self._clock_out = t
+            self.emit("clock", t)
+
     def _advance(self, s: TaskSlot, action: np.ndarray, policy: str) -> None:
         """Step one task with ``action`` and emit everything the step produced."""
         self._emit_step(s, policy, *self._physics(s, action))
@@ -282,7 +294,7 @@ class LockstepEngine:
                                               info.get("reward_terms", {})))
         s.episode_return += float(reward)
         self.counters["steps"] += 1
-        self.emit("clock", min(x.sim_time for x in self.slots))
+        self._emit_clock()
         if not done:
             s.obs, s.step, s.reward_in = obs, s.step + 1, float(reward)
             return

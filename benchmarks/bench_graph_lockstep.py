@@ -2,8 +2,9 @@
 
 SimNode and PolicyNode (the production classes) run in one process on a
 SingleThreadedExecutor, like the ping-pong baseline (two nodes, one executor, an 80-double
-Float64MultiArray), measured in the same run. A lockstep step moves four messages out of the
-sim (observation, transition, reward, /clock) and one back (the action), and the policy
+Float64MultiArray), measured in the same run. A lockstep step moves three messages out of the
+sim (observation, transition, reward), /clock once per round of the tasks (when the slowest
+task's sim time advances) and one message back (the action), and the policy
 evaluates its MLP, so the ratio measures the graph's overhead over the transport's ceiling.
 Several tasks run once per ``--step-threads`` value (sim_node's ``step_threads``: 1 steps
 each task as its action arrives, 2 steps the awaiting tasks together on two threads).
@@ -11,10 +12,13 @@ Prints one JSON object.
 
 ``--emit-ab N`` instead runs 4 tensegrity tasks N times with sim_node's publishing as before
 (a fresh message object per publish) and N times as now (one message per topic, refilled),
-alternately, beside ping-pong: ``emit_ab`` lists the rates and the median ratio.
+alternately, beside ping-pong: ``emit_ab`` lists the rates and the median ratio. ``--clock-ab
+N`` does the same for the engine's /clock (every task step as before / once per round as now):
+``clock_ab``.
 
     python benchmarks/bench_graph_lockstep.py [--seconds 5] [--tasks 1 4] [--step-threads 1 2]
     python benchmarks/bench_graph_lockstep.py --emit-ab 3 [--seconds 4]
+    python benchmarks/bench_graph_lockstep.py --clock-ab 3 [--seconds 4]
 """
 from __future__ import annotations
 
@@ -95,32 +99,46 @@ def _fresh_message_emit(self, kind: str, record) -> None:
         self.pubs[kind].publish(codec.to_msg(*sim_node._ENCODERS[kind](record)))
 
 
-def emit_ab(rounds: int, seconds: float, ping: float) -> dict:
-    """4 tensegrity tasks, sim_node publishing with fresh messages / refilled ones, ABBA."""
+def _clock_every_step(self) -> None:
+    """LockstepEngine's clock before it was thinned: the slowest task's sim time, every step."""
+    self.emit("clock", min(x.sim_time for x in self.slots))
+
+
+def _ab_variants(kind: str) -> tuple:
+    """(class, attribute, before, name before, name now) of one A/B comparison."""
+    if kind == "emit":
+        from aedist_ros.nodes.sim_node import SimNode
+        return SimNode, "_emit", _fresh_message_emit, "fresh_messages", "refilled_messages"
+    from aedist_ros.lockstep import LockstepEngine
+    return LockstepEngine, "_emit_clock", _clock_every_step, "clock_every_step", \
+        "clock_per_round"
+
+
+def ab(kind: str, rounds: int, seconds: float, ping: float) -> dict:
+    """4 tensegrity tasks, the code as before / as now (``kind``: emit or clock), ABBA."""
     import statistics
 
-    from aedist_ros.nodes.sim_node import SimNode
     spec = "tensegrity_incline:incline=10"
     from aedist_ros.graph_tasks import parse_task_spec
     from aedist_ros.sim import make_env
     env = make_env("tensegrity_incline", task=parse_task_spec(spec))
     od, ad = env.observation_space.shape[0], env.action_space.shape[0]
-    refilled = SimNode._emit
-    rates: dict = {"fresh_messages": [], "refilled_messages": []}
+    cls, attr, before, name_before, name_now = _ab_variants(kind)
+    now = getattr(cls, attr)
+    rates: dict = {name_before: [], name_now: []}
     try:
         for r in range(rounds):
-            order = ("fresh_messages", "refilled_messages") if r % 2 == 0 else \
-                ("refilled_messages", "fresh_messages")
+            order = (name_before, name_now) if r % 2 == 0 else (name_now, name_before)
             for name in order:
-                SimNode._emit = _fresh_message_emit if name == "fresh_messages" else refilled
+                setattr(cls, attr, before if name == name_before else now)
                 rates[name].append(round(lockstep_rate(spec, 4, seconds, od, ad)["steps_per_s"],
                                          1))
     finally:
-        SimNode._emit = refilled
+        setattr(cls, attr, now)
     return {"task": "tensegrity_incline", "tasks": 4, "step_threads": 1, "rates": rates,
             "ratio_to_pingpong": {k: [round(v / ping, 3) for v in vs] for k, vs in rates.items()},
             "speedup_median": round(statistics.median(
-                b / a for a, b in zip(rates["fresh_messages"], rates["refilled_messages"])), 3)}
+                b / a for a, b in zip(rates[name_before], rates[name_now])), 3)}
 
 
 def main(argv=None) -> int:
@@ -131,6 +149,9 @@ def main(argv=None) -> int:
                    help="sim_node step_threads values for runs of several tasks")
     p.add_argument("--emit-ab", type=int, default=0, metavar="N",
                    help="only 4 tensegrity tasks, publishing as before / as now, N runs each")
+    p.add_argument("--clock-ab", type=int, default=0, metavar="N",
+                   help="only 4 tensegrity tasks, /clock every step / once per round, N runs "
+                   "each")
     add_out_argument(p)
     args = p.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -139,8 +160,10 @@ def main(argv=None) -> int:
     ping = pingpong_rate(args.seconds, 80)
     out = {"machine": machine(), "pingpong_rt_per_s": ping,
            "seconds": args.seconds, "runs": []}
-    if args.emit_ab > 0:
-        out["emit_ab"] = emit_ab(args.emit_ab, args.seconds, ping)
+    if args.emit_ab > 0 or args.clock_ab > 0:
+        for kind, rounds in (("emit", args.emit_ab), ("clock", args.clock_ab)):
+            if rounds > 0:
+                out[f"{kind}_ab"] = ab(kind, rounds, args.seconds, ping)
         out["pingpong_rt_per_s_end"] = pingpong_rate(args.seconds, 80)
         emit(out, args.out)
         return 0

@@ -515,19 +515,21 @@ def main(argv=None) -> dict:
     ap.add_argument("--sampling", action="store_true",
                     help="also the sampler with a policy (bench_learn.py's parallel_sampler "
                          "settings: ant_direction 10 x 40 x 200, tensegrity 10 x 10 x 100)")
+    ap.add_argument("--sampling-only", action="store_true",
+                    help="only the sampler part of --sampling (no env-stepping rounds)")
     args = ap.parse_args(argv)
-    out = {"machine": machine(f"{available_cores()} available"),
-           "ant_direction": bench_env_stepping("ant_direction",
-                                               {"action_scale": 150.0, "frame_skip": 2}, 40,
-                                               100, args.rounds),
-           "tensegrity_incline": bench_env_stepping("tensegrity_incline", {}, 20, 25,
-                                                    args.rounds),
-           "handoff_ant_direction": bench_handoff("ant_direction",
-                                                  {"action_scale": 150.0, "frame_skip": 2}, 40,
-                                                  100, args.rounds),
-           "handoff_tensegrity_incline": bench_handoff("tensegrity_incline", {}, 20, 25,
-                                                       args.rounds)}
-    if args.sampling:
+    out = {"machine": machine(f"{available_cores()} available")}
+    if not args.sampling_only:
+        ant_kw = {"action_scale": 150.0, "frame_skip": 2}
+        out.update({
+            "ant_direction": bench_env_stepping("ant_direction", ant_kw, 40, 100, args.rounds),
+            "tensegrity_incline": bench_env_stepping("tensegrity_incline", {}, 20, 25,
+                                                     args.rounds),
+            "handoff_ant_direction": bench_handoff("ant_direction", ant_kw, 40, 100,
+                                                   args.rounds),
+            "handoff_tensegrity_incline": bench_handoff("tensegrity_incline", {}, 20, 25,
+                                                        args.rounds)})
+    if args.sampling or args.sampling_only:
         from aedist_ros.learn.config import load_preset
         out["sampling_ant_direction"] = bench_sampling(
             "ant_direction", load_preset("ant_direction").env_kwargs, 10, 40, 200, args.rounds)

@@ -201,3 +201,21 @@ def test_bad_sampler_args():
         BatchSampler("pointy", 2, 10)
     with pytest.raises(ValueError, match="gamma"):
         BatchSampler("point_goal", 2, 10, gamma=1.5)
+
+
+def test_worker_rollouts_leave_torch_the_free_cores_and_restore_its_threads(monkeypatch):
+    from aedist_ros.learn import sampler as sampler_module
+    monkeypatch.setattr(sampler_module, "available_cores", lambda: 2)
+    old = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        with sampler_module._rollout_threads(2):    # the worker process takes the other core
+            assert torch.get_num_threads() == 1
+        assert torch.get_num_threads() == 2
+        with sampler_module._rollout_threads(1):    # no workers: torch keeps its threads
+            assert torch.get_num_threads() == 2
+        with pytest.raises(RuntimeError), sampler_module._rollout_threads(2):
+            raise RuntimeError("a failed rollout")
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(old)

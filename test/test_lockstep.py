@@ -80,6 +80,26 @@ def test_an_action_steps_its_task_exactly_once_and_emits_the_step_in_order():
                             "dropped_actions": 2, "stale_actions": 1}
 
 
+def test_the_clock_is_emitted_once_per_round_when_the_slowest_task_advances():
+    eng, out, _ = _engine(max_episodes=1, horizon=4)
+    eng.start()
+    _serve(eng, out, 2)                    # two rounds, a then b
+    clocks = [r for k, r in out if k == "clock"]
+    assert clocks == [0.0, eng.dt, 2 * eng.dt]      # a's steps at b's time repeat nothing
+    o = _pending(out)["a"]
+    for step in range(2):                  # a finishes its only episode alone ...
+        eng.on_action(_act(o))
+        o = _pending(out)["a"]
+    assert eng.by_id["a"].finished and [r for k, r in out if k == "clock"] == clocks
+    _serve(eng, out, 2)                    # ... and the clock follows b, never backwards
+    clocks = [r for k, r in out if k == "clock"]
+    assert clocks == sorted(set(clocks)) and clocks[-1] == pytest.approx(4 * eng.dt)
+    out.clear()
+    eng.reset()                            # a reset starts the clock again at 0
+    _serve(eng, out, 1)
+    assert [r for k, r in out if k == "clock"] == [0.0, eng.dt]
+
+
 def test_lockstep_runs_are_identical_whatever_the_order_actions_arrive_in():
     def run(order):
         eng, out, _ = _engine(max_episodes=2)

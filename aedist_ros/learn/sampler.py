@@ -24,6 +24,7 @@ masked out), discounted returns, a per-task linear feature baseline and GAE adva
 from __future__ import annotations
 
 import inspect
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional, Sequence, Union
 
@@ -35,7 +36,8 @@ from aedist_ros.learn.baseline import fit_predict
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.seeding import make_rng
 from aedist_ros.sim import Task, env_class
-from aedist_ros.sim.parallel import ParallelVectorEnv, WorkerError, check_num_workers
+from aedist_ros.sim.parallel import (ParallelVectorEnv, WorkerError, available_cores,
+                                     check_num_workers)
 
 #: this process's work per time step besides stepping envs (policy forward, noise, buffers)
 #: in units of the policy forward alone (measured on the reference Ant batch: 2.3 ms of which
@@ -366,15 +368,16 @@ class BatchSampler:
         b = self.trajs_per_task
         chunk = m if self.max_envs is None else max(1, min(m, self.max_envs // b))
         parts = []
-        for start in range(0, m, chunk):
-            sl = slice(start, min(m, start + chunk))
-            sp = {k: v[sl] for k, v in stacked.items()}
-            try:
-                parts.append(self._rollout(policy, tasks[sl], sp, deterministic))
-            except WorkerError:
-                # that vector env has stopped its workers; a later call builds a fresh one
-                self._venvs.pop(len(tasks[sl]) * b, None)
-                raise
+        with _rollout_threads(self.num_workers):
+            for start in range(0, m, chunk):
+                sl = slice(start, min(m, start + chunk))
+                sp = {k: v[sl] for k, v in stacked.items()}
+                try:
+                    parts.append(self._rollout(policy, tasks[sl], sp, deterministic))
+                except WorkerError:
+                    # that vector env has stopped its workers; a later call builds a fresh one
+                    self._venvs.pop(len(tasks[sl]) * b, None)
+                    raise
         arrays = [np.concatenate([p[i] for p in parts], axis=0) for i in range(6)]
         obs, act, rew, mask, nxt, term = arrays
         ret, val, adv = compute_advantages(obs, rew, mask, gamma=self.gamma,
@@ -533,6 +536,26 @@ class BatchSampler:
             venv.close()
         self._venvs.clear()
         self.env.close()
+
+
+@contextmanager
+def _rollout_threads(num_workers: int):
+    """With worker processes, torch in this process uses at most the cores they leave free
+    (at least 1) while they step: torch's extra intra-op threads (the policy forward) would
+    otherwise compete with the workers for their cores, and their spin-waits after every
+    forward cost more than the threads save. Measured on the 2-core machine, reference Ant
+    batch of 10 x 40 x 200: 2 workers with torch's 2 threads 0.87x the 1-worker sampler,
+    with 1 thread 1.4-1.6x. Restored afterwards (the outer step keeps its threads)."""
+    old = torch.get_num_threads()
+    n = max(1, available_cores() - (num_workers - 1))
+    if num_workers <= 1 or n >= old:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
 
 
 def _rollout_buffers(t_len: int, n: int, d: int, a_dim: int) -> tuple:
