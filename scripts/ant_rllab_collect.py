@@ -6,7 +6,8 @@ Reads what ``scripts/ant_rllab_evidence.sh`` writes under ``runs/ant_rllab/`` an
 * ``oracles/<task>.*``: each direction's expert (finished) or its partial run (policy, best
   parameters, sampler RNG, iteration and curve: what ``train_experts`` resumes from), and
   ``oracles/curve.png``;
-* ``maml_mb<M>_s<S>/``: ``checkpoints/last.safetensors`` (parameters, RNG streams, iteration:
+* ``maml_mb<M>_s<S>/`` (and ``pretrain_mb<M>_s<S>/``, the pretrained baseline, alike):
+  ``checkpoints/last.safetensors`` (parameters, RNG streams, iteration:
   what ``train_maml --resume`` continues from), ``checkpoints/best.safetensors``,
   ``config.json``, ``curve.csv``, ``curve.png``, ``eval.csv`` when evaluated;
 * ``summary.json`` (``protocol``, ``budget``, ``seeds``; ``null`` where nothing is measured yet)
@@ -134,7 +135,10 @@ def _plot_maml(curve: list[dict], path: Path, title: str) -> None:
     it = [int(r["iteration"]) for r in curve]
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.plot(it, [float(r["pre_return"]) for r in curve], "o-", ms=3, label="pre-update")
-    ax.plot(it, [float(r["post_return"]) for r in curve], "o-", ms=3, label="after one step")
+    post = [_num(r["post_return"]) for r in curve]
+    if any(v is not None for v in post):
+        ax.plot(it, [float("nan") if v is None else v for v in post], "o-", ms=3,
+                label="after one step")
     ax.axhline(REF["maml"][1], color="k", ls="--", lw=0.8, label="reference after one step")
     ax.set_xlabel("meta-iteration")
     ax.set_ylabel("mean training return")
@@ -145,13 +149,21 @@ def _plot_maml(curve: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def collect_maml(runs: Path) -> list[dict]:
-    """Copy every MAML run's resumable state and curves; one row per run."""
+#: run directories under runs/ant_rllab and their names under results/ (MAML and the
+#: 'pretrained' baseline: multi-task TRPO on the same tasks, no inner step)
+RUN_KINDS = {"maml": ("maml_direction_", "maml_"), "pretrain": ("pretrain_direction_",
+                                                                "pretrain_")}
+
+
+def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
+    """Copy every run's (MAML, or with kind 'pretrain' the pretrained baseline's) resumable
+    state and curves; one row per run."""
     rows = []
-    for run in sorted(runs.glob("maml_direction_mb*_s*")):
+    src_prefix, dst_prefix = RUN_KINDS[kind]
+    for run in sorted(runs.glob(f"{src_prefix}mb*_s*")):
         if not run.is_dir() or not (run / "curve.csv").is_file():
             continue
-        dst = OUT / run.name.replace("maml_direction_", "maml_")
+        dst = OUT / run.name.replace(src_prefix, dst_prefix)
         (dst / "checkpoints").mkdir(parents=True, exist_ok=True)
         for name in RUN_FILES:
             if (run / name).is_file():
@@ -175,13 +187,19 @@ def collect_maml(runs: Path) -> list[dict]:
                      "trajs_per_task": cfg["trajs_per_task"], "iterations": len(curve),
                      "env_steps": int(float(curve[-1]["env_steps"])) if curve else 0,
                      "wall_s": float(curve[-1]["wall_time"]) if curve else 0.0,
-                     "pre_return_first": float(curve[0]["pre_return"]) if curve else None,
-                     "post_return_first": float(curve[0]["post_return"]) if curve else None,
-                     "pre_return_last": float(curve[-1]["pre_return"]) if curve else None,
-                     "post_return_last": float(curve[-1]["post_return"]) if curve else None,
+                     "pre_return_first": _num(curve[0]["pre_return"]) if curve else None,
+                     "post_return_first": _num(curve[0]["post_return"]) if curve else None,
+                     "pre_return_last": _num(curve[-1]["pre_return"]) if curve else None,
+                     "post_return_last": _num(curve[-1]["post_return"]) if curve else None,
                      "eval_iteration": int(last["iteration"]) if last else None,
                      "eval_returns": steps, "stalled": _stalled(curve)})
     return rows
+
+
+def _num(x) -> Optional[float]:
+    """A curve.csv cell as a float (None when empty: the pretrained run has no post-update
+    return)."""
+    return float(x) if x not in (None, "") else None
 
 
 def _stalled(curve: list[dict]) -> list[dict]:
@@ -198,12 +216,17 @@ def _stalled(curve: list[dict]) -> list[dict]:
     return sorted(out, key=lambda d: d["iteration"])
 
 
-def summary(oracles: list[dict], maml: list[dict], checks: dict) -> dict:
+def summary(oracles: list[dict], maml: list[dict], checks: dict,
+            pretrain: Optional[list[dict]] = None) -> dict:
     def mean(xs):
         xs = [x for x in xs if x is not None]
         return float(np.mean(xs)) if xs else None
-    evals = [r["eval_returns"] for r in maml if r["eval_returns"]]
-    proto_maml = [mean(e[j] for e in evals) for j in range(4)] if evals else [None] * 4
+
+    def protocol_row(rows):
+        evals = [r["eval_returns"] for r in rows if r["eval_returns"]]
+        return [mean(e[j] for e in evals) for j in range(4)] if evals else [None] * 4
+    pretrain = pretrain or []
+    proto_maml = protocol_row(maml)
     rand0 = (checks.get("random_init") or {}).get("sampled", {}).get("mean_return")
     random = [rand0, None, None, None]
     proto = OUT / "protocol" / "adapt.json"
@@ -217,18 +240,22 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict) -> dict:
     oracle = mean(r["expert_return"] for r in oracles) if oracles and all(
         r["expert_return"] is not None for r in oracles) else None
     return {
-        "protocol": {"maml": proto_maml, "pretrained": [None] * 4,
+        "protocol": {"maml": proto_maml, "pretrained": protocol_row(pretrain),
                      "random": random, "oracle": oracle},
-        "protocol_note": "maml: the trainer's periodic evaluation (eval.csv, 40 held-out tasks, "
-                         "20 trajectories, step sizes 0.1 then 0.05) of the latest evaluated "
-                         f"iteration, averaged over seeds; {random_note}; null: not measured "
-                         "yet",
+        "protocol_note": "maml and pretrained: the trainer's periodic evaluation (eval.csv, 40 "
+                         "held-out tasks, 20 trajectories, step sizes 0.1 then 0.05) of the "
+                         "latest evaluated iteration, averaged over seeds; "
+                         f"{random_note}; null: not measured yet",
         "oracle_training": [{k: v for k, v in r.items() if k != "curve"} for r in oracles],
         "budget": {"meta_iterations": sum(r["iterations"] for r in maml),
                    "env_steps": sum(r["env_steps"] for r in maml),
                    "wall_s": round(sum(r["wall_s"] for r in maml), 1),
                    "oracle_env_steps": sum(r["env_steps"] for r in oracles)},
         "seeds": maml,
+        "pretrained_runs": pretrain,
+        "pretrained_budget": {"iterations": sum(r["iterations"] for r in pretrain),
+                              "env_steps": sum(r["env_steps"] for r in pretrain),
+                              "wall_s": round(sum(r["wall_s"] for r in pretrain), 1)},
         "reference": REF, "targets": TARGETS,
     }
 
@@ -275,10 +302,15 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
               f"{b['wall_s']:.0f} s of training wall time (reference: 500-800 meta-iterations, "
               "meta-batch 40)" + _stalled_text(s["seeds"]),
               f"- oracles: {b['oracle_env_steps']:,} env steps (reference: 40 M)", ""]
+    pb = s.get("pretrained_budget") or {}
+    if pb.get("iterations"):
+        lines.insert(-1, f"- pretrained baseline (multi-task TRPO on the same tasks, no inner "
+                     f"step; `train_maml --algo pretrain`): {pb['iterations']} iterations, "
+                     f"{pb['env_steps']:,} env steps, {pb['wall_s']:.0f} s")
     lines += ["## MAML runs", "", "| run | meta-batch | trajs/task | iterations | env steps | "
               "pre / post return, first iteration | last iteration |",
               "|---|---|---|---|---|---|---|"]
-    for r in s["seeds"]:
+    for r in s["seeds"] + s.get("pretrained_runs", []):
         lines.append(f"| {r['run']} | {r['meta_batch_size']} | {r['trajs_per_task']} | "
                      f"{r['iterations']} | {r['env_steps']:,} | {_f(r['pre_return_first'])} / "
                      f"{_f(r['post_return_first'])} | {_f(r['pre_return_last'])} / "
@@ -296,7 +328,8 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
               f"best iteration while unfinished), {EVAL_EPISODES} episodes of "
               "`evaluate_policy` (seed 0), sampled actions (as the reference's returns; the "
               "'ours oracle' row) and the deterministic mean action."]
-    lines += ["", "Curves: `oracles/curve.png`, `maml_*/curve.png`.", ""]
+    lines += ["", "Curves: `oracles/curve.png`, `maml_*/curve.png`, `pretrain_*/curve.png`.",
+              ""]
     lines += _checks_lines(checks or {})
     lines += ["## Notes", "",
               "- Meta-batch 20, not the reference's 40: one meta-batch-20 iteration (about "
@@ -313,6 +346,11 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
               "--family ant_direction_rllab --tasks 40 --trajs 20 --steps 3 --step-sizes 0.1 "
               "0.05 --out <dir>`, its adapt.json and adapt.md in `protocol/` (the same command "
               "measured the MAML rows of the checkpoint it was given: `protocol/adapt.md`).",
+              "- Pretrained row: `PRETRAIN=1 bash scripts/ant_rllab_evidence.sh` (lane C: "
+              "`train_maml --algo pretrain`, the same preset, meta-batch and tasks, TRPO on "
+              "the pre-update returns of all tasks, no inner step), evaluated by the trainer "
+              "with the same protocol as the MAML row (0-3 VPG steps from the pretrained "
+              "policy).",
               "- Resume in a fresh checkout: `.venv/bin/python scripts/ant_rllab_collect.py "
               "--restore`, then `bash scripts/ant_rllab_evidence.sh`.", ""]
     return "\n".join(lines)
@@ -352,9 +390,10 @@ def _checks_lines(c: dict) -> list[str]:
 
 def restore(runs: Path) -> None:
     """Put the committed resumable state back under ``runs`` (a fresh checkout)."""
-    for d in OUT.glob("maml_mb*_s*"):
-        dst = runs / d.name.replace("maml_", "maml_direction_")
-        shutil.copytree(d, dst, dirs_exist_ok=True)
+    for src_prefix, dst_prefix in RUN_KINDS.values():
+        for d in OUT.glob(f"{dst_prefix}mb*_s*"):
+            dst = runs / d.name.replace(dst_prefix, src_prefix, 1)
+            shutil.copytree(d, dst, dirs_exist_ok=True)
     cache = OUT / "oracles" / "cache.json"
     if cache.is_file():
         h = json.loads(cache.read_text())["config_hash"]
@@ -380,7 +419,8 @@ def main() -> None:
     OUT.mkdir(parents=True, exist_ok=True)
     checks_path = OUT / "checks.json"
     checks = json.loads(checks_path.read_text()) if checks_path.is_file() else {}
-    s = summary(collect_oracles(runs), collect_maml(runs), checks)
+    s = summary(collect_oracles(runs), collect_maml(runs), checks,
+                collect_maml(runs, "pretrain"))
     (OUT / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
     (OUT / "README.md").write_text(readme(s, checks))
     print(json.dumps(s["budget"]))

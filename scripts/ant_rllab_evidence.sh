@@ -4,12 +4,16 @@
 #           process each (train_experts --preset ant_direction_rllab; resumes from the
 #           experts' partial checkpoints, written every 10 TRPO iterations);
 #   lane B: one seed of ant_direction_rllab meta-training (train_maml; resumes from
-#           checkpoints/last.safetensors, written every iteration).
+#           checkpoints/last.safetensors, written every iteration);
+#   lane C: with PRETRAIN=1, or once its run directory exists, the 'pretrained' baseline of
+#           the same seed and meta-batch (train_maml --algo pretrain: multi-task TRPO on the
+#           same tasks, no inner step), at a lower priority than lane B.
 # Usage: scripts/ant_rllab_evidence.sh [META_BATCH] [SEED]
 #   META_BATCH: tasks per meta-iteration (default 20: a meta-batch-40 iteration, 640 000 env
 #   steps, takes far too long on a 2-core machine; 40 is the reference's). SEED: default 0.
 # Output (git-ignored): runs/ant_rllab/experts/ (expert cache), runs/ant_rllab/oracle_dir<D>.log,
-# runs/ant_rllab/maml_direction_mb<M>_s<SEED>/ and its .log. Rerunning the script resumes
+# runs/ant_rllab/maml_direction_mb<M>_s<SEED>/ and its .log (lane C:
+# runs/ant_rllab/pretrain_direction_mb<M>_s<SEED>/). Rerunning the script resumes
 # every lane; a lane whose process is still running is left alone.
 # scripts/ant_rllab_collect.py copies the small resumable state and curves into results/.
 set -euo pipefail
@@ -43,4 +47,17 @@ else
   bash scripts/background.sh 15 "$run.log" "$venv/bin/train_maml" --preset ant_direction_rllab \
       --out "$run" --seed "$seed" --set meta_batch_size="$mb" --no-progress $resume > "$run.pid"
   echo "maml: started (pid $(cat "$run.pid")), log $run.log"
+fi
+
+pre=$out/pretrain_direction_mb${mb}_s$seed
+if [ "${PRETRAIN:-0}" = 1 ] || [ -d "$pre" ]; then
+  if running "$pre.pid"; then
+    echo "pretrained: already running (pid $(cat "$pre.pid"))"
+  else
+    if [ -f "$pre/checkpoints/last.safetensors" ]; then resume=--resume; else resume=; fi
+    bash scripts/background.sh 17 "$pre.log" "$venv/bin/train_maml" --preset ant_direction_rllab \
+        --algo pretrain --out "$pre" --seed "$seed" --set meta_batch_size="$mb" --no-progress \
+        $resume > "$pre.pid"
+    echo "pretrained: started (pid $(cat "$pre.pid")), log $pre.log"
+  fi
 fi
