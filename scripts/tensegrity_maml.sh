@@ -11,8 +11,11 @@
 # PRESET=tensegrity_locomotion_bias NAME=bias: another preset (params/maml/<PRESET>.yaml; here
 # the inner step on the gait only), run under runs/tensegrity_maml/<NAME>_s<SEED>/ (pretrain:
 # pretrain_<NAME>_s<SEED>/); defaults tensegrity_locomotion and no name (s<SEED>/).
+# INIT=CKPT: the warm start (default the searched 10-degree gait; a Meta-SGD preset warm-started
+# from a train_maml checkpoint also takes its learned step size when it has one).
 # Output (git-ignored): runs/tensegrity_maml/s<SEED>/ and s<SEED>.log; long: it starts itself in
-# the background (scripts/background.sh, nice 10; 15 for pretrain) and prints the PID.
+# the background (scripts/background.sh, nice 10, NICE=N to change; 15 for pretrain) and prints
+# the PID.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=${AEDIST_VENV:-.venv}
@@ -26,8 +29,8 @@ algo=${ALGO:-maml}
 preset=${PRESET:-tensegrity_locomotion}
 name=${NAME:+${NAME}_}s$seed
 run=$out/$name
-nice_value=10
-if [ "$algo" = pretrain ]; then run=$out/pretrain_$name; nice_value=15; fi
+nice_value=${NICE:-10}
+if [ "$algo" = pretrain ]; then run=$out/pretrain_$name; nice_value=${NICE:-15}; fi
 if [ -f "$run.pid" ] && kill -0 "$(cat "$run.pid")" 2>/dev/null; then
   echo "tensegrity $algo seed $seed: already running (pid $(cat "$run.pid"))"
   exit 0

@@ -63,7 +63,8 @@ import torch
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
 from aedist_ros.learn.config import MAMLConfig
 from aedist_ros.learn.gait_policy import policy_from_spec
-from aedist_ros.learn.maml import adapt_stacked, check_inner_params, inner_param_names
+from aedist_ros.learn.maml import (adapt_stacked, check_inner_params, inner_param_names,
+                                   step_size_at)
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler
 from aedist_ros.seeding import make_rng
@@ -384,10 +385,9 @@ def adaptation_returns(policy: GaussianMLPPolicy, sampler: BatchSampler, tasks: 
             rets[k, i], stds[k, i] = float(r.mean()), float(r.std())
             used[i] += e.num_steps
         if k < k_max:
-            lr = float(step_sizes[min(k, len(step_sizes) - 1)])
             with torch.enable_grad():
-                p = adapt_stacked(policy, p, eps, lr, first_order=True,
-                                  inner_params=inner_params)
+                p = adapt_stacked(policy, p, eps, step_size_at(step_sizes, k),
+                                  first_order=True, inner_params=inner_params)
             p = OrderedDict((name, v.detach()) for name, v in p.items())
     return rets, stds, steps
 
@@ -403,6 +403,13 @@ def _load_run_checkpoint(path: Union[str, os.PathLike], role: str):
     if not isinstance(cfg, MAMLConfig):
         raise CheckpointError(f"{role} checkpoint {str(path)!r} is not a train_maml checkpoint")
     return ckpt.make_policy(), cfg, ckpt
+
+
+def _learned_mean(inner_lr) -> Optional[float]:
+    """Mean entry of a learned step size (None: none)."""
+    if not inner_lr:
+        return None
+    return float(torch.cat([a.reshape(-1) for a in inner_lr.values()]).mean())
 
 
 def _row_name(cfg: MAMLConfig) -> str:
@@ -438,7 +445,9 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
     num_tasks, tasks:
         Number of held-out test tasks (:func:`held_out_tasks`), or explicit tasks.
     num_steps, step_sizes:
-        Adaptation steps (>= 0) and their step sizes (the last one repeats).
+        Adaptation steps (>= 0) and their step sizes (the last one repeats). A main checkpoint
+        that learned its step size (Meta-SGD, ``learn_inner_lr``) steps with that one in its
+        row instead (settings ``main_learned_step_size_mean``); the other rows use these.
     trajs_per_task:
         Trajectories per task and step.
     seed:
@@ -547,7 +556,10 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
         for name, pol, src, info in starts:
             t0 = time.perf_counter()
             sampler.rng = make_rng(rollout_seed)
-            r, sd, st = adaptation_returns(pol, sampler, tasks, num_steps, step_sizes,
+            # a Meta-SGD checkpoint (the main one) steps with the step size it learned
+            sizes = (main_ckpt.inner_lr,) if name == starts[0][0] and main_ckpt.inner_lr \
+                and inner_params == cfg.inner_params else step_sizes
+            r, sd, st = adaptation_returns(pol, sampler, tasks, num_steps, sizes,
                                            inner_params=inner_params)
             methods[name] = MethodResult(name, src, r, sd, st, info=info)
             timings[name] = round(time.perf_counter() - t0, 3)
@@ -591,6 +603,8 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
                 "baseline_reg": cfg.baseline_reg, "env_kwargs": cfg.env_kwargs,
                 "normalize_advantages": cfg.normalize_advantages,
                 "first_order_steps": True, "inner_params": inner_params, "timings_s": timings,
+                "main_learned_step_size_mean": _learned_mean(main_ckpt.inner_lr)
+                if inner_params == cfg.inner_params else None,
                 "wall_s": round(time.perf_counter() - t_start, 3)}
     return ProtocolResult(family=family, tasks=list(tasks), num_steps=num_steps,
                           trajs_per_task=trajs_per_task, horizon=h, step_sizes=step_sizes,

@@ -3,6 +3,8 @@
 A checkpoint holds
 
 * tensors ``policy.<name>``: the policy parameters (numpy arrays, float32/float64);
+* tensors ``inner_lr.<name>`` (only with Meta-SGD, ``learn_inner_lr``): the learned inner
+  step size of parameter ``<name>``, the same shape as it;
 * tensors ``rng.<stream>``: numpy PCG64 generator states as ``uint64[6]`` arrays
   (``state_hi, state_lo, inc_hi, inc_lo, has_uint32, uinteger``);
 * metadata ``format`` (:data:`FORMAT`), ``version`` (:data:`VERSION`), ``sha256`` (digest of
@@ -94,6 +96,8 @@ class Checkpoint:
     """Trainer state (JSON values)."""
     rng_states: dict = field(default_factory=dict)
     """Generator states (``uint64[6]`` arrays) by stream name."""
+    inner_lr: "OrderedDict[str, torch.Tensor]" = field(default_factory=OrderedDict)
+    """Meta-SGD's learned inner step size by parameter name (empty: none was learned)."""
     path: Optional[Path] = None
     """File it was read from."""
 
@@ -165,8 +169,10 @@ def _digest(arrays: Mapping[str, np.ndarray]) -> str:
 def save_checkpoint(path: Union[str, os.PathLike], policy: GaussianMLPPolicy,
                     config: Optional[Mapping[str, Any]] = None,
                     state: Optional[Mapping[str, Any]] = None,
-                    rngs: Optional[Mapping[str, np.random.Generator]] = None) -> Path:
-    """Write ``policy`` (+ config dict, trainer state, generator states) to ``path``.
+                    rngs: Optional[Mapping[str, np.random.Generator]] = None,
+                    inner_lr: Optional[Mapping[str, torch.Tensor]] = None) -> Path:
+    """Write ``policy`` (+ config dict, trainer state, generator states, a learned inner step
+    size by parameter name) to ``path``.
 
     ``config`` may be a ``MAMLConfig`` (anything with ``to_dict``) or a dict; ``state`` and
     ``config`` must be JSON serialisable. Returns the path.
@@ -179,6 +185,12 @@ def save_checkpoint(path: Union[str, os.PathLike], policy: GaussianMLPPolicy,
     arrays: dict[str, np.ndarray] = {}
     for n, p in policy.named_parameters():
         arrays[f"policy.{n}"] = p.detach().cpu().numpy().copy()
+    own = policy.params()
+    for n, a in (inner_lr or {}).items():
+        if n not in own or tuple(a.shape) != tuple(own[n].shape):
+            raise CheckpointError(f"inner_lr entry {n!r} of shape {tuple(a.shape)} matches no "
+                                  f"policy parameter ({', '.join(own)})")
+        arrays[f"inner_lr.{n}"] = a.detach().cpu().numpy().copy()
     for name, gen in (rngs or {}).items():
         arrays[f"rng.{name}"] = rng_state_to_array(gen)
     try:
@@ -263,9 +275,15 @@ def load_checkpoint(path: Union[str, os.PathLike],
         raise CheckpointError(f"checkpoint {where} holds no policy parameters "
                               "('policy.*' tensors)")
     rngs = {k[len("rng."):]: v for k, v in arrays.items() if k.startswith("rng.")}
+    lr = OrderedDict((k[len("inner_lr."):], torch.from_numpy(np.array(v)))
+                     for k, v in arrays.items() if k.startswith("inner_lr."))
+    for n, a in lr.items():
+        if n not in params or tuple(a.shape) != tuple(params[n].shape):
+            raise CheckpointError(f"checkpoint {where} has an inner step size 'inner_lr.{n}' "
+                                  f"of shape {tuple(a.shape)} that matches no policy tensor")
     ckpt = Checkpoint(params=params, policy_spec=blob["policy_spec"],
                       config=blob.get("config") or {}, state=blob.get("state") or {},
-                      rng_states=rngs, path=path)
+                      rng_states=rngs, path=path, inner_lr=lr)
     expected = _expected_names(ckpt.policy_spec)
     if expected is not None:
         missing = [n for n in expected if n not in params]

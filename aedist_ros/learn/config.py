@@ -175,6 +175,14 @@ class MAMLConfig(PolicyTRPOSpec):
     parameter; the exact 'fisher' curvature handles every choice. The adaptation protocol
     (train_maml's evaluation, adapt_maml, evaluate_policy --adapt-steps) reads it from the
     checkpoint's config, so it adapts the same parameters as training did."""
+    learn_inner_lr: bool = False
+    """Meta-SGD (Li et al. 2017): the inner step size is a meta-parameter with one entry per
+    entry of the parameters ``inner_params`` names, initialised to ``fast_lr`` (or taken from
+    ``init_checkpoint`` when that has one) and trained by the outer TRPO step together with
+    the policy; checkpoints store it (``inner_lr.*`` tensors) and the adaptation protocol
+    (train_maml's evaluation, adapt_maml's MAML row, evaluate_policy --adapt-steps, the online
+    adapter) then steps with it instead of ``fast_lr`` / ``eval_step_sizes``. Default false:
+    the fixed step ``fast_lr``."""
 
     # -- evaluation -------------------------------------------------------------------------
     eval_interval: int = 0

@@ -19,8 +19,14 @@ gradient wrt task ``i``'s adapted parameters). With ``first_order`` the inner st
 constants (``A_i = I``). An inner step on a subset of the parameters (``inner_params``, e.g.
 only ``mu.bias``) is ``theta - alpha P g`` with ``P`` the 0/1 diagonal projection onto that
 subset, so each factor becomes ``I - alpha P H_ik`` (forward: ``v - alpha P (H v)``) and its
-transpose ``I - alpha H_ik P`` (backward: ``w - alpha H (P w)``): still exact. Same values as
-the autograd paths up to rounding (tested against them and against finite differences).
+transpose ``I - alpha H_ik P`` (backward: ``w - alpha H (P w)``): still exact. A learned
+per-entry step size (Meta-SGD: ``alpha`` a vector, ``inner_lr``) is a further block of the
+meta-parameters: ``theta_{k+1} = theta_k - alpha (.) P g_k`` has the Jacobian ``I - diag(alpha)
+P H_k`` in ``theta`` (backward ``w - H_k P (alpha (.) w)``) and ``-diag(P g_k)`` in ``alpha``
+(forward ``- P g_k (.) v_alpha``, backward ``- P g_k (.) w`` summed over the tasks), ``g_k`` the
+inner gradient at the ``k``-th iterate (a constant with ``first_order``, where the ``theta``
+block is ``I``). Same values as the autograd paths up to rounding (tested against them and
+against finite differences).
 
 Supported: :class:`GaussianMLPPolicy` (and subclasses that keep its stacked forward) with
 ``relu`` or ``tanh`` hidden layers; :func:`supports` says whether a policy qualifies.
@@ -199,6 +205,11 @@ class MLPCurvature:
     moved:
         Names of the parameters the inner steps move (default None: all of them; MAML-TRPO
         passes :func:`aedist_ros.learn.maml.inner_param_names` of its ``inner_params``).
+    inner_lr:
+        A learned per-entry step size (Meta-SGD; name -> tensor of the parameter's shape, one
+        for each moved parameter, in the policy's parameter order) that replaces ``fast_lr``
+        and is a meta-parameter: flat vectors then hold the policy's parameters followed by
+        these tensors (default None: ``fast_lr``, a constant).
 
     Attributes: ``adapted`` (stacked dict by name), ``mean``/``log_std`` of the adapted
     policy on the validation observations (``(M, N, A)``, ``(M, 1, A)``).
@@ -206,7 +217,7 @@ class MLPCurvature:
 
     def __init__(self, policy: GaussianMLPPolicy, train_steps: Sequence, valid,
                  fast_lr: float, first_order: bool, adapted=None,
-                 moved: Optional[Sequence[str]] = None) -> None:
+                 moved: Optional[Sequence[str]] = None, inner_lr=None) -> None:
         if not supports(policy):
             raise ValueError("MLPCurvature needs a GaussianMLPPolicy with relu or tanh "
                              f"hidden layers, got {type(policy).__name__}")
@@ -230,18 +241,32 @@ class MLPCurvature:
                              f"{', '.join(names)}")
         #: per parameter in layer order: whether the inner steps move it (the projection P)
         self._moves = [n in moved for n in order]
-        self._all_move = all(self._moves)
+        #: learned step size: names (policy order), their layer-order slots and sizes
+        self._lr_names = [] if inner_lr is None else list(inner_lr)
+        if sorted(self._lr_names) != (sorted(moved) if inner_lr is not None else []):
+            raise ValueError(f"inner_lr needs one tensor for each moved parameter "
+                             f"({', '.join(moved)}), got {', '.join(self._lr_names)}")
+        self._lr_slots = [order.index(n) for n in self._lr_names]
+        self._lr_sizes = [own[n].numel() for n in self._lr_names]
+        #: the step size per parameter in layer order (a number or a tensor; None: not moved)
+        self._alpha: list = [self.fast_lr if mv else None for mv in self._moves]
+        for n, j in zip(self._lr_names, self._lr_slots):
+            self._alpha[j] = inner_lr[n].detach().to(own[n].dtype)
+        #: the inner gradients g_k per step (layer order, stacked), for the step size's block
+        self._inner_grads: list = []
         with torch.no_grad():
             theta = _expand([own[n].detach() for n in order], m)
-            need_steps = not first_order or adapted is None
+            need_steps = not first_order or adapted is None or bool(self._lr_names)
             for st in (train_steps if need_steps else ()):
                 net = _Net(policy, theta, st.obs)
                 rf = _Reinforce(net, st.actions, st.advantages * st.mask / st.count[:, None],
                                 hessian=not first_order)
                 if not first_order:
                     self.inner.append(rf)
-                theta = [p - self.fast_lr * g if mv else p
-                         for p, g, mv in zip(theta, rf.grad, self._moves)]
+                if self._lr_names:
+                    self._inner_grads.append(rf.grad)
+                theta = [p - a * g if a is not None else p
+                         for p, g, a in zip(theta, rf.grad, self._alpha)]
             if adapted is not None:
                 theta = [adapted[n].detach() for n in order]
             self._theta = theta
@@ -257,31 +282,44 @@ class MLPCurvature:
             self._w_ls = (2.0 / m) * (mask.sum(1) / count)[:, None]
 
     # -- chain rule through the inner steps ------------------------------------------------
-    def _project(self, v: list) -> list:
-        """``P v``: the entries of the parameters the inner steps do not move set to 0."""
-        if self._all_move:
-            return v
-        return [a if mv else torch.zeros_like(a) for a, mv in zip(v, self._moves)]
-
-    def _forward_chain(self, v: list) -> list:
-        # v <- (I - alpha P H) v
-        for rf in self.inner:
-            v = [a - self.fast_lr * b if mv else a
-                 for a, b, mv in zip(v, rf.hvp(v), self._moves)]
+    def _forward_chain(self, v: list, v_lr: list) -> list:
+        # v <- (I - alpha P H_k) v - P g_k (.) v_lr, step by step
+        for k in range(max(len(self.inner), len(self._inner_grads))):
+            if k < len(self.inner):
+                v = [a - s * b if s is not None else a
+                     for a, b, s in zip(v, self.inner[k].hvp(v), self._alpha)]
+            if self._inner_grads:
+                v = list(v)
+                g = self._inner_grads[k]
+                for j, d in zip(self._lr_slots, v_lr):
+                    v[j] = v[j] - g[j] * d
         return v
 
     def _backward_chain(self, w: list) -> torch.Tensor:
-        # w <- (I - alpha H P) w
-        for rf in reversed(self.inner):
-            w = [a - self.fast_lr * b for a, b in zip(w, rf.hvp(self._project(w)))]
-        return torch.cat([w[j].sum(0).reshape(-1) for j in self._perm])
+        # w <- (I - H_k P diag(alpha)) w, and the step size's part -sum_i P g_k (.) w
+        w_lr = [torch.zeros(self._theta[j].shape[1:], dtype=self.mean.dtype)
+                for j in self._lr_slots]
+        for k in reversed(range(max(len(self.inner), len(self._inner_grads)))):
+            if self._inner_grads:
+                g = self._inner_grads[k]
+                for i, j in enumerate(self._lr_slots):
+                    w_lr[i] = w_lr[i] - (g[j] * w[j]).sum(0)
+            if k < len(self.inner):
+                pw = [s * a if s is not None else torch.zeros_like(a)
+                      for a, s in zip(w, self._alpha)]
+                w = [a - b for a, b in zip(w, self.inner[k].hvp(pw))]
+        return torch.cat([w[j].sum(0).reshape(-1) for j in self._perm]
+                         + [x.reshape(-1) for x in w_lr])
 
-    def _unflatten(self, v: torch.Tensor) -> list:
-        parts = v.split(self._sizes)
-        out = [None] * len(parts)
-        for part, j in zip(parts, self._perm):
+    def _unflatten(self, v: torch.Tensor) -> tuple[list, list]:
+        parts = v.split(self._sizes + self._lr_sizes)
+        n = len(self._sizes)
+        out = [None] * n
+        for part, j in zip(parts[:n], self._perm):
             out[j] = part.view(self._theta[j].shape[1:])
-        return _expand(out, self.m)
+        v_lr = [part.view(self._theta[j].shape[1:])
+                for part, j in zip(parts[n:], self._lr_slots)]
+        return _expand(out, self.m), v_lr
 
     @torch.no_grad()
     def grad(self, task_weights: torch.Tensor) -> torch.Tensor:
@@ -294,7 +332,7 @@ class MLPCurvature:
     @torch.no_grad()
     def fvp(self, v: torch.Tensor) -> torch.Tensor:
         """``H v`` for a flat vector ``v`` (the mean KL's Hessian, no damping)."""
-        u = self._forward_chain(self._unflatten(v))
+        u = self._forward_chain(*self._unflatten(v))
         _, rmean = self.post.r_forward(u)
         grads = self.post.backward(rmean.mul_(self._w_mean))[0]
         return self._backward_chain(grads + [self._w_ls * u[-1]])

@@ -151,7 +151,9 @@ def load_policy(path: str, env):
 
 
 def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None):
-    """``steps`` first-order VPG steps on the env's task (MAML's evaluation protocol).
+    """``steps`` first-order VPG steps on the env's task (MAML's evaluation protocol), with
+    the checkpoint's learned step size where it has one (Meta-SGD), else its
+    ``eval_step_sizes`` (or ``fast_lr``).
 
     ``each_step(k, params)``, if given, is called with the parameters after ``k`` steps for
     every ``k`` in ``0..steps`` (the first ``k`` steps of a longer adaptation are the same
@@ -181,10 +183,11 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None):
                            baseline_reg=float(cfg.get("baseline_reg", 1e-5)),
                            normalize_advantages=bool(cfg.get("normalize_advantages", True)),
                            seed=seed)
+    learned = getattr(ckpt, "inner_lr", None)     # Meta-SGD: the step size it learned
     try:
         for k in range(steps):
             eps = sampler.sample(policy, [task], params=params)[0]
-            lr = float(sizes[min(k, len(sizes) - 1)])
+            lr = dict(learned) if learned else float(sizes[min(k, len(sizes) - 1)])
             params = detach_params(adapt(policy, params, eps, lr, first_order=True,
                                          inner_params=inner))
             if each_step is not None:

@@ -8,7 +8,10 @@ Inner loop
     with the REINFORCE surrogate ``L_in = -mean_valid(log pi(a|s) * A)``. :func:`adapt`
     returns new parameter tensors and never writes into the policy; with
     ``first_order=False`` the update keeps its graph (``create_graph=True``) so the
-    meta-gradient differentiates through it.
+    meta-gradient differentiates through it. With ``learn_inner_lr`` (Meta-SGD, Li et al.
+    2017) ``alpha`` is not one number but a meta-parameter of the adapted parameters' shape
+    (``theta' = theta - alpha (.) P grad L_in``, elementwise), initialised to ``fast_lr`` and
+    trained by the outer step together with the policy (:attr:`MAMLTRPO.inner_lr`).
 
 Outer loop
     TRPO on the post-adaptation surrogate
@@ -136,11 +139,16 @@ def inner_param_names(names, inner_params: str = "all") -> tuple:
 
 def _inner_step(params, loss, step_size, first_order, inner_params):
     """``params`` with the named subset moved by ``-step_size * grad loss`` (new tensors for
-    the moved ones; the others are the same tensors)."""
+    the moved ones; the others are the same tensors). ``step_size``: a number, or a mapping
+    from each moved parameter's name to a tensor of its shape (a per-entry step size,
+    Meta-SGD; it broadcasts over a leading task axis)."""
     moved = inner_param_names(params.keys(), inner_params)
     grads = torch.autograd.grad(loss, [params[n] for n in moved],
                                 create_graph=not first_order)
     g = dict(zip(moved, grads))
+    if isinstance(step_size, Mapping):
+        return OrderedDict((n, p - step_size[n] * g[n] if n in g else p)
+                           for n, p in params.items())
     return OrderedDict((n, p - step_size * g[n] if n in g else p) for n, p in params.items())
 
 
@@ -172,14 +180,16 @@ def adapt(policy: GaussianMLPPolicy, params: Optional[Mapping[str, torch.Tensor]
           inner_params: str = "all") -> "OrderedDict[str, torch.Tensor]":
     """One VPG step on one task: ``theta - step_size * P grad inner_loss(theta)``, ``P`` the
     parameters ``inner_params`` names (:data:`INNER_PARAMS`; the others are passed through).
+    ``step_size``: a number >= 0, or (Meta-SGD) a mapping from every moved parameter's name
+    to a finite tensor of that parameter's shape, applied elementwise.
 
     Returns NEW tensors (``params`` and the policy are untouched). ``first_order=False`` keeps
     the graph of the gradient (``create_graph=True``) so the result can be differentiated
     through; ``first_order=True`` treats the gradient as a constant.
     """
-    _check_step(step_size)
     check_inner_params(inner_params)
     params = _require_grad(policy._check(params))
+    check_step_size(step_size, inner_param_names(params.keys(), inner_params), params)
     loss = inner_loss(policy, params, episodes)
     return _inner_step(params, loss, step_size, first_order, inner_params)
 
@@ -190,18 +200,48 @@ def adapt_stacked(policy: GaussianMLPPolicy, stacked: Mapping[str, torch.Tensor]
                   ) -> "OrderedDict[str, torch.Tensor]":
     """One VPG step on each of ``M`` tasks at once (stacked parameters in and out; the
     parameters ``inner_params`` names move, see :func:`adapt`)."""
-    _check_step(step_size)
     check_inner_params(inner_params)
     st = _as_stacked(episodes, policy.dtype)
     stacked = _require_grad(stacked)
+    check_step_size(step_size, inner_param_names(stacked.keys(), inner_params), stacked,
+                    stacked_params=True)
     losses = inner_losses_stacked(policy, stacked, st)
     return _inner_step(stacked, losses.sum(), step_size, first_order, inner_params)
 
 
-def _check_step(step_size: float) -> None:
-    if not (isinstance(step_size, (int, float)) and math.isfinite(step_size)
-            and step_size >= 0):
-        raise ValueError(f"step_size must be a finite number >= 0, got {step_size!r}")
+def check_step_size(step_size, moved: Sequence[str] = (), params=None,
+                    stacked_params: bool = False) -> None:
+    """A step size is a finite number >= 0 or, per entry, a mapping from each moved
+    parameter's name to a finite tensor of that parameter's shape; else ValueError."""
+    if isinstance(step_size, Mapping):
+        names = sorted(step_size)
+        if names != sorted(moved):
+            raise ValueError(f"a per-entry step size needs one tensor for each adapted "
+                             f"parameter ({', '.join(moved)}), got {', '.join(names)}")
+        for n in moved:
+            a = step_size[n]
+            if not isinstance(a, torch.Tensor) or not bool(torch.isfinite(a).all()):
+                raise ValueError(f"step size of {n!r} must be a finite tensor, got {a!r}")
+            if params is not None:
+                shape = tuple(params[n].shape[1:] if stacked_params else params[n].shape)
+                if tuple(a.shape) != shape:
+                    raise ValueError(f"step size of {n!r} has shape {tuple(a.shape)}, the "
+                                     f"parameter {shape}")
+        return
+    if isinstance(step_size, bool) or not (isinstance(step_size, (int, float))
+                                           and math.isfinite(step_size) and step_size >= 0):
+        raise ValueError(f"step_size must be a finite number >= 0 (or a per-entry mapping), "
+                         f"got {step_size!r}")
+
+
+def initial_inner_lr(policy: GaussianMLPPolicy, inner_params: str, fast_lr: float
+                     ) -> "OrderedDict[str, torch.Tensor]":
+    """Meta-SGD's initial step size: ``fast_lr`` in every entry of every parameter the inner
+    step moves (leaf tensors that require grad, in the policy's parameter order)."""
+    check_step_size(fast_lr)
+    own = policy.params()
+    return OrderedDict((n, torch.full_like(own[n].detach(), float(fast_lr)).requires_grad_())
+                       for n in inner_param_names(own.keys(), inner_params))
 
 
 def _normalize_train(train_episodes) -> list[list[EpisodeBatch]]:
@@ -253,14 +293,25 @@ class MAMLTRPO:
     inner_params:
         Which parameters the inner step adapts (:data:`INNER_PARAMS`: ``'all'`` default,
         ``'mu_bias'``, ``'mu_bias_log_std'``); the outer step updates every parameter.
+    learn_inner_lr:
+        Meta-SGD (Li et al. 2017; default False): the inner step size is a meta-parameter
+        :attr:`inner_lr`, one entry per entry of the adapted parameters, initialised to
+        ``fast_lr`` (or given as ``inner_lr``) and updated by the TRPO step together with the
+        policy (its trust region covers both; the exact ``'fisher'`` curvature includes it).
+        Ignored without inner steps.
+    inner_lr:
+        The learned step size to start from (a mapping name -> tensor of the parameter's
+        shape, e.g. a checkpoint's :attr:`~aedist_ros.learn.checkpoint.Checkpoint.inner_lr`);
+        only with ``learn_inner_lr``.
     """
 
     def __init__(self, policy: GaussianMLPPolicy, fast_lr: float = 0.1,
                  num_inner_steps: int = 1, first_order: bool = False, max_kl: float = 0.01,
                  cg_iters: int = 10, cg_damping: float = 1e-5, ls_backtrack_ratio: float = 0.8,
                  ls_max_steps: int = 15, hvp_method: str = "fisher",
-                 inner_params: str = "all") -> None:
-        _check_step(fast_lr)
+                 inner_params: str = "all", learn_inner_lr: bool = False,
+                 inner_lr: Optional[Mapping[str, torch.Tensor]] = None) -> None:
+        check_step_size(fast_lr)
         check_inner_params(inner_params)
         inner_param_names(policy.param_names(), inner_params)
         if isinstance(num_inner_steps, bool) or not isinstance(num_inner_steps, int) \
@@ -286,6 +337,33 @@ class MAMLTRPO:
         self.ls_max_steps = int(ls_max_steps)
         self.hvp_method = hvp_method
         self.inner_params = inner_params
+        if not isinstance(learn_inner_lr, bool):
+            raise ValueError(f"learn_inner_lr must be true or false, got {learn_inner_lr!r}")
+        if inner_lr is not None and not learn_inner_lr:
+            raise ValueError("inner_lr (a learned step size) needs learn_inner_lr=True")
+        #: Meta-SGD's learned per-entry inner step size (name -> tensor of the adapted
+        #: parameter's shape, leaf tensors that the TRPO step updates), or None: ``fast_lr``
+        self.inner_lr: Optional[OrderedDict[str, torch.Tensor]] = None
+        if learn_inner_lr and self.num_inner_steps > 0:
+            self.inner_lr = initial_inner_lr(policy, inner_params, fast_lr)
+            if inner_lr is not None:
+                own = policy.params()
+                moved = inner_param_names(own.keys(), inner_params)
+                check_step_size(dict(inner_lr), moved, own)
+                with torch.no_grad():
+                    for n, a in self.inner_lr.items():
+                        a.copy_(inner_lr[n].to(a.dtype))
+
+    @property
+    def step_size(self):
+        """The inner step size: :attr:`inner_lr` when learned, else ``fast_lr``."""
+        return self.fast_lr if self.inner_lr is None else self.inner_lr
+
+    def meta_parameters(self) -> list:
+        """What the TRPO step updates, in flat-vector order: the policy's parameters, then
+        :attr:`inner_lr`'s tensors when learned."""
+        extra = [] if self.inner_lr is None else list(self.inner_lr.values())
+        return list(self.policy.parameters()) + extra
 
     @classmethod
     def from_config(cls, policy: GaussianMLPPolicy, config: Any,
@@ -293,13 +371,15 @@ class MAMLTRPO:
         """The optimiser a config describes: the TRPO settings of
         :class:`~aedist_ros.learn.config.PolicyTRPOSpec` and, where the config has them, the
         inner step's (``fast_lr``, ``num_inner_steps``, ``first_order``, ``inner_params``; a
-        config without them is plain TRPO). ``num_inner_steps`` overrides the config's."""
+        config without them is plain TRPO; ``learn_inner_lr`` too). ``num_inner_steps``
+        overrides the config's."""
         steps = getattr(config, "num_inner_steps", 0) if num_inner_steps is None \
             else num_inner_steps
         return cls(policy, getattr(config, "fast_lr", 0.1), steps,
                    getattr(config, "first_order", False), config.max_kl, config.cg_iters,
                    config.cg_damping, config.ls_backtrack_ratio, config.ls_max_steps,
-                   config.hvp_method, getattr(config, "inner_params", "all"))
+                   config.hvp_method, getattr(config, "inner_params", "all"),
+                   bool(getattr(config, "learn_inner_lr", False)))
 
     @property
     def uses_curvature(self) -> bool:
@@ -313,7 +393,7 @@ class MAMLTRPO:
               ) -> "OrderedDict[str, torch.Tensor]":
         """One inner step on one task (see :func:`adapt`); defaults from the constructor."""
         return adapt(self.policy, params, episodes,
-                     self.fast_lr if step_size is None else step_size,
+                     self.step_size if step_size is None else step_size,
                      self.first_order if first_order is None else first_order,
                      self.inner_params)
 
@@ -322,7 +402,7 @@ class MAMLTRPO:
                    ) -> "OrderedDict[str, torch.Tensor]":
         """One inner step for all tasks from stacked parameters (used between samplings)."""
         fo = self.first_order if first_order is None else first_order
-        return adapt_stacked(self.policy, stacked, episodes, self.fast_lr, fo,
+        return adapt_stacked(self.policy, stacked, episodes, self.step_size, fo,
                              self.inner_params)
 
     def adapt_tasks(self, train_episodes, params: Optional[Mapping[str, torch.Tensor]] = None,
@@ -453,7 +533,7 @@ class MAMLTRPO:
         ``expected_improvement``.
         """
         policy = self.policy
-        params = list(policy.parameters())
+        params = self.meta_parameters()
         n_steps = len(_normalize_train(train_episodes))
         if n_steps != self.num_inner_steps:
             raise ValueError(f"train_episodes holds {n_steps} inner step(s) of episodes, this "
@@ -465,7 +545,8 @@ class MAMLTRPO:
             train = [_as_stacked(e, policy.dtype) for e in _normalize_train(train_episodes)]
             cur = MLPCurvature(policy, train, valid, self.fast_lr, self.first_order, adapted,
                                moved=inner_param_names(policy.param_names(),
-                                                       self.inner_params))
+                                                       self.inner_params),
+                               inner_lr=self.inner_lr)
             with torch.no_grad():
                 loss, _, _, old, _ = self._objective(cur.adapted, valid, None, weights)
             g = cur.grad(weights)
@@ -514,7 +595,8 @@ def evaluate_adaptation(policy: GaussianMLPPolicy, sampler: BatchSampler, tasks,
     parameters ``inner_params`` names, as in training).
 
     Step ``k`` (0-based) uses ``step_sizes[k]`` (the last entry repeats: 0.1 first, 0.05
-    after, as in the reference). Each step resamples ``sampler.trajs_per_task`` trajectories
+    after, as in the reference; an entry may be a learned per-entry step size, see
+    :func:`step_size_at`). Each step resamples ``sampler.trajs_per_task`` trajectories
     with the current adapted policy. Returns ``(num_steps + 1, len(tasks))``.
     """
     tasks = list(tasks)
@@ -529,9 +611,18 @@ def evaluate_adaptation(policy: GaussianMLPPolicy, sampler: BatchSampler, tasks,
         eps = sampler.sample(policy, tasks, params=p)
         out[k] = [e.mean_return() for e in eps]
         if k < num_steps:
-            lr = float(step_sizes[min(k, len(step_sizes) - 1)])
             with torch.enable_grad():
-                p = adapt_stacked(policy, p, eps, lr, first_order=True,
-                                  inner_params=inner_params)
+                p = adapt_stacked(policy, p, eps, step_size_at(step_sizes, k),
+                                  first_order=True, inner_params=inner_params)
             p = OrderedDict((n, v.detach()) for n, v in p.items())
     return out
+
+
+def step_size_at(step_sizes: Sequence, k: int):
+    """Step size of the ``k``-th (0-based) adaptation step: ``step_sizes[k]``, the last entry
+    repeating; an entry is a number or a per-entry mapping (a learned Meta-SGD step size,
+    passed on detached)."""
+    a = step_sizes[min(k, len(step_sizes) - 1)]
+    if isinstance(a, Mapping):
+        return OrderedDict((n, v.detach()) for n, v in a.items())
+    return float(a)

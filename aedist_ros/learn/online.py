@@ -10,12 +10,14 @@ modified (``adapt`` returns new tensors).
 from __future__ import annotations
 
 import zlib
+from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Mapping, Optional
 
 import numpy as np
+import torch
 
-from aedist_ros.learn.maml import adapt, inner_param_names
+from aedist_ros.learn.maml import check_step_size, adapt, inner_param_names
 from aedist_ros.learn.policy import GaussianMLPPolicy, detach_params
 from aedist_ros.learn.sampler import EpisodeBatch
 
@@ -93,13 +95,22 @@ class OnlineAdapter:
     deterministic: serve the mean action.
     inner_params: which parameters a step adapts (:data:`aedist_ros.learn.maml.INNER_PARAMS`;
     the meta-policy's training config says which, ``'all'`` by default).
+    inner_lr: a learned per-entry step size (Meta-SGD: a checkpoint's ``inner_lr``, name ->
+    tensor of the parameter's shape); every step then uses it and ``step_size`` is unused
+    (events report its mean entry as ``alpha``). Default None.
     """
 
     def __init__(self, policy: GaussianMLPPolicy, adapt_after: int = 2, max_steps: int = 1,
                  step_size: float = 0.1, gamma: float = 0.99, gae_lambda: float = 1.0,
-                 seed: int = 0, deterministic: bool = False, inner_params: str = "all") -> None:
-        inner_param_names(policy.param_names(), inner_params)
+                 seed: int = 0, deterministic: bool = False, inner_params: str = "all",
+                 inner_lr: Optional[Mapping[str, torch.Tensor]] = None) -> None:
+        moved = inner_param_names(policy.param_names(), inner_params)
         self.inner_params = inner_params
+        self.inner_lr = None
+        if inner_lr:
+            check_step_size(dict(inner_lr), moved, policy.params())
+            self.inner_lr = OrderedDict((n, inner_lr[n].detach().to(policy.dtype))
+                                        for n in moved)
         if adapt_after < 0 or max_steps < 1 or not step_size > 0:
             raise ValueError(f"need adapt_after >= 0, max_steps >= 1 and step_size > 0; got "
                              f"{adapt_after}, {max_steps}, {step_size}")
@@ -187,9 +198,13 @@ class OnlineAdapter:
     def _adapt(self, task: str, st: _TaskState) -> AdaptEvent:
         episodes, st.done_episodes = st.done_episodes, []
         alpha = self.step_size if st.steps_taken == 0 else self.step_size / 2
+        step = alpha
+        if self.inner_lr is not None:
+            step = self.inner_lr
+            alpha = float(torch.cat([a.reshape(-1) for a in step.values()]).mean())
         batch = self._batch(episodes)
         base = st.params if st.params is not None else self.policy.params()
-        new = adapt(self.policy, base, batch, step_size=alpha, first_order=True,
+        new = adapt(self.policy, base, batch, step_size=step, first_order=True,
                     inner_params=self.inner_params)
         st.params = detach_params(new)
         st.fast = None

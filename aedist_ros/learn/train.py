@@ -114,10 +114,15 @@ class Trainer:
         self.policy = make_policy(config.policy_class, self.sampler.obs_dim,
                                   self.sampler.act_dim, config.hidden_sizes, config.activation,
                                   config.init_std, config.env_kwargs)
+        init_lr = None
         if config.init_checkpoint:
-            load_checkpoint(config.init_checkpoint, self.policy)
+            init = load_checkpoint(config.init_checkpoint, self.policy)
+            if config.learn_inner_lr and init.inner_lr:
+                init_lr = init.inner_lr     # Meta-SGD from a Meta-SGD checkpoint: its step
         self.num_inner_steps = 0 if config.algo == "pretrain" else config.num_inner_steps
         self.maml = MAMLTRPO.from_config(self.policy, config, self.num_inner_steps)
+        if init_lr is not None and self.maml.inner_lr is not None:
+            self._load_inner_lr(init_lr, config.init_checkpoint)
         self.eval_tasks = self.sampler.sample_tasks(config.eval_num_tasks,
                                                     make_rng(s_eval_tasks))
         self._eval_sampler: Optional[BatchSampler] = None
@@ -206,6 +211,10 @@ class Trainer:
                "weight_mean": float(np.mean(weights)) if weights is not None else 1.0,
                "time_sample": round(t_sample, 4), "time_inner": round(t_inner, 4),
                "time_outer": round(t_outer, 4)}
+        if self.maml.inner_lr is not None:   # Meta-SGD: where the learned step size stands
+            lr = torch.cat([a.detach().reshape(-1) for a in self.maml.inner_lr.values()])
+            row.update(inner_lr_mean=float(lr.mean()), inner_lr_min=float(lr.min()),
+                       inner_lr_max=float(lr.max()))
         stats = dict(stats)
         stats.update(row)
         stats.update(pre_returns=pre, post_returns=post, task_weights=weights,
@@ -279,9 +288,10 @@ class Trainer:
                 num_workers=self.num_workers)
         self._eval_sampler.rng = make_rng(self._eval_seed)
         k = cfg.eval_inner_steps if num_steps is None else int(num_steps)
+        sizes = cfg.eval_step_sizes if self.maml.inner_lr is None else [self.maml.inner_lr]
         res = evaluate_adaptation(self.policy, self._eval_sampler,
                                   self.eval_tasks if tasks is None else tasks, k,
-                                  cfg.eval_step_sizes, inner_params=cfg.inner_params)
+                                  sizes, inner_params=cfg.inner_params)
         if tasks is None:
             row = {"iteration": self.iteration, "env_steps": self.env_steps}
             row.update({f"return_step{j}": float(res[j].mean()) for j in range(k + 1)})
@@ -306,7 +316,19 @@ class Trainer:
         """Write ``checkpoints/<name>.safetensors``."""
         return save_checkpoint(self.checkpoint_dir / f"{name}.safetensors", self.policy,
                                self.config, self.state_dict(),
-                               {"task": self.task_rng, "sampler": self.sampler.rng})
+                               {"task": self.task_rng, "sampler": self.sampler.rng},
+                               inner_lr=self.maml.inner_lr)
+
+    def _load_inner_lr(self, saved, path) -> None:
+        """Copy a checkpoint's learned inner step size into :attr:`maml`'s."""
+        own = self.maml.inner_lr
+        if sorted(saved) != sorted(own) or any(tuple(saved[n].shape) != tuple(a.shape)
+                                               for n, a in own.items()):
+            raise CheckpointError(f"checkpoint {str(path)!r} has a learned inner step size "
+                                  f"for {sorted(saved)}; this run adapts {sorted(own)}")
+        with torch.no_grad():
+            for n, a in own.items():
+                a.copy_(saved[n].to(a.dtype))
 
     def _resume(self) -> None:
         path = self.checkpoint_dir / "last.safetensors"
@@ -318,6 +340,11 @@ class Trainer:
                 f"cannot resume {str(path)!r} with a different config: {diff} differ "
                 f"(only {', '.join(RESUMABLE_FIELDS)} may change on resume)")
         ckpt.load_into(self.policy)
+        if self.maml.inner_lr is not None:
+            if not ckpt.inner_lr:
+                raise CheckpointError(f"checkpoint {str(path)!r} lacks the learned inner step "
+                                      "size (inner_lr.* tensors) of this Meta-SGD run")
+            self._load_inner_lr(ckpt.inner_lr, path)
         for name, gen in (("task", self.task_rng), ("sampler", self.sampler.rng)):
             if name not in ckpt.rng_states:
                 raise CheckpointError(f"checkpoint {str(path)!r} lacks the rng state {name!r}")

@@ -53,7 +53,8 @@ class PolicyNode(Node):
             max_steps=int(cfg["adapt_steps"]), step_size=float(cfg["adapt_step_size"]),
             gamma=(mconf or MAMLConfig).gamma, gae_lambda=(mconf or MAMLConfig).gae_lambda,
             seed=int(cfg["seed"]), deterministic=bool(cfg["deterministic"]),
-            inner_params=getattr(mconf, "inner_params", "all"))
+            inner_params=getattr(mconf, "inner_params", "all"),
+            inner_lr=ckpt.inner_lr or None)
         self.family = mconf.family if mconf else ""
         self.dropped = 0
         self.served = 0
