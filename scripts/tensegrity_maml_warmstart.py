@@ -9,12 +9,16 @@ what the meta-iterations added. Usage::
     .venv/bin/python scripts/tensegrity_maml_warmstart.py --preset tensegrity_locomotion_bias \\
         --init results/tensegrity_locomotion/search/gait_10.safetensors \\
         --out results/tensegrity_locomotion/meta/warmstart_bias.safetensors
+
+``--set KEY=VALUE`` (repeatable) overrides a config key as ``train_maml --set`` does, e.g.
+``--set fast_lr=1 --set "eval_step_sizes=[1]"`` with ``--init`` a trained meta-policy: that
+meta-policy under another inner step size (what a step size alone changes).
 """
 import argparse
 import sys
 import tempfile
 
-from aedist_ros.learn.config import ConfigError, load_preset
+from aedist_ros.learn.config import ConfigError, load_preset, parse_overrides
 from aedist_ros.learn.train import Trainer
 
 
@@ -23,9 +27,12 @@ def main(argv=None) -> int:
     p.add_argument("--preset", required=True)
     p.add_argument("--init", required=True, help="warm-start checkpoint (init_checkpoint)")
     p.add_argument("--out", required=True, help="checkpoint to write (.safetensors)")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="override a config key (YAML value); repeatable")
     a = p.parse_args(argv)
     try:
-        cfg = load_preset(a.preset, {"init_checkpoint": a.init, "num_workers": 1})
+        over = parse_overrides(a.overrides)
+        cfg = load_preset(a.preset, {**over, "init_checkpoint": a.init, "num_workers": 1})
     except (ConfigError, OSError) as exc:
         print(f"tensegrity_maml_warmstart: error: {exc}", file=sys.stderr)
         return 2
