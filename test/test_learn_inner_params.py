@@ -106,22 +106,34 @@ def test_fisher_curvature_equals_autograd_for_the_subset(subset, steps, first_or
     maml = MAMLTRPO(pol, fast_lr=0.3, num_inner_steps=steps, first_order=first_order,
                     cg_damping=0.0, inner_params=subset)
     train, valid = episodes(steps, seed=2)
-    params = list(pol.parameters())
+    check_curvature_equals_autograd(maml, train, valid, list(pol.parameters()))
+
+
+def check_curvature_equals_autograd(maml, train, valid, params, given_adapted=(False,)):
+    """MLPCurvature's adapted parameters, meta-gradient (task weights 1, 0.4, 2.5) and KL
+    products in ``params`` equal autograd's (``fisher_autograd``) for ``maml`` on these
+    episodes; with ``given_adapted`` True, also when it is handed the adapted parameters."""
+    pol = maml.policy
     weights = torch.tensor([1.0, 0.4, 2.5], dtype=torch.float64)
     ad = maml.adapt_tasks(train, num_tasks=3)
     loss, _, _, _, post = maml._objective(ad, valid, None, weights)
     g_ref = flat_grad(loss, params, retain_graph=True)
     hvp_ref = maml.kl_hvp(ad, valid, params, "fisher_autograd", post=post)
-    cur = MLPCurvature(pol, [StackedEpisodes.from_list(e, torch.float64) for e in train],
-                       StackedEpisodes.from_list(valid, torch.float64), 0.3, first_order,
-                       moved=inner_param_names(pol.param_names(), subset))
-    for name, a in ad.items():
-        assert torch.allclose(cur.adapted[name], a.detach(), rtol=0, atol=1e-13), name
-    assert torch.allclose(cur.grad(weights), g_ref, rtol=1e-10, atol=1e-13)
-    gen = torch.Generator().manual_seed(1)
-    for _ in range(2):
-        v = torch.randn(g_ref.numel(), dtype=torch.float64, generator=gen)
-        assert torch.allclose(cur.fvp(v), hvp_ref(v), rtol=1e-10, atol=1e-12)
+    for given in given_adapted:
+        cur = MLPCurvature(pol, [StackedEpisodes.from_list(e, torch.float64) for e in train],
+                           StackedEpisodes.from_list(valid, torch.float64), maml.fast_lr,
+                           maml.first_order,
+                           adapted=OrderedDict((k, v.detach()) for k, v in ad.items())
+                           if given else None,
+                           moved=inner_param_names(pol.param_names(), maml.inner_params),
+                           inner_lr=maml.inner_lr)
+        for name, a in ad.items():
+            assert torch.allclose(cur.adapted[name], a.detach(), rtol=0, atol=1e-13), name
+        assert torch.allclose(cur.grad(weights), g_ref, rtol=1e-10, atol=1e-13)
+        gen = torch.Generator().manual_seed(1)
+        for _ in range(2):
+            v = torch.randn(g_ref.numel(), dtype=torch.float64, generator=gen)
+            assert torch.allclose(cur.fvp(v), hvp_ref(v), rtol=1e-10, atol=1e-12)
 
 
 def test_trpo_step_same_with_fisher_and_fisher_autograd():

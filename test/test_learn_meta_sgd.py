@@ -13,20 +13,12 @@ import torch
 
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from aedist_ros.learn.config import ConfigError, MAMLConfig
-from aedist_ros.learn.curvature import MLPCurvature
-from aedist_ros.learn.maml import (MAMLTRPO, StackedEpisodes, adapt, adapt_stacked,
-                                   check_step_size, inner_param_names)
-from aedist_ros.learn.policy import GaussianMLPPolicy
+from aedist_ros.learn.maml import MAMLTRPO, adapt, adapt_stacked, check_step_size
 from aedist_ros.learn.trpo import flat, flat_grad
 from test_learn_curvature import episodes  # the same toy episodes
+from test_learn_inner_params import check_curvature_equals_autograd, policy
 
 torch.set_num_threads(1)
-
-
-def policy(seed=0, activation="tanh"):
-    torch.manual_seed(seed)
-    return GaussianMLPPolicy(3, 2, hidden=(6, 5), activation=activation,
-                             init_std=0.8).double()
 
 
 def meta_sgd(pol, subset, steps=1, first_order=False, seed=0, **kw):
@@ -107,24 +99,8 @@ def test_fisher_curvature_equals_autograd_with_the_step_size(subset, steps, firs
     pol = policy(2, activation)
     maml = meta_sgd(pol, subset, steps, first_order, seed=3, cg_damping=0.0)
     train, valid = episodes(steps, seed=2)
-    params = maml.meta_parameters()
-    weights = torch.tensor([1.0, 0.4, 2.5], dtype=torch.float64)
-    ad = maml.adapt_tasks(train, num_tasks=3)
-    loss, _, _, _, post = maml._objective(ad, valid, None, weights)
-    g_ref = flat_grad(loss, params, retain_graph=True)
-    hvp_ref = maml.kl_hvp(ad, valid, params, "fisher_autograd", post=post)
-    for given in (None, OrderedDict((k, v.detach()) for k, v in ad.items())):
-        cur = MLPCurvature(pol, [StackedEpisodes.from_list(e, torch.float64) for e in train],
-                           StackedEpisodes.from_list(valid, torch.float64), 0.3, first_order,
-                           adapted=given, moved=inner_param_names(pol.param_names(), subset),
-                           inner_lr=maml.inner_lr)
-        for name, a in ad.items():
-            assert torch.allclose(cur.adapted[name], a.detach(), rtol=0, atol=1e-13), name
-        assert torch.allclose(cur.grad(weights), g_ref, rtol=1e-10, atol=1e-13)
-        gen = torch.Generator().manual_seed(1)
-        for _ in range(2):
-            v = torch.randn(g_ref.numel(), dtype=torch.float64, generator=gen)
-            assert torch.allclose(cur.fvp(v), hvp_ref(v), rtol=1e-10, atol=1e-12)
+    check_curvature_equals_autograd(maml, train, valid, maml.meta_parameters(),
+                                    given_adapted=(False, True))
 
 
 def test_trpo_step_same_with_fisher_and_fisher_autograd_and_moves_the_step_size():
