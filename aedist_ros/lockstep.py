@@ -271,8 +271,8 @@ class LockstepEngine:
 
     def _emit_clock(self) -> None:
         """Emit the slowest unfinished task's sim time if it advanced (the module docstring)."""
-        t = min(x.sim_time for x in self.slots if not x.finished) \
-            if not self.finished else max(x.sim_time for x in self.slots)
+        live = [x.sim_time for x in self.slots if not x.finished]
+        t = min(live) if live else max(x.sim_time for x in self.slots)
         if self._clock_out is None or t > self._clock_out:
             self._clock_out = t
             self.emit("clock", t)
