@@ -202,11 +202,18 @@ def test_subscribers_of_per_step_topics_keep_all():
 
 def test_refilled_message_serialises_like_a_fresh_one():
     pytest.importorskip("rclpy")
-    from rclpy.serialization import serialize_message
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Float64MultiArray
     reused = None
     for label, data in (("aedist/observation/1;task=a", np.arange(5.0)),
                         ("aedist/reward/1;task=b;terms=x,y", np.array([1.0, 2.0, -0.5])),
                         ("aedist/observation/1;task=a", np.zeros(0))):
         reused = codec.to_msg(label, data, reused)
-        assert serialize_message(reused) == serialize_message(codec.to_msg(label, data))
+        fresh = codec.to_msg(label, data)
+        # compared decoded, not byte for byte: the CDR alignment padding before the float64
+        # array is whatever was in Fast-CDR's buffer (not zeroed), so two serialisations of
+        # one message may differ there
+        wire = serialize_message(reused)
+        assert len(wire) == len(serialize_message(fresh))
+        assert deserialize_message(wire, Float64MultiArray) == fresh
         assert len(reused.layout.dim) == 1
