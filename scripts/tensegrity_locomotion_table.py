@@ -12,6 +12,8 @@ root)::
 ``--only-meta maml_bias_s0`` evaluates only those meta-policies of ``meta/`` (0-3 steps at
 each incline) and merges their columns into the existing ``table.json`` (every other number
 kept as it is); the summaries of every meta-policy are recomputed from the merged rows.
+``--adapt-seeds N`` adapts each of them with N sampler seeds per incline: the columns hold the
+seed means and each seed's run, the summary the one-step share per seed with its 95 % interval.
 
 Rows: ``scripted`` (the open-loop tuned gait of ``tensegrity_demo``), ``landing_zero`` (the
 gait-residual policy at initialisation: the scripted pattern and timing under landing control,
@@ -121,18 +123,46 @@ def incline_row(inc, out, ex, found, init, metas, episodes) -> dict:
     return row
 
 
-def meta_columns(inc, metas, episodes) -> dict:
-    """The ``meta:<stem>`` columns of one incline (0-3 adaptation steps; the mean-action
-    speeds of ``evaluate_policy --adapt-steps K`` for K = 0..3, from one 3-step adaptation:
-    :func:`~aedist_ros.learn.evaluate.evaluate_steps`; no sampled episodes)."""
+#: Adaptation seed j of ``--adapt-seeds`` is ``ADAPT_SEED_STRIDE * j``: seed 0 is the one
+#: every earlier column used, and the evaluation episodes' reset seeds (seed .. seed +
+#: episodes - 1) of different adaptation seeds do not overlap.
+ADAPT_SEED_STRIDE = 1000
+
+
+def adapt_run(inc, meta, episodes, seed) -> dict:
+    """One 3-step adaptation of ``meta`` at incline ``inc`` with sampler seed ``seed``: the
+    mean-action speeds of ``evaluate_policy --adapt-steps K`` for K = 0..3
+    (:func:`~aedist_ros.learn.evaluate.evaluate_steps`; no sampled episodes)."""
     task = f"tensegrity_incline:incline={inc:g}"
-    cols = {}
-    for meta in metas:
-        cols[f"meta:{meta.stem}"] = {
-            str(k): speed_row(res)
-            for k, res in enumerate(evaluate_steps(str(meta), ENV, task, KWARGS, 3, episodes))}
-    print(json.dumps({"incline_deg": inc, **cols}), file=sys.stderr, flush=True)
-    return cols
+    res = evaluate_steps(str(meta), ENV, task, KWARGS, 3, episodes, seed=seed)
+    row = {str(k): speed_row(r) for k, r in enumerate(res)}
+    print(json.dumps({"incline_deg": inc, "meta": meta.stem, "seed": seed, **row}),
+          file=sys.stderr, flush=True)
+    return row
+
+
+def mean_rows(rows: list[dict]) -> dict:
+    """The mean of several :func:`speed_row` dicts (``nan``: any of them)."""
+    out = {}
+    for key in rows[0]:
+        vals = [r[key] for r in rows]
+        if key == "nan":
+            out[key] = any(vals)
+        elif any(v is None for v in vals):
+            out[key] = None
+        else:
+            out[key] = float(np.mean(vals))
+    return out
+
+
+def meta_column(runs: list[dict], seeds: list[int]) -> dict:
+    """The ``meta:<stem>`` column of one incline from its adaptation runs, one per seed: the
+    seed-averaged speeds under "0".."3" and, with several seeds, each run under "by_seed"."""
+    col = {str(k): mean_rows([r[str(k)] for r in runs]) for k in range(4)}
+    if len(runs) > 1:
+        col["adapt_seeds"] = seeds
+        col["by_seed"] = runs
+    return col
 
 
 def only_meta(out: Path, args, all_metas: list[Path]) -> int:
@@ -157,15 +187,20 @@ def only_meta(out: Path, args, all_metas: list[Path]) -> int:
         print(f"tensegrity_locomotion_table: --only-meta: inclines {unknown} have no row in "
               f"{table_path}", file=sys.stderr)
         return 2
-    jobs = [(inc, metas, table["episodes"]) for inc in args.inclines]
+    seeds = [ADAPT_SEED_STRIDE * j for j in range(args.adapt_seeds)]
+    jobs = [(inc, meta, table["episodes"], seed)
+            for inc in args.inclines for meta in metas for seed in seeds]
     if args.jobs > 1:
         from multiprocessing import Pool
         with Pool(args.jobs) as pool:
-            cols = pool.starmap(meta_columns, jobs)
+            runs = pool.starmap(adapt_run, jobs)
     else:
-        cols = [meta_columns(*j) for j in jobs]
-    for inc, c in zip(args.inclines, cols):
-        rows[inc].update(c)
+        runs = [adapt_run(*j) for j in jobs]
+    by_key = {}
+    for (inc, meta, _, _), run in zip(jobs, runs):
+        by_key.setdefault((inc, meta.stem), []).append(run)
+    for (inc, stem), got in by_key.items():
+        rows[inc][f"meta:{stem}"] = meta_column(got, seeds)
     present = [m for m in all_metas if any(f"meta:{m.stem}" in r for r in table["rows"])]
     table["meta_summary"] = {m.stem: meta_summary(table["rows"], m) for m in present}
     table_path.write_text(json.dumps(table, indent=2) + "\n")
@@ -185,7 +220,12 @@ def main(argv=None) -> int:
     p.add_argument("--only-meta", nargs="+", metavar="STEM",
                    help="evaluate only these meta-policies of meta/ and merge them into the "
                         "existing table.json")
+    p.add_argument("--adapt-seeds", type=int, default=1, metavar="N",
+                   help="with --only-meta: adapt each meta-policy with N sampler seeds (0, "
+                        f"{ADAPT_SEED_STRIDE}, ...) per incline and average (default 1: seed 0)")
     args = p.parse_args(argv)
+    if args.adapt_seeds < 1:
+        p.error(f"--adapt-seeds must be >= 1, got {args.adapt_seeds}")
     out = Path(args.out)
     if args.only_meta:
         metas = sorted((out / "meta").glob("*.safetensors")) if (out / "meta").is_dir() else []
@@ -229,10 +269,32 @@ def meta_summary(rows: list[dict], meta: Path) -> dict:
     expert = float(np.mean([r["expert"]["speed_bar_lengths_s"] for r in inside]))
     gap = expert - steps[0]
     share = (steps[1] - steps[0]) / gap if gap > 0 else None
-    return {"training_range_deg": [low, high], "inclines": [r["incline_deg"] for r in inside],
-            "mean_speed_by_steps": steps, "mean_expert_speed": expert,
-            "share_of_gap_closed_by_one_step": share, "target_share": 0.5,
-            "target_met": share is not None and share >= 0.5}
+    out = {"training_range_deg": [low, high], "inclines": [r["incline_deg"] for r in inside],
+           "mean_speed_by_steps": steps, "mean_expert_speed": expert,
+           "share_of_gap_closed_by_one_step": share, "target_share": 0.5,
+           "target_met": share is not None and share >= 0.5}
+    seeds = {tuple(r[key].get("adapt_seeds", ())) for r in inside}
+    if len(seeds) == 1 and len(next(iter(seeds))) > 1:
+        out.update(seed_spread(inside, key, expert, list(next(iter(seeds)))))
+    return out
+
+
+def seed_spread(inside: list[dict], key: str, expert: float, seeds: list[int]) -> dict:
+    """The one-step share per adaptation seed (each seed's mean over the inclines), its mean,
+    standard error and a 95 % t interval over the seeds: how far the figure moves with the
+    sampled episodes of the adaptation alone."""
+    from scipy import stats
+    shares = []
+    for j in range(len(seeds)):
+        s0 = float(np.mean([r[key]["by_seed"][j]["0"]["speed_bar_lengths_s"] for r in inside]))
+        s1 = float(np.mean([r[key]["by_seed"][j]["1"]["speed_bar_lengths_s"] for r in inside]))
+        shares.append((s1 - s0) / (expert - s0) if expert > s0 else float("nan"))
+    a = np.asarray(shares)
+    se = float(a.std(ddof=1) / np.sqrt(a.size))
+    half = float(stats.t.ppf(0.975, a.size - 1) * se)
+    return {"adapt_seeds": seeds, "share_by_seed": shares, "share_seed_mean": float(a.mean()),
+            "share_seed_standard_error": se,
+            "share_seed_ci95": [float(a.mean()) - half, float(a.mean()) + half]}
 
 
 def write_markdown(out: Path, table: dict) -> None:
@@ -289,6 +351,12 @@ def meta_markdown(table: dict, metas: list[str]) -> str:
                 + f"; experts {m['mean_expert_speed']:.3f}; one step closes "
                 f"{f(m['share_of_gap_closed_by_one_step'])} of the gap (target 0.5: "
                 f"{'met' if m['target_met'] else 'not met'}).")
+            if "share_by_seed" in m:
+                lines.append(
+                    f"Over {len(m['adapt_seeds'])} adaptation seeds (each seed's own mean): "
+                    + ", ".join(f"{v:.3f}" for v in m["share_by_seed"])
+                    + f"; mean {m['share_seed_mean']:.3f}, 95 % interval "
+                    f"[{m['share_seed_ci95'][0]:.3f}, {m['share_seed_ci95'][1]:.3f}].")
         text += "\n".join(lines) + "\n"
     return text
 

@@ -11,6 +11,7 @@
 # PRESET=tensegrity_locomotion_bias NAME=bias: another preset (params/maml/<PRESET>.yaml; here
 # the inner step on the gait only), run under runs/tensegrity_maml/<NAME>_s<SEED>/ (pretrain:
 # pretrain_<NAME>_s<SEED>/); defaults tensegrity_locomotion and no name (s<SEED>/).
+# SET="k=v k=v": further config overrides (train_maml --set), e.g. SET="max_kl=0.2".
 # INIT=CKPT: the warm start (default the searched 10-degree gait; a Meta-SGD preset warm-started
 # from a train_maml checkpoint also takes its learned step size when it has one).
 # Output (git-ignored): runs/tensegrity_maml/s<SEED>/ and s<SEED>.log; long: it starts itself in
@@ -35,9 +36,11 @@ if [ -f "$run.pid" ] && kill -0 "$(cat "$run.pid")" 2>/dev/null; then
   echo "tensegrity $algo seed $seed: already running (pid $(cat "$run.pid"))"
   exit 0
 fi
+sets=()
+for kv in ${SET:-}; do sets+=(--set "$kv"); done
 resume=
 [ -f "$run/checkpoints/last.safetensors" ] && resume=--resume
 bash scripts/background.sh $nice_value "$run.log" "$venv/bin/train_maml" \
   --preset "$preset" --algo "$algo" --out "$run" --seed "$seed" \
-  --set "init_checkpoint=$init" ${iters:+--set num_iterations=$iters} --no-progress $resume > "$run.pid"
+  --set "init_checkpoint=$init" ${iters:+--set num_iterations=$iters} "${sets[@]}" --no-progress $resume > "$run.pid"
 echo "tensegrity $algo seed $seed: started (pid $(cat "$run.pid")), log $run.log"

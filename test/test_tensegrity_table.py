@@ -1,0 +1,53 @@
+"""scripts/tensegrity_locomotion_table.py: adaptation seeds averaged, and the one-step share
+per seed with its interval (synthetic rows; the evaluation itself is evaluate_steps')."""
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+import tensegrity_locomotion_table as tab  # noqa: E402
+
+
+def run(speeds):
+    return {str(k): {"speed_bar_lengths_s": v, "speed_m_s": 1.5 * v, "distance_m": 45.0 * v,
+                     "return": 10.0 * v, "nan": False, "sampled_return": None,
+                     "sampled_speed_bar_lengths_s": None} for k, v in enumerate(speeds)}
+
+
+def test_one_seed_keeps_the_earlier_column_layout():
+    col = tab.meta_column([run([0.1, 0.2, 0.3, 0.4])], [0])
+    assert set(col) == {"0", "1", "2", "3"}
+    assert col["1"]["speed_bar_lengths_s"] == 0.2
+
+
+def test_seeds_are_averaged_and_kept():
+    a, b = run([0.0, 0.2, 0.1, 0.1]), run([0.0, 0.6, 0.1, 0.3])
+    b["2"]["nan"] = True
+    col = tab.meta_column([a, b], [0, 1000])
+    assert col["1"]["speed_bar_lengths_s"] == pytest.approx(0.4)
+    assert col["1"]["sampled_return"] is None
+    assert col["2"]["nan"] and not col["1"]["nan"]
+    assert col["by_seed"] == [a, b] and col["adapt_seeds"] == [0, 1000]
+
+
+def test_seed_spread_is_each_seeds_share_with_a_t_interval():
+    key = "meta:m"
+    # two inclines, expert mean 1.0; seed 0 closes (0.5 - 0) / 1 = 0.5, seed 1000 0.25
+    rows = [{key: tab.meta_column([run([0.0, 0.6, 0, 0]), run([0.0, 0.2, 0, 0])], [0, 1000])},
+            {key: tab.meta_column([run([0.0, 0.4, 0, 0]), run([0.0, 0.3, 0, 0])], [0, 1000])}]
+    got = tab.seed_spread(rows, key, 1.0, [0, 1000])
+    assert got["share_by_seed"] == pytest.approx([0.5, 0.25])
+    assert got["share_seed_mean"] == pytest.approx(0.375)
+    se = np.std([0.5, 0.25], ddof=1) / np.sqrt(2)
+    assert got["share_seed_standard_error"] == pytest.approx(se)
+    lo, hi = got["share_seed_ci95"]
+    assert lo < 0.25 and hi > 0.5 and (lo + hi) / 2 == pytest.approx(0.375)
+
+
+def test_bad_adapt_seeds_is_one_line_and_exit_2(capsys):
+    with pytest.raises(SystemExit) as e:
+        tab.main(["--only-meta", "x", "--adapt-seeds", "0"])
+    assert e.value.code == 2
+    assert "--adapt-seeds must be >= 1, got 0" in capsys.readouterr().err
