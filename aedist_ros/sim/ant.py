@@ -521,11 +521,10 @@ class AntEnv(TaskEnv):
             parts.append(self._cbuf)
         return np.concatenate(parts)
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Apply ``action`` (8 torques in units of ``action_scale``) for ``frame_skip`` steps.
-
-        The hot path: no name lookups, no allocation but the returned observation and info.
-        """
+    def _advance(self, action: Any) -> tuple[float, float, float, float]:
+        """The physics shared by :meth:`step` and :meth:`step_into`: check ``action``, write
+        it into ``ctrl``, step ``frame_skip`` times; return the control cost, the contact
+        cost, the torso's x after the step and its x velocity over the step."""
         if self._t < 0:
             raise RuntimeError("AntEnv.step() called before reset(); call reset() first")
         a = action
@@ -533,13 +532,13 @@ class AntEnv(TaskEnv):
             a = np.asarray(a, dtype=np.float64)
         if a.shape != self._act_shape:
             raise ValueError(f"action must have shape {self._act_shape}, got {a.shape}")
-        # the reward terms below are inlined copies of ctrl_cost, contact_cost, survive_reward
-        # and the family terms (a Python call each costs about as much as the term); keep
-        # them in step with those functions (test_ant_env checks the terms' formulas)
+        # the reward terms here and in step() are inlined copies of ctrl_cost, contact_cost,
+        # survive_reward and the family terms (a Python call each costs about as much as the
+        # term); keep them in step with those functions (test_ant_env checks the formulas)
         c_ctrl = self.ctrl_cost_weight * _mju_dot(a, a) / self._scale2
         if not math.isfinite(c_ctrl):  # NaN/inf entries (checked elementwise only then)
             self._reject_action(a)
-        qpos, ctrl, m, d, ix, iz = self._hot
+        qpos, ctrl, m, d, ix, _ = self._hot
         x0 = qpos[ix]
         if self._inv_scale_arr is None:
             ctrl[:] = a
@@ -554,8 +553,16 @@ class AntEnv(TaskEnv):
         else:  # contact cost off and no contact forces observed: skip the extra pass
             c_contact = 0.0
         x = qpos[ix]
+        return c_ctrl, c_contact, x, (x - x0) / self.dt
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply ``action`` (8 torques in units of ``action_scale``) for ``frame_skip`` steps.
+
+        The hot path: no name lookups, no allocation but the returned observation and info.
+        """
+        c_ctrl, c_contact, x, v_x = self._advance(action)
+        qpos, _, m, d, _, iz = self._hot
         z = qpos[iz]
-        v_x = (x - x0) / self.dt
         ctrl_term = -c_ctrl
         contact_term = -c_contact
         # the info dict of base.reward_info, built directly (every value is a float already;
@@ -586,36 +593,13 @@ class AntEnv(TaskEnv):
         """:meth:`step` without the info dict, the observation written into ``obs_out`` (a
         C-contiguous float64 row): the vector envs' path (:mod:`aedist_ros.sim.parallel`).
 
-        The same physics and the same float operations in the same order as :meth:`step`
-        (the reward is the left-to-right sum of the terms, as ``sum(terms.values())``), so the
-        observation, reward and flags are bitwise those of :meth:`step` (tested)."""
-        if self._t < 0:
-            raise RuntimeError("AntEnv.step() called before reset(); call reset() first")
-        a = action
-        if type(a) is not np.ndarray or a.dtype is not _F64:
-            a = np.asarray(a, dtype=np.float64)
-        if a.shape != self._act_shape:
-            raise ValueError(f"action must have shape {self._act_shape}, got {a.shape}")
-        c_ctrl = self.ctrl_cost_weight * _mju_dot(a, a) / self._scale2
-        if not math.isfinite(c_ctrl):
-            self._reject_action(a)
-        qpos, ctrl, m, d, ix, iz = self._hot
-        x0 = qpos[ix]
-        if self._inv_scale_arr is None:
-            ctrl[:] = a
-        else:  # a * (1 / action_scale), written into ctrl (one ufunc call)
-            _multiply(a, self._inv_scale_arr, ctrl)
-        _mj_step(m, d, self.frame_skip)
-        if self._need_cfrc:
-            _mj_rnePostConstraint(m, d)
-            cbuf = self._cbuf
-            _clip(self._cfrc, _CLIP_LO, _CLIP_HI, cbuf)
-            c_contact = self.contact_cost_weight * _mju_dot(cbuf, cbuf)
-        else:
-            c_contact = 0.0
-        x = qpos[ix]
+        The same physics (:meth:`_advance`) and the same float operations in the same order
+        as :meth:`step` (the reward is the left-to-right sum of the terms, as
+        ``sum(terms.values())``), so the observation, reward and flags are bitwise those of
+        :meth:`step` (tested)."""
+        c_ctrl, c_contact, x, v_x = self._advance(action)
+        qpos, _, m, d, _, iz = self._hot
         z = qpos[iz]
-        v_x = (x - x0) / self.dt
         code = self._code
         if code == _DIRECTION:
             reward = 0 + self._p0 * v_x
