@@ -28,6 +28,7 @@ steps (evaluate_policy ``--adapt-steps``: VPG steps on sampled episodes of the i
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 from pathlib import Path
@@ -129,15 +130,31 @@ def incline_row(inc, out, ex, found, init, metas, episodes) -> dict:
 ADAPT_SEED_STRIDE = 1000
 
 
-def adapt_run(inc, meta, episodes, seed) -> dict:
+def adapt_key(inc, meta: Path, episodes, seed) -> str:
+    """The cache file name of one adaptation run: the checkpoint's content, incline, seed and
+    episodes (not the code: clear the cache when the evaluation changes)."""
+    digest = hashlib.sha256(meta.read_bytes()).hexdigest()[:16]
+    return f"{meta.stem}-{digest}-inc{inc:g}-seed{seed}-ep{episodes}.json"
+
+
+def adapt_run(inc, meta, episodes, seed, cache=None) -> dict:
     """One 3-step adaptation of ``meta`` at incline ``inc`` with sampler seed ``seed``: the
     mean-action speeds of ``evaluate_policy --adapt-steps K`` for K = 0..3
-    (:func:`~aedist_ros.learn.evaluate.evaluate_steps`; no sampled episodes)."""
+    (:func:`~aedist_ros.learn.evaluate.evaluate_steps`; no sampled episodes). With ``cache``
+    (a directory), a run found there is read instead, and a new one written there at once."""
+    path = Path(cache) / adapt_key(inc, meta, episodes, seed) if cache else None
+    if path is not None and path.is_file():
+        return json.loads(path.read_text())["row"]
     task = f"tensegrity_incline:incline={inc:g}"
     res = evaluate_steps(str(meta), ENV, task, KWARGS, 3, episodes, seed=seed)
     row = {str(k): speed_row(r) for k, r in enumerate(res)}
     print(json.dumps({"incline_deg": inc, "meta": meta.stem, "seed": seed, **row}),
           file=sys.stderr, flush=True)
+    if path is not None:
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"incline_deg": inc, "meta": meta.stem, "seed": seed,
+                                   "episodes": episodes, "row": row}))
+        tmp.replace(path)
     return row
 
 
@@ -188,16 +205,18 @@ def only_meta(out: Path, args, all_metas: list[Path]) -> int:
               f"{table_path}", file=sys.stderr)
         return 2
     seeds = [ADAPT_SEED_STRIDE * j for j in range(args.adapt_seeds)]
-    jobs = [(inc, meta, table["episodes"], seed)
+    if args.cache:
+        Path(args.cache).mkdir(parents=True, exist_ok=True)
+    jobs = [(inc, meta, table["episodes"], seed, args.cache)
             for inc in args.inclines for meta in metas for seed in seeds]
     if args.jobs > 1:
         from multiprocessing import Pool
         with Pool(args.jobs) as pool:
-            runs = pool.starmap(adapt_run, jobs)
+            runs = pool.starmap(adapt_run, jobs, chunksize=1)
     else:
         runs = [adapt_run(*j) for j in jobs]
     by_key = {}
-    for (inc, meta, _, _), run in zip(jobs, runs):
+    for (inc, meta, _, _, _), run in zip(jobs, runs):
         by_key.setdefault((inc, meta.stem), []).append(run)
     for (inc, stem), got in by_key.items():
         rows[inc][f"meta:{stem}"] = meta_column(got, seeds)
@@ -223,6 +242,9 @@ def main(argv=None) -> int:
     p.add_argument("--adapt-seeds", type=int, default=1, metavar="N",
                    help="with --only-meta: adapt each meta-policy with N sampler seeds (0, "
                         f"{ADAPT_SEED_STRIDE}, ...) per incline and average (default 1: seed 0)")
+    p.add_argument("--cache", metavar="DIR",
+                   help="with --only-meta: keep each adaptation run in DIR as it finishes and "
+                        "reuse the ones there (an interrupted evaluation resumes)")
     args = p.parse_args(argv)
     if args.adapt_seeds < 1:
         p.error(f"--adapt-seeds must be >= 1, got {args.adapt_seeds}")

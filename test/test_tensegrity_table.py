@@ -51,3 +51,25 @@ def test_bad_adapt_seeds_is_one_line_and_exit_2(capsys):
         tab.main(["--only-meta", "x", "--adapt-seeds", "0"])
     assert e.value.code == 2
     assert "--adapt-seeds must be >= 1, got 0" in capsys.readouterr().err
+
+
+def test_the_cache_keeps_each_run_and_reuses_it(tmp_path, monkeypatch):
+    meta = tmp_path / "m.safetensors"
+    meta.write_bytes(b"weights")
+    calls = []
+
+    def fake_steps(ckpt, env, task, kwargs, steps, episodes, seed=0):
+        calls.append((task, seed))
+        return [{"mean": {"speed_bar_lengths_s": 0.1 * k, "speed_m_s": 0.0, "distance_m": 0.0,
+                          "return": 0.0, "nan": False}} for k in range(steps + 1)]
+
+    monkeypatch.setattr(tab, "evaluate_steps", fake_steps)
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    first = tab.adapt_run(12.5, meta, 3, 1000, str(cache))
+    assert calls == [("tensegrity_incline:incline=12.5", 1000)]
+    assert tab.adapt_run(12.5, meta, 3, 1000, str(cache)) == first and len(calls) == 1
+    tab.adapt_run(12.5, meta, 3, 0, str(cache))       # another seed: a new run
+    meta.write_bytes(b"other weights")                # another checkpoint: a new run
+    tab.adapt_run(12.5, meta, 3, 1000, str(cache))
+    assert len(calls) == 3 and len(list(cache.glob("*.json"))) == 3
