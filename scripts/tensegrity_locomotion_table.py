@@ -245,10 +245,17 @@ def main(argv=None) -> int:
     p.add_argument("--cache", metavar="DIR",
                    help="with --only-meta: keep each adaptation run in DIR as it finishes and "
                         "reuse the ones there (an interrupted evaluation resumes)")
+    p.add_argument("--markdown", action="store_true",
+                   help="only rewrite table.md from the existing table.json")
     args = p.parse_args(argv)
     if args.adapt_seeds < 1:
         p.error(f"--adapt-seeds must be >= 1, got {args.adapt_seeds}")
     out = Path(args.out)
+    if args.markdown:
+        if not (out / "table.json").is_file():
+            p.error(f"--markdown needs an existing {out / 'table.json'}")
+        write_markdown(out, json.loads((out / "table.json").read_text()))
+        return 0
     if args.only_meta:
         metas = sorted((out / "meta").glob("*.safetensors")) if (out / "meta").is_dir() else []
         return only_meta(out, args, metas)
@@ -355,15 +362,17 @@ def meta_markdown(table: dict, metas: list[str]) -> str:
         lines = [f"\n## {meta[5:]}: 0-3 adaptation steps (VPG on sampled episodes of the "
                  "incline, then the deterministic mean action)\n",
                  "| incline (deg) | 0 steps | 1 step | 2 steps | 3 steps | expert | "
-                 "share of the gap closed by 1 step |", "|---|---|---|---|---|---|---|"]
+                 "share of the gap closed by 1 step | adaptation seeds (mean of) |",
+                 "|---|---|---|---|---|---|---|---|"]
         for r in table["rows"]:
             if meta not in r:
                 continue
             v = [r[meta][str(k)]["speed_bar_lengths_s"] for k in range(4)]
             e = r.get("expert", {}).get("speed_bar_lengths_s")
             share = None if e is None or e <= v[0] else (v[1] - v[0]) / (e - v[0])
+            seeds = r[meta].get("adapt_seeds", [0])
             lines.append(f"| {r['incline_deg']:g} | " + " | ".join(f(x) for x in v) +
-                         f" | {f(e)} | {f(share)} |")
+                         f" | {f(e)} | {f(share)} | {', '.join(map(str, seeds))} |")
         m = table.get("meta_summary", {}).get(meta[5:])
         if m:
             lines.append(
