@@ -265,8 +265,8 @@ def _stalled_text(seeds: list[dict]) -> str:
     if not st:
         return ""
     total = sum(d["seconds"] - d["median"] for _, d in st)
-    return ("; about " f"{total:.0f} s of it paused for quiet benchmarks (a phase over 10x "
-            "its median and 10 minutes: "
+    return ("; about " f"{total:.0f} s of it paused for quiet benchmarks or starved by other "
+            "runs (a phase over 10x its median and 10 minutes: "
             + ", ".join(f"seed {sd} iteration {d['iteration']} {d['phase'][5:]} "
                         f"{d['seconds']:.0f} s" for sd, d in st) + ")")
 
