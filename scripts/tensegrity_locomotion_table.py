@@ -36,7 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from aedist_ros.learn.checkpoint import load_checkpoint
-from aedist_ros.learn.evaluate import evaluate, evaluate_steps
+from aedist_ros.experiments.study.graph import write_json_atomic
+from aedist_ros.learn.evaluate import evaluate, evaluate_steps, mean_row
 from aedist_ros.sim.gait import gait_speed
 
 ENV = "aedist_ros/TensegrityLocomotion-v0"
@@ -151,31 +152,16 @@ def adapt_run(inc, meta, episodes, seed, cache=None) -> dict:
     print(json.dumps({"incline_deg": inc, "meta": meta.stem, "seed": seed, **row}),
           file=sys.stderr, flush=True)
     if path is not None:
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"incline_deg": inc, "meta": meta.stem, "seed": seed,
-                                   "episodes": episodes, "row": row}))
-        tmp.replace(path)
+        write_json_atomic(path, {"incline_deg": inc, "meta": meta.stem, "seed": seed,
+                                 "episodes": episodes, "row": row})
     return row
-
-
-def mean_rows(rows: list[dict]) -> dict:
-    """The mean of several :func:`speed_row` dicts (``nan``: any of them)."""
-    out = {}
-    for key in rows[0]:
-        vals = [r[key] for r in rows]
-        if key == "nan":
-            out[key] = any(vals)
-        elif any(v is None for v in vals):
-            out[key] = None
-        else:
-            out[key] = float(np.mean(vals))
-    return out
 
 
 def meta_column(runs: list[dict], seeds: list[int]) -> dict:
     """The ``meta:<stem>`` column of one incline from its adaptation runs, one per seed: the
     seed-averaged speeds under "0".."3" and, with several seeds, each run under "by_seed"."""
-    col = {str(k): mean_rows([r[str(k)] for r in runs]) for k in range(4)}
+    col = {str(k): mean_row([r[str(k)] for r in runs], keys=list(runs[0][str(k)]))
+           for k in range(4)}
     if len(runs) > 1:
         col["adapt_seeds"] = seeds
         col["by_seed"] = runs

@@ -229,10 +229,11 @@ def run_episode(env, policy, params, deterministic: bool, seed: int,
             "nan": nan, "seconds": float(seconds)}
 
 
-def mean_row(rows: Sequence[dict]) -> dict[str, Any]:
-    """Mean of every key (None where any episode has None; ``nan``: any episode diverged)."""
+def mean_row(rows: Sequence[dict], keys: Optional[Sequence[str]] = None) -> dict[str, Any]:
+    """Mean of every key (None where any episode has None; ``nan``: any episode diverged);
+    ``keys`` default the episode row's (``KEYS``)."""
     out: dict[str, Any] = {}
-    for k in KEYS:
+    for k in KEYS if keys is None else keys:
         vals = [r[k] for r in rows]
         if k == "nan":
             out[k] = bool(any(vals))
