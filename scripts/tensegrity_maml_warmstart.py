@@ -13,13 +13,55 @@ what the meta-iterations added. Usage::
 ``--set KEY=VALUE`` (repeatable) overrides a config key as ``train_maml --set`` does, e.g.
 ``--set fast_lr=1 --set "eval_step_sizes=[1]"`` with ``--init`` a trained meta-policy: that
 meta-policy under another inner step size (what a step size alone changes).
+
+``--toward CKPT --start T`` (a preset whose ``policy_class`` is ``gait_context``) builds the
+context policy on the line between two gaits instead of loading ``--init`` whole: every tensor
+of ``--init`` (the gait residual), ``context_basis`` the difference of the two gaits' output
+biases (``--toward`` minus ``--init``) and ``context`` = T, so the policy's gait is
+``(1 - T) init + T toward`` and the inner step on ``context`` moves along that line. Repeat
+``--toward`` / ``--start`` for a context of several dimensions (one basis column each)::
+
+    .venv/bin/python scripts/tensegrity_maml_warmstart.py --preset tensegrity_locomotion_context \
+        --init results/tensegrity_locomotion/search/gait_10.safetensors \
+        --toward results/tensegrity_locomotion/curriculum/gait_24c.safetensors --start 0.5 \
+        --out results/tensegrity_locomotion/meta/warmstart_context.safetensors
 """
 import argparse
 import sys
 import tempfile
 
+import torch
+
+from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
 from aedist_ros.learn.config import ConfigError, load_preset, parse_overrides
 from aedist_ros.learn.train import Trainer
+
+
+def set_context_line(policy, init: str, towards, starts) -> None:
+    """Load ``init`` into the context policy's own tensors and put its context on the line(s)
+    towards the ``towards`` gaits (ValueError / CheckpointError for what does not fit)."""
+    if getattr(policy, "policy_class", None) != "gait_context":
+        raise ValueError("--toward needs a preset with policy_class: gait_context, this one "
+                         f"builds {getattr(policy, 'policy_class', 'gaussian_mlp')}")
+    if len(towards) != len(starts) or len(towards) != policy.context_dim:
+        raise ValueError(f"give one --start per --toward and as many as the policy's "
+                         f"context_dim ({policy.context_dim}); got {len(towards)} --toward, "
+                         f"{len(starts)} --start")
+    base = load_checkpoint(init)
+    own = policy.params()
+    with torch.no_grad():
+        for n, v in base.params.items():
+            if n not in own or tuple(own[n].shape) != tuple(v.shape):
+                raise CheckpointError(f"--init {init!r}: tensor {n!r} {tuple(v.shape)} does "
+                                      "not fit the preset's policy")
+            own[n].copy_(v.to(own[n].dtype))
+        for j, (path, t) in enumerate(zip(towards, starts)):
+            bias = load_checkpoint(path).params.get("mu.bias")
+            if bias is None or tuple(bias.shape) != tuple(own["mu.bias"].shape):
+                raise CheckpointError(f"--toward {path!r} has no output bias of shape "
+                                      f"{tuple(own['mu.bias'].shape)}")
+            own["context_basis"][:, j] = bias.to(own["mu.bias"].dtype) - own["mu.bias"]
+            own["context"][j] = float(t)
 
 
 def main(argv=None) -> int:
@@ -29,17 +71,24 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True, help="checkpoint to write (.safetensors)")
     p.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="override a config key (YAML value); repeatable")
+    p.add_argument("--toward", action="append", default=[], metavar="CKPT",
+                   help="gait_context presets: a gait the context's line leads to (repeatable)")
+    p.add_argument("--start", action="append", default=[], type=float, metavar="T",
+                   help="the context's start on each --toward line (0: --init, 1: --toward)")
     a = p.parse_args(argv)
     try:
         over = parse_overrides(a.overrides)
-        cfg = load_preset(a.preset, {**over, "init_checkpoint": a.init, "num_workers": 1})
-    except (ConfigError, OSError) as exc:
+        init = "" if a.toward else a.init
+        cfg = load_preset(a.preset, {**over, "init_checkpoint": init, "num_workers": 1})
+        with tempfile.TemporaryDirectory() as tmp:
+            tr = Trainer(cfg, tmp)
+            if a.toward:
+                set_context_line(tr.policy, a.init, a.toward, a.start)
+            path = tr.save("last")
+            data = path.read_bytes()
+    except (ConfigError, CheckpointError, ValueError, OSError) as exc:
         print(f"tensegrity_maml_warmstart: error: {exc}", file=sys.stderr)
         return 2
-    with tempfile.TemporaryDirectory() as tmp:
-        tr = Trainer(cfg, tmp)
-        path = tr.save("last")
-        data = path.read_bytes()
     with open(a.out, "wb") as f:
         f.write(data)
     print(a.out)

@@ -60,11 +60,10 @@ def test_adapt_moves_only_the_subset_and_returns_new_tensors(subset):
             assert torch.allclose(st[k][i], one[k], rtol=0, atol=1e-12), k
 
 
-@pytest.mark.parametrize("subset", SUBSETS)
-def test_meta_gradient_matches_finite_differences(subset):
-    pol = policy(1)
-    maml = MAMLTRPO(pol, fast_lr=0.5, inner_params=subset)
-    train, valid = episodes(1, seed=1)
+def meta_gradient_and_finite_differences(maml, pol, train, valid, eps=1e-6):
+    """The meta-gradient of ``maml``'s surrogate through its inner step at ``pol``'s
+    parameters, by autograd and by central differences (flat vectors), plus the pieces a
+    caller compares against (``params``, ``old``)."""
     with torch.enable_grad():
         ad = maml.adapt_tasks(train, None, first_order=True)
     old = maml.surrogate(OrderedDict((k, v.detach()) for k, v in ad.items()), valid)[3]
@@ -77,7 +76,6 @@ def test_meta_gradient_matches_finite_differences(subset):
     theta = flat(v.detach() for v in params.values())
     sizes = [v.numel() for v in params.values()]
     fd = torch.zeros_like(theta)
-    eps = 1e-6
     for j in range(theta.numel()):
         vals = []
         for sgn in (1.0, -1.0):
@@ -87,6 +85,15 @@ def test_meta_gradient_matches_finite_differences(subset):
                             for (k, v), c in zip(params.items(), torch.split(th, sizes)))
             vals.append(float(f(p).detach()))
         fd[j] = (vals[0] - vals[1]) / (2 * eps)
+    return grad, fd, params, old
+
+
+@pytest.mark.parametrize("subset", SUBSETS)
+def test_meta_gradient_matches_finite_differences(subset):
+    pol = policy(1)
+    maml = MAMLTRPO(pol, fast_lr=0.5, inner_params=subset)
+    train, valid = episodes(1, seed=1)
+    grad, fd, params, old = meta_gradient_and_finite_differences(maml, pol, train, valid)
     assert torch.allclose(grad, fd, rtol=1e-5, atol=1e-8), (grad - fd).abs().max()
     # and it differs from the all-parameter inner step's meta-gradient
     full = MAMLTRPO(pol, fast_lr=0.5)

@@ -640,9 +640,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--oracle-steps", type=int, default=0,
                    help="adaptation steps evaluated for the oracle (default 0)")
     p.add_argument("--inner-params",
-                   help="parameters the steps adapt (all, mu_bias, mu_bias_log_std; default: "
-                        "the main checkpoint's inner_params, the inner step it was trained "
-                        "with)")
+                   help="parameters the steps adapt (all, mu_bias, mu_bias_log_std, context; "
+                        "default: the main checkpoint's inner_params, the inner step it was "
+                        "trained with)")
     p.add_argument("--out", help="output directory (adapt.json, adapt.md, curves.json)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--quiet", action="store_true", help="no per-method progress lines")

@@ -23,7 +23,7 @@ ACTIVATION_NAMES = ("relu", "tanh")
 #: KL Hessian-vector product methods (all exact; see MAMLTRPO)
 HVP_METHOD_NAMES = ("fisher", "fisher_autograd", "autograd")
 #: parameter subsets the inner step can adapt (aedist_ros.learn.maml.INNER_PARAMS' keys)
-INNER_PARAMS_NAMES = ("all", "mu_bias", "mu_bias_log_std")
+INNER_PARAMS_NAMES = ("all", "mu_bias", "mu_bias_log_std", "context")
 
 
 class ConfigError(SpecError):
@@ -171,7 +171,8 @@ class MAMLConfig(PolicyTRPOSpec):
     """Which parameters the inner VPG step adapts (aedist_ros.learn.maml.INNER_PARAMS): 'all'
     (every parameter, log-std included), 'mu_bias' (only the policy's output bias: for the
     gait-residual policy, whose output weights start at 0, the state-independent gait) or
-    'mu_bias_log_std' (output bias and log-std). The outer TRPO step always updates every
+    'mu_bias_log_std' (output bias and log-std) or 'context' (the learned context of the
+    gait_context policy class only, CAVIA-style). The outer TRPO step always updates every
     parameter; the exact 'fisher' curvature handles every choice. The adaptation protocol
     (train_maml's evaluation, adapt_maml, evaluate_policy --adapt-steps) reads it from the
     checkpoint's config, so it adapts the same parameters as training did."""

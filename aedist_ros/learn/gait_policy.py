@@ -19,12 +19,23 @@ checkpoint's ``policy_spec``) names one of :data:`POLICY_CLASSES`:
     around "every cable still". ``policy_spec`` also records ``control`` (the env's control mode
     the action space belongs to), checked against the env by :func:`check_policy_env`.
 
+``gait_context``
+    :class:`GaitContextPolicy`: the gait-residual policy plus a learned context (CAVIA,
+    Zintgraf et al. 2019, with a linear embedding): ``context`` (``context_dim`` numbers) and
+    ``context_basis`` (``act_dim x context_dim``) add ``context_basis @ context`` to the action
+    mean in every state. With ``inner_params: context`` MAML's inner step moves only the
+    context, so one VPG step is a step along the basis (the gradient projected on it, scaled by
+    the basis' norm), while the outer TRPO step learns the basis, the start and the rest.
+    ``scripts/tensegrity_maml_warmstart.py --toward`` builds one from two gaits: the gait
+    residual of the first, the basis their difference and the context the start on the line.
+
 An unknown class, in a config or in a checkpoint, is a ValueError naming the allowed ones.
 """
 from __future__ import annotations
 
 from typing import Any, Mapping, Optional, Sequence
 
+import torch
 from torch import nn
 
 from aedist_ros.learn.policy import GaussianMLPPolicy
@@ -54,9 +65,46 @@ class GaitResidualPolicy(GaussianMLPPolicy):
         return {**super().spec(), "policy_class": self.policy_class, "control": self.control}
 
 
+class GaitContextPolicy(GaitResidualPolicy):
+    """:class:`GaitResidualPolicy` whose mean adds ``context_basis @ context`` (both learned).
+
+    Parameters as :class:`GaitResidualPolicy`, plus ``context_dim`` (default 1). Both context
+    tensors start at zero (a fresh policy is the gait residual exactly); a warm start sets them
+    (``scripts/tensegrity_maml_warmstart.py --toward``). Parameter names: those of
+    :class:`GaussianMLPPolicy` plus ``context`` and ``context_basis``.
+    """
+
+    policy_class = "gait_context"
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (64, 64),
+                 activation: str = "tanh", init_std: float = GAIT_RESIDUAL_INIT_STD,
+                 control: str = "landing", context_dim: int = 1) -> None:
+        if isinstance(context_dim, bool) or not isinstance(context_dim, int) or context_dim < 1:
+            raise ValueError(f"context_dim must be a positive integer, got {context_dim!r}")
+        super().__init__(obs_dim, act_dim, hidden, activation, init_std, control)
+        self.context_dim = int(context_dim)
+        self.context = nn.Parameter(torch.zeros(self.context_dim))
+        self.context_basis = nn.Parameter(torch.zeros(self.act_dim, self.context_dim))
+
+    def spec(self) -> dict:
+        return {**super().spec(), "context_dim": self.context_dim}
+
+    def mean_log_std(self, obs: torch.Tensor,
+                     params: Optional[Mapping[str, torch.Tensor]] = None):
+        p = self._check(params)
+        mean, log_std = super().mean_log_std(obs, p)
+        return mean + p["context_basis"] @ p["context"], log_std
+
+    def mean_log_std_stacked(self, obs: torch.Tensor, stacked: Mapping[str, torch.Tensor]):
+        mean, log_std = super().mean_log_std_stacked(obs, stacked)
+        shift = torch.bmm(stacked["context_basis"], stacked["context"].unsqueeze(-1))
+        return mean + shift.transpose(1, 2), log_std
+
+
 #: policy class name -> class
 POLICY_CLASSES: dict[str, type] = {"gaussian_mlp": GaussianMLPPolicy,
-                                   "gait_residual": GaitResidualPolicy}
+                                   "gait_residual": GaitResidualPolicy,
+                                   "gait_context": GaitContextPolicy}
 
 
 def policy_class(name: str) -> type:
@@ -72,7 +120,7 @@ def make_policy(name: str, obs_dim: int, act_dim: int, hidden: Sequence[int],
                 env_kwargs: Optional[Mapping[str, Any]] = None) -> GaussianMLPPolicy:
     """A fresh policy of class ``name`` (the trainers' one constructor)."""
     cls = policy_class(name)
-    if cls is GaitResidualPolicy:
+    if issubclass(cls, GaitResidualPolicy):
         control = dict(env_kwargs or {}).get("control", "cable")
         return cls(obs_dim, act_dim, hidden, activation, init_std, control=control)
     return cls(obs_dim, act_dim, hidden, activation, init_std)

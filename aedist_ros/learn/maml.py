@@ -111,9 +111,11 @@ HVP_METHODS = ("fisher", "fisher_autograd", "autograd")
 #: ``mu_bias``: the output bias only; for the gait-residual policy, whose output weights are 0,
 #: that is the gait itself (the 50 numbers the gait search moves), the same in every state.
 #: ``mu_bias_log_std``: the output bias and the log-std. The other parameters pass through the
-#: inner step unchanged (and, second order, still shape its gradient).
+#: inner step unchanged (and, second order, still shape its gradient). ``context``: the
+#: context of :class:`~aedist_ros.learn.gait_policy.GaitContextPolicy` only (CAVIA-style).
 INNER_PARAMS: "OrderedDict[str, Optional[tuple]]" = OrderedDict(
-    [("all", None), ("mu_bias", ("mu.bias",)), ("mu_bias_log_std", ("mu.bias", "log_std"))])
+    [("all", None), ("mu_bias", ("mu.bias",)), ("mu_bias_log_std", ("mu.bias", "log_std")),
+     ("context", ("context",))])
 
 
 def check_inner_params(inner_params: str) -> str:
@@ -292,7 +294,8 @@ class MAMLTRPO:
         (see :meth:`kl_hvp`); ``'autograd'``: the KL gradient differentiated again.
     inner_params:
         Which parameters the inner step adapts (:data:`INNER_PARAMS`: ``'all'`` default,
-        ``'mu_bias'``, ``'mu_bias_log_std'``); the outer step updates every parameter.
+        ``'mu_bias'``, ``'mu_bias_log_std'``, ``'context'``); the outer step updates every
+        parameter.
     learn_inner_lr:
         Meta-SGD (Li et al. 2017; default False): the inner step size is a meta-parameter
         :attr:`inner_lr`, one entry per entry of the adapted parameters, initialised to

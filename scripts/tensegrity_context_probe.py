@@ -1,0 +1,152 @@
+"""One inner step restricted to a line between two gaits: a probe before building it in.
+
+The gaits of the curriculum lie on a line that already spans the incline family: from the
+searched 10-degree gait (fast up to 10 deg, rolls back from 15) towards the curriculum's
+24-degree gait (slow, holds up to 24), ``bias(t) = (1 - t) gait_10 + t gait_24c``. This probe
+asks whether one VPG step projected on that line (a one-dimensional context, CAVIA-style)
+adapts where the 50-dimensional bias step does not: for each start ``t0``, incline and sampler
+seed it samples the inner batch of the bias MAML preset at ``bias(t0)`` (8 episodes, raw
+advantages, the preset's sampler settings), takes the bias step of size ``alpha``, projects it
+on the line (``dt = d . delta / |d|^2``) and measures the deterministic uphill speed (reset
+seeds seed..seed+2, 30 s) at ``t0 + c dt`` for every multiplier ``c``, beside the unprojected
+step and ``t0`` itself. Usage (repository root)::
+
+    python scripts/tensegrity_context_probe.py --t0 0.6 0.7 --mult 1 3 10 30 \
+        --out results/tensegrity_locomotion/maml/context/probe_t06_t07.json [--jobs 2]
+    python scripts/tensegrity_context_probe.py --t0 0.5 0.55 --mult 1 3 \
+        --out results/tensegrity_locomotion/maml/context/probe_t05_t055.json
+    python scripts/tensegrity_context_probe.py \
+        --summary results/tensegrity_locomotion/maml/context/probe_*.json
+
+``--summary`` prints, per start and step, the share of the gap to the experts (table.json's
+expert row) that one step closes, per sampler seed (mean speed over the 9 inclines after the
+step minus before, over the experts' mean minus before: the table's one-step share).
+No training: it tests whether the line is a usable adaptation subspace at all.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from multiprocessing import Pool
+from pathlib import Path
+
+import numpy as np
+import torch
+
+R = Path("results/tensegrity_locomotion")
+ENV = "aedist_ros/TensegrityLocomotion-v0"
+KW = {"control": "landing", "episode_seconds": 30.0}
+INCLINES = (0.0, 5.0, 10.0, 15.0, 17.5, 20.0, 22.0, 24.0, 25.0)
+
+
+def _setup():
+    from aedist_ros.learn.checkpoint import load_checkpoint
+    a = load_checkpoint(R / "search/gait_10.safetensors")
+    b = load_checkpoint(R / "curriculum/gait_24c.safetensors")
+    cfg = load_checkpoint(R / "meta/maml_bias_s0.safetensors").config
+    policy = a.make_policy()
+    pa = {k: v.detach().clone() for k, v in policy.params().items()}
+    pb = b.make_policy().params()
+    return policy, pa, pb["mu.bias"].detach().clone(), cfg
+
+
+def _speed(env, policy, params, seed, episodes=3):
+    from aedist_ros.learn.evaluate import mean_row, run_episode
+    rows = [run_episode(env, policy, params, True, seed + i, np.random.default_rng(0))
+            for i in range(episodes)]
+    return mean_row(rows)["speed_bar_lengths_s"]
+
+
+def job(args):
+    t0, incline, seed, alpha, mults = args
+    from aedist_ros.learn.evaluate import make_env
+    from aedist_ros.learn.maml import adapt
+    from aedist_ros.learn.policy import detach_params
+    from aedist_ros.learn.sampler import BatchSampler
+    torch.manual_seed(seed)
+    policy, pa, bias_b, cfg = _setup()
+    d = bias_b - pa["mu.bias"]
+
+    def at(t, extra=None):
+        p = dict(pa)
+        p["mu.bias"] = pa["mu.bias"] + t * d + (0 if extra is None else extra)
+        return p
+
+    env = make_env(ENV, dict(KW), f"tensegrity_incline:incline={incline}", seed)
+    sampler = BatchSampler(env.task.family, int(cfg["trajs_per_task"]), int(cfg["horizon"]),
+                           {**cfg["env_kwargs"], **KW}, gamma=float(cfg["gamma"]),
+                           gae_lambda=float(cfg["gae_lambda"]),
+                           baseline_reg=float(cfg["baseline_reg"]),
+                           normalize_advantages=bool(cfg["normalize_advantages"]), seed=seed)
+    try:
+        start = at(t0)
+        eps = sampler.sample(policy, [env.task], params=start)[0]
+        new = detach_params(adapt(policy, start, eps, alpha, first_order=True,
+                                  inner_params="mu_bias"))
+    finally:
+        sampler.close()
+    delta = new["mu.bias"] - start["mu.bias"]
+    dt = float(delta @ d / (d @ d))
+    out = {"t0": t0, "incline": incline, "seed": seed, "alpha": alpha, "dt": dt,
+           "delta_norm": float(delta.norm()), "speed_0": _speed(env, policy, start, seed),
+           "speed_full_step": _speed(env, policy, new, seed),
+           "speed_line": {str(c): _speed(env, policy, at(t0 + c * dt), seed) for c in mults}}
+    env.close()
+    print(json.dumps(out), flush=True)
+    return out
+
+
+def summarise(paths) -> str:
+    """Markdown table of the one-step share per (start, step) and sampler seed."""
+    table = json.loads((R / "table.json").read_text())
+    expert = {r["incline_deg"]: r["expert"]["speed_bar_lengths_s"] for r in table["rows"]}
+    rows = [r for path in paths for r in json.loads(Path(path).read_text())["rows"]]
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["t0"], r["seed"]), []).append(r)
+    lines = ["| start t0 | step | share per seed | mean |", "|---|---|---|---|"]
+    for t0 in sorted({k[0] for k in groups}):
+        by_seed = [v for (t, _), v in sorted(groups.items()) if t == t0]
+        steps = ["bias step (unprojected)"] + [f"projected x{c}" for c in by_seed[0][0]
+                                               ["speed_line"]]
+        for i, name in enumerate(steps):
+            shares = []
+            for rs in by_seed:
+                before = np.mean([r["speed_0"] for r in rs])
+                after = np.mean([r["speed_full_step"] if i == 0 else
+                                 list(r["speed_line"].values())[i - 1] for r in rs])
+                gap = np.mean([expert[r["incline"]] for r in rs]) - before
+                shares.append((after - before) / gap)
+            lines.append(f"| {t0} | {name} | {' / '.join(f'{x:.3f}' for x in shares)} | "
+                         f"{np.mean(shares):.3f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--summary", nargs="+", metavar="JSON",
+                   help="print the one-step shares of finished probes and exit")
+    p.add_argument("--t0", type=float, nargs="+", default=[0.6, 0.7])
+    p.add_argument("--mult", type=float, nargs="+", default=[1.0, 3.0, 10.0, 30.0])
+    p.add_argument("--alpha", type=float, default=0.5)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1000, 2000])
+    p.add_argument("--inclines", type=float, nargs="+", default=list(INCLINES))
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--out")
+    a = p.parse_args(argv)
+    if a.summary:
+        print(summarise(a.summary))
+        return 0
+    if not a.out:
+        p.error("--out is required (or --summary)")
+    todo = [(t0, inc, s, a.alpha, a.mult) for t0 in a.t0 for s in a.seeds for inc in a.inclines]
+    with Pool(a.jobs) as pool:
+        rows = pool.map(job, todo, chunksize=1)
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps({"command": " ".join(sys.argv), "rows": rows}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
