@@ -59,7 +59,7 @@ def _speed(env, policy, params, seed, episodes=3):
 
 
 def job(args):
-    t0, incline, seed, alpha, mults = args
+    t0, incline, seed, alpha, mults, trajs = args
     from aedist_ros.learn.evaluate import make_env
     from aedist_ros.learn.maml import adapt
     from aedist_ros.learn.policy import detach_params
@@ -74,7 +74,8 @@ def job(args):
         return p
 
     env = make_env(ENV, dict(KW), f"tensegrity_incline:incline={incline}", seed)
-    sampler = BatchSampler(env.task.family, int(cfg["trajs_per_task"]), int(cfg["horizon"]),
+    sampler = BatchSampler(env.task.family, int(trajs or cfg["trajs_per_task"]),
+                           int(cfg["horizon"]),
                            {**cfg["env_kwargs"], **KW}, gamma=float(cfg["gamma"]),
                            gae_lambda=float(cfg["gae_lambda"]),
                            baseline_reg=float(cfg["baseline_reg"]),
@@ -89,6 +90,7 @@ def job(args):
     delta = new["mu.bias"] - start["mu.bias"]
     dt = float(delta @ d / (d @ d))
     out = {"t0": t0, "incline": incline, "seed": seed, "alpha": alpha, "dt": dt,
+           "trajs": int(trajs or cfg["trajs_per_task"]),
            "delta_norm": float(delta.norm()), "speed_0": _speed(env, policy, start, seed),
            "speed_full_step": _speed(env, policy, new, seed),
            "speed_line": {str(c): _speed(env, policy, at(t0 + c * dt), seed) for c in mults}}
@@ -132,6 +134,8 @@ def main(argv=None) -> int:
     p.add_argument("--alpha", type=float, default=0.5)
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1000, 2000])
     p.add_argument("--inclines", type=float, nargs="+", default=list(INCLINES))
+    p.add_argument("--trajs", type=int, default=0,
+                   help="episodes of the inner batch (default the bias preset's, 8)")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out")
     a = p.parse_args(argv)
@@ -140,7 +144,8 @@ def main(argv=None) -> int:
         return 0
     if not a.out:
         p.error("--out is required (or --summary)")
-    todo = [(t0, inc, s, a.alpha, a.mult) for t0 in a.t0 for s in a.seeds for inc in a.inclines]
+    todo = [(t0, inc, s, a.alpha, a.mult, a.trajs)
+            for t0 in a.t0 for s in a.seeds for inc in a.inclines]
     with Pool(a.jobs) as pool:
         rows = pool.map(job, todo, chunksize=1)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
