@@ -18,6 +18,12 @@ step and ``t0`` itself. Usage (repository root)::
     python scripts/tensegrity_context_probe.py \
         --summary results/tensegrity_locomotion/maml/context/probe_*.json
 
+``--line T ... --out JSON`` only measures the deterministic speed along the line (no step) at
+every incline, reset seeds 0-2::
+
+    python scripts/tensegrity_context_probe.py --line 0 0.25 0.5 0.6 0.7 0.75 0.8 1 \
+        --out results/tensegrity_locomotion/maml/context/line.json
+
 ``--summary`` prints, per start and step, the share of the gap to the experts (table.json's
 expert row) that one step closes, per sampler seed (mean speed over the 9 inclines after the
 step minus before, over the experts' mean minus before: the table's one-step share).
@@ -99,15 +105,41 @@ def job(args):
     return out
 
 
+def line_job(args):
+    t, incline = args
+    from aedist_ros.learn.evaluate import make_env
+    policy, pa, bias_b, _ = _setup()
+    p = dict(pa)
+    p["mu.bias"] = pa["mu.bias"] + t * (bias_b - pa["mu.bias"])
+    env = make_env(ENV, dict(KW), f"tensegrity_incline:incline={incline}", 0)
+    try:
+        return {"t": t, "incline": incline, "speed": _speed(env, policy, p, 0)}
+    finally:
+        env.close()
+
+
 def summarise(paths) -> str:
     """Markdown table of the one-step share per (start, step) and sampler seed."""
     table = json.loads((R / "table.json").read_text())
     expert = {r["incline_deg"]: r["expert"]["speed_bar_lengths_s"] for r in table["rows"]}
     rows = [r for path in paths for r in json.loads(Path(path).read_text())["rows"]]
+    line = [r for r in rows if "t" in r]
+    rows = [r for r in rows if "t" not in r]
+    out = []
+    if line:
+        incs = sorted({r["incline"] for r in line})
+        out += ["| t | " + " | ".join(f"{i:g} deg" for i in incs) + " |",
+                "|---" * (len(incs) + 1) + "|"]
+        for t in sorted({r["t"] for r in line}):
+            speed = {r["incline"]: r["speed"] for r in line if r["t"] == t}
+            out.append(f"| {t:g} | " + " | ".join(f"{speed[i]:.3f}" for i in incs) + " |")
+        out.append("")
+    if not rows:
+        return "\n".join(out)
     groups: dict = {}
     for r in rows:
         groups.setdefault((r["t0"], r["seed"]), []).append(r)
-    lines = ["| start t0 | step | share per seed | mean |", "|---|---|---|---|"]
+    lines = out + ["| start t0 | step | share per seed | mean |", "|---|---|---|---|"]
     for t0 in sorted({k[0] for k in groups}):
         by_seed = [v for (t, _), v in sorted(groups.items()) if t == t0]
         steps = ["bias step (unprojected)"] + [f"projected x{c}" for c in by_seed[0][0]
@@ -127,6 +159,8 @@ def summarise(paths) -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--line", type=float, nargs="+", metavar="T",
+                   help="only measure the speed at these points of the line (no step)")
     p.add_argument("--summary", nargs="+", metavar="JSON",
                    help="print the one-step shares of finished probes and exit")
     p.add_argument("--t0", type=float, nargs="+", default=[0.6, 0.7])
@@ -144,6 +178,13 @@ def main(argv=None) -> int:
         return 0
     if not a.out:
         p.error("--out is required (or --summary)")
+    if a.line:
+        with Pool(a.jobs) as pool:
+            rows = pool.map(line_job, [(t, inc) for t in a.line for inc in a.inclines])
+        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.out).write_text(json.dumps({"command": " ".join(sys.argv), "rows": rows},
+                                          indent=1))
+        return 0
     todo = [(t0, inc, s, a.alpha, a.mult, a.trajs)
             for t0 in a.t0 for s in a.seeds for inc in a.inclines]
     with Pool(a.jobs) as pool:

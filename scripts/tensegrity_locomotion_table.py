@@ -131,11 +131,15 @@ def incline_row(inc, out, ex, found, init, metas, episodes) -> dict:
 ADAPT_SEED_STRIDE = 1000
 
 
+def checkpoint_digest(meta: Path) -> str:
+    """The first 16 hex digits of the checkpoint file's SHA-256: what names its runs."""
+    return hashlib.sha256(meta.read_bytes()).hexdigest()[:16]
+
+
 def adapt_key(inc, meta: Path, episodes, seed) -> str:
     """The cache file name of one adaptation run: the checkpoint's content, incline, seed and
     episodes (not the code: clear the cache when the evaluation changes)."""
-    digest = hashlib.sha256(meta.read_bytes()).hexdigest()[:16]
-    return f"{meta.stem}-{digest}-inc{inc:g}-seed{seed}-ep{episodes}.json"
+    return f"{meta.stem}-{checkpoint_digest(meta)}-inc{inc:g}-seed{seed}-ep{episodes}.json"
 
 
 def adapt_run(inc, meta, episodes, seed, cache=None) -> dict:
@@ -157,15 +161,29 @@ def adapt_run(inc, meta, episodes, seed, cache=None) -> dict:
     return row
 
 
-def meta_column(runs: list[dict], seeds: list[int]) -> dict:
+def meta_column(runs: list[dict], seeds: list[int], digest: str | None = None) -> dict:
     """The ``meta:<stem>`` column of one incline from its adaptation runs, one per seed: the
-    seed-averaged speeds under "0".."3" and, with several seeds, each run under "by_seed"."""
+    seed-averaged speeds under "0".."3" and, with several seeds, each run under "by_seed";
+    ``digest`` (:func:`checkpoint_digest`) records which checkpoint the runs adapted."""
     col = {str(k): mean_row([r[str(k)] for r in runs], keys=list(runs[0][str(k)]))
            for k in range(4)}
     if len(runs) > 1:
         col["adapt_seeds"] = seeds
         col["by_seed"] = runs
+    if digest is not None:
+        col["checkpoint_sha256_16"] = digest
     return col
+
+
+def runs_in_table(col: dict | None, digest: str) -> dict[int, dict]:
+    """seed -> adaptation run already in table column ``col``, when the column records the
+    same checkpoint ``digest`` (the runs are deterministic given checkpoint, incline and seed,
+    so a later ``--adapt-seeds N`` computes only the seeds the column lacks)."""
+    if not col or col.get("checkpoint_sha256_16") != digest:
+        return {}
+    if "by_seed" in col:
+        return dict(zip(col["adapt_seeds"], col["by_seed"]))
+    return {0: {str(k): col[str(k)] for k in range(4)}}
 
 
 def only_meta(out: Path, args, all_metas: list[Path]) -> int:
@@ -193,19 +211,24 @@ def only_meta(out: Path, args, all_metas: list[Path]) -> int:
     seeds = [ADAPT_SEED_STRIDE * j for j in range(args.adapt_seeds)]
     if args.cache:
         Path(args.cache).mkdir(parents=True, exist_ok=True)
+    digests = {m.stem: checkpoint_digest(m) for m in metas}
+    done = {(inc, m.stem): runs_in_table(rows[inc].get(f"meta:{m.stem}"), digests[m.stem])
+            for inc in args.inclines for m in metas}
     jobs = [(inc, meta, table["episodes"], seed, args.cache)
-            for inc in args.inclines for meta in metas for seed in seeds]
+            for inc in args.inclines for meta in metas for seed in seeds
+            if seed not in done[(inc, meta.stem)]]
+    print(f"tensegrity_locomotion_table: {len(jobs)} adaptation runs to do "
+          f"({sum(len(d) for d in done.values())} already in {table_path})", file=sys.stderr)
     if args.jobs > 1:
         from multiprocessing import Pool
         with Pool(args.jobs) as pool:
             runs = pool.starmap(adapt_run, jobs, chunksize=1)
     else:
         runs = [adapt_run(*j) for j in jobs]
-    by_key = {}
-    for (inc, meta, _, _, _), run in zip(jobs, runs):
-        by_key.setdefault((inc, meta.stem), []).append(run)
-    for (inc, stem), got in by_key.items():
-        rows[inc][f"meta:{stem}"] = meta_column(got, seeds)
+    for (inc, meta, _, seed, _), run in zip(jobs, runs):
+        done[(inc, meta.stem)][seed] = run
+    for (inc, stem), got in done.items():
+        rows[inc][f"meta:{stem}"] = meta_column([got[s] for s in seeds], seeds, digests[stem])
     present = [m for m in all_metas if any(f"meta:{m.stem}" in r for r in table["rows"])]
     table["meta_summary"] = {m.stem: meta_summary(table["rows"], m) for m in present}
     table_path.write_text(json.dumps(table, indent=2) + "\n")

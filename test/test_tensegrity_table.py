@@ -73,3 +73,31 @@ def test_the_cache_keeps_each_run_and_reuses_it(tmp_path, monkeypatch):
     meta.write_bytes(b"other weights")                # another checkpoint: a new run
     tab.adapt_run(12.5, meta, 3, 1000, str(cache))
     assert len(calls) == 3 and len(list(cache.glob("*.json"))) == 3
+
+
+def test_more_seeds_compute_only_the_runs_the_table_lacks(tmp_path, monkeypatch):
+    out = tmp_path / "res"
+    (out / "meta").mkdir(parents=True)
+    meta = out / "meta" / "m.safetensors"
+    meta.write_bytes(b"weights")
+    calls = []
+
+    def fake_steps(ckpt, env, task, kwargs, steps, episodes, seed=0):
+        calls.append(seed)
+        return [{"mean": {"speed_bar_lengths_s": 0.1 * k + seed / 1e4, "speed_m_s": 0.0,
+                          "distance_m": 0.0, "return": 0.0, "nan": False}}
+                for k in range(steps + 1)]
+
+    monkeypatch.setattr(tab, "evaluate_steps", fake_steps)
+    monkeypatch.setattr(tab, "write_markdown", lambda out, table: None)
+    monkeypatch.setattr(tab, "meta_summary", lambda rows, m: {})
+    table = {"episodes": 3, "rows": [{"incline_deg": 5.0}]}
+    (out / "table.json").write_text(tab.json.dumps(table))
+    args = ["--out", str(out), "--only-meta", "m", "--inclines", "5"]
+    assert tab.main(args + ["--adapt-seeds", "2"]) == 0 and calls == [0, 1000]
+    first = tab.json.loads((out / "table.json").read_text())["rows"][0]["meta:m"]
+    assert tab.main(args + ["--adapt-seeds", "3"]) == 0 and calls == [0, 1000, 2000]
+    col = tab.json.loads((out / "table.json").read_text())["rows"][0]["meta:m"]
+    assert col["by_seed"][:2] == first["by_seed"] and col["adapt_seeds"] == [0, 1000, 2000]
+    meta.write_bytes(b"retrained")                    # another checkpoint: every seed again
+    assert tab.main(args + ["--adapt-seeds", "2"]) == 0 and calls[3:] == [0, 1000]
