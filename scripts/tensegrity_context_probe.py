@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-R = Path("results/tensegrity_locomotion")
+R = Path(__file__).resolve().parents[1] / "results" / "tensegrity_locomotion"
 ENV = "aedist_ros/TensegrityLocomotion-v0"
 KW = {"control": "landing", "episode_seconds": 30.0}
 INCLINES = (0.0, 5.0, 10.0, 15.0, 17.5, 20.0, 22.0, 24.0, 25.0)
