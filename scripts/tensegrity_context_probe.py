@@ -105,6 +105,34 @@ def job(args):
     return out
 
 
+def es_job(args):
+    """One ES step on the line from ``t0`` (antithetic pairs t0 +- sigma eps, one mean-action
+    episode each on reset seeds seed + 500 + i): dt = alpha * sum_i R_i eps_i / (n sigma)."""
+    t0, incline, seed, alpha, mults, trajs, sigma = args
+    from aedist_ros.learn.evaluate import make_env, run_episode
+    policy, pa, bias_b, _ = _setup()
+    d = bias_b - pa["mu.bias"]
+
+    def at(t):
+        return {**pa, "mu.bias": pa["mu.bias"] + t * d}
+
+    env = make_env(ENV, dict(KW), f"tensegrity_incline:incline={incline}", seed)
+    n = int(trajs or 8)
+    half = np.random.default_rng(seed).standard_normal((n + 1) // 2)
+    eps = np.concatenate([half, -half])[:n]
+    rets = np.array([run_episode(env, policy, at(t0 + sigma * e), True, seed + 500 + i,
+                                 np.random.default_rng(0))["return"]
+                     for i, e in enumerate(eps)])
+    dt = float(alpha * (rets - rets.mean()) @ eps / (n * sigma))
+    out = {"t0": t0, "incline": incline, "seed": seed, "alpha": alpha, "dt": dt, "trajs": n,
+           "es_sigma": sigma, "es_returns": rets.tolist(),
+           "speed_0": _speed(env, policy, at(t0), seed),
+           "speed_line": {str(c): _speed(env, policy, at(t0 + c * dt), seed) for c in mults}}
+    env.close()
+    print(json.dumps(out), flush=True)
+    return out
+
+
 def line_job(args):
     t, incline = args
     from aedist_ros.learn.evaluate import make_env
@@ -136,24 +164,43 @@ def summarise(paths) -> str:
         out.append("")
     if not rows:
         return "\n".join(out)
+
+    def variant(r):
+        es = (f"ES sigma {r['es_sigma']:g} alpha {r['alpha']:g}, " if "es_sigma" in r
+              else "VPG, ")
+        return es + f"{r.get('trajs', 8)} episodes", tuple(r["speed_line"])
+
     groups: dict = {}
     for r in rows:
-        groups.setdefault((r["t0"], r["seed"]), []).append(r)
-    lines = out + ["| start t0 | step | share per seed | mean |", "|---|---|---|---|"]
-    for t0 in sorted({k[0] for k in groups}):
-        by_seed = [v for (t, _), v in sorted(groups.items()) if t == t0]
-        steps = ["bias step (unprojected)"] + [f"projected x{c}" for c in by_seed[0][0]
-                                               ["speed_line"]]
-        for i, name in enumerate(steps):
+        groups.setdefault((variant(r), r["t0"], r["seed"]), []).append(r)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from tensegrity_locomotion_table import mean_t_interval
+    lines = out + ["| inner batch | start t0 | step | share per seed | mean [95 % interval] | "
+                   "mean speed per incline before -> after |", "|---|---|---|---|---|---|"]
+    for (v, _), t0 in sorted({k[:2] for k in groups}):
+        by_seed = [rs for ((vv, _), t, _), rs in sorted(groups.items()) if (vv, t) == (v, t0)]
+        first = by_seed[0][0]
+        along = "ES step x" if "es_sigma" in first else "projected x"
+        steps = ([] if "es_sigma" in first else [None]) + list(first["speed_line"])
+
+        def after(r, c):
+            return r["speed_full_step"] if c is None else r["speed_line"][c]
+
+        for c in steps:
             shares = []
             for rs in by_seed:
                 before = np.mean([r["speed_0"] for r in rs])
-                after = np.mean([r["speed_full_step"] if i == 0 else
-                                 list(r["speed_line"].values())[i - 1] for r in rs])
                 gap = np.mean([expert[r["incline"]] for r in rs]) - before
-                shares.append((after - before) / gap)
-            lines.append(f"| {t0} | {name} | {' / '.join(f'{x:.3f}' for x in shares)} | "
-                         f"{np.mean(shares):.3f} |")
+                shares.append((np.mean([after(r, c) for r in rs]) - before) / gap)
+            mean, _, (lo, hi) = mean_t_interval(shares)
+            flat = [r for rs in by_seed for r in rs]
+            per = " ".join(
+                f"{i:g}: {np.mean([r['speed_0'] for r in flat if r['incline'] == i]):.3f} -> "
+                f"{np.mean([after(r, c) for r in flat if r['incline'] == i]):.3f}"
+                for i in sorted({r["incline"] for r in flat}))
+            name = "bias step (unprojected)" if c is None else f"{along}{c}"
+            lines.append(f"| {v} | {t0} | {name} | {' / '.join(f'{x:.3f}' for x in shares)} | "
+                         f"{mean:.3f} [{lo:.3f}, {hi:.3f}] | {per} |")
     return "\n".join(lines)
 
 
@@ -170,6 +217,9 @@ def main(argv=None) -> int:
     p.add_argument("--inclines", type=float, nargs="+", default=list(INCLINES))
     p.add_argument("--trajs", type=int, default=0,
                    help="episodes of the inner batch (default the bias preset's, 8)")
+    p.add_argument("--es", type=float, metavar="SIGMA",
+                   help="an ES step on the line instead of the VPG step: --trajs mean-action "
+                        "episodes (default 8) at t0 +- SIGMA eps, step --alpha (no bias step)")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out")
     a = p.parse_args(argv)
@@ -185,10 +235,10 @@ def main(argv=None) -> int:
         Path(a.out).write_text(json.dumps({"command": " ".join(sys.argv), "rows": rows},
                                           indent=1))
         return 0
-    todo = [(t0, inc, s, a.alpha, a.mult, a.trajs)
+    todo = [(t0, inc, s, a.alpha, a.mult, a.trajs) + ((a.es,) if a.es else ())
             for t0 in a.t0 for s in a.seeds for inc in a.inclines]
     with Pool(a.jobs) as pool:
-        rows = pool.map(job, todo, chunksize=1)
+        rows = pool.map(es_job if a.es else job, todo, chunksize=1)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps({"command": " ".join(sys.argv), "rows": rows}, indent=1))
     return 0

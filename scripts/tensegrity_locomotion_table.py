@@ -317,22 +317,30 @@ def meta_summary(rows: list[dict], meta: Path) -> dict:
     return out
 
 
+def mean_t_interval(values) -> tuple[float, float, list[float]]:
+    """Mean, standard error and 95 % t interval of ``values`` (independent seeds; NaN for the
+    error and interval of a single value)."""
+    from scipy import stats
+    a = np.asarray(values, dtype=float)
+    if a.size < 2:
+        return float(a.mean()), float("nan"), [float("nan"), float("nan")]
+    se = float(a.std(ddof=1) / np.sqrt(a.size))
+    half = float(stats.t.ppf(0.975, a.size - 1) * se)
+    return float(a.mean()), se, [float(a.mean()) - half, float(a.mean()) + half]
+
+
 def seed_spread(inside: list[dict], key: str, expert: float, seeds: list[int]) -> dict:
     """The one-step share per adaptation seed (each seed's mean over the inclines), its mean,
     standard error and a 95 % t interval over the seeds: how far the figure moves with the
     sampled episodes of the adaptation alone."""
-    from scipy import stats
     shares = []
     for j in range(len(seeds)):
         s0 = float(np.mean([r[key]["by_seed"][j]["0"]["speed_bar_lengths_s"] for r in inside]))
         s1 = float(np.mean([r[key]["by_seed"][j]["1"]["speed_bar_lengths_s"] for r in inside]))
         shares.append((s1 - s0) / (expert - s0) if expert > s0 else float("nan"))
-    a = np.asarray(shares)
-    se = float(a.std(ddof=1) / np.sqrt(a.size))
-    half = float(stats.t.ppf(0.975, a.size - 1) * se)
-    return {"adapt_seeds": seeds, "share_by_seed": shares, "share_seed_mean": float(a.mean()),
-            "share_seed_standard_error": se,
-            "share_seed_ci95": [float(a.mean()) - half, float(a.mean()) + half]}
+    mean, se, ci = mean_t_interval(shares)
+    return {"adapt_seeds": seeds, "share_by_seed": shares, "share_seed_mean": mean,
+            "share_seed_standard_error": se, "share_seed_ci95": ci}
 
 
 def write_markdown(out: Path, table: dict) -> None:

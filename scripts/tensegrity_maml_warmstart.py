@@ -23,7 +23,7 @@ biases (``--toward`` minus ``--init``) and ``context`` = T, so the policy's gait
 
     .venv/bin/python scripts/tensegrity_maml_warmstart.py --preset tensegrity_locomotion_context \
         --init results/tensegrity_locomotion/search/gait_10.safetensors \
-        --toward results/tensegrity_locomotion/curriculum/gait_24c.safetensors --start 0.5 \
+        --toward results/tensegrity_locomotion/curriculum/gait_24c.safetensors --start 0.6 \
         --out results/tensegrity_locomotion/meta/warmstart_context.safetensors
 """
 import argparse
