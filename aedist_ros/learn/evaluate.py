@@ -3,7 +3,8 @@
 ::
 
     evaluate_policy --checkpoint CKPT --env ENV_ID [--task SPEC] [--env-kwargs k=v ...]
-                    [--adapt-steps K] --episodes N [--seed S] [--json]
+                    [--adapt-steps K [--inner-step es --es-sigma S --es-step-size A]]
+                    --episodes N [--seed S] [--json]
 
 * ``CKPT``: a policy checkpoint (meta-policy, expert, adapted; :mod:`aedist_ros.learn.checkpoint`;
   the ``policy_spec`` names the policy class, :mod:`aedist_ros.learn.gait_policy`).
@@ -18,6 +19,9 @@
   ``eval_step_sizes`` or ``fast_lr``, ``trajs_per_task``, ``gamma``, ``gae_lambda``,
   ``baseline_reg``, ``normalize_advantages``, ``inner_params``), as MAML's evaluation does; 0
   (default) evaluates the checkpoint as is.
+  ``--inner-step es --es-sigma S --es-step-size A [--es-episodes N]``: ES steps instead
+  (:mod:`aedist_ros.learn.es_step`) on the same ``inner_params``: N mean-action episodes (default
+  ``trajs_per_task``) at antithetic perturbations of scale S, step A along the estimate.
 
 Every episode runs the deterministic mean action; the same number of episodes with sampled
 actions is reported beside them (``sampled``). Distance is the centre of mass's displacement
@@ -28,8 +32,9 @@ its episode with ``"nan": true`` (distance up to the last finite state).
 JSON (``--json``)::
 
     {"env": ..., "env_kwargs": {...}, "task": ..., "checkpoint": ..., "policy_class": ...,
-     "adapt_steps": K, "episodes": [{"return": r, "distance_m": d, "speed_m_s": v,
-     "speed_bar_lengths_s": v, "nan": false, "seconds": s}, ...], "mean": {same keys},
+     "adapt_steps": K, "inner_step": {"kind": "vpg"} (or "es" with its settings),
+     "episodes": [{"return": r, "distance_m": d, "speed_m_s": v, "speed_bar_lengths_s": v,
+     "nan": false, "seconds": s}, ...], "mean": {same keys},
      "sampled": {"episodes": [...], "mean": {...}}}
 
 Bad input (unknown env, task outside the family's range, a checkpoint that cannot be read or
@@ -150,10 +155,13 @@ def load_policy(path: str, env):
     return policy, ckpt
 
 
-def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None):
+def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None, es=None):
     """``steps`` first-order VPG steps on the env's task (MAML's evaluation protocol), with
     the checkpoint's learned step size where it has one (Meta-SGD), else its
-    ``eval_step_sizes`` (or ``fast_lr``).
+    ``eval_step_sizes`` (or ``fast_lr``); with ``es`` (an
+    :class:`~aedist_ros.learn.es_step.ESStep`) ES steps instead, on the same parameters
+    (mean-action episodes on reset seeds ``seed + 500 + k * episodes + i``, perturbations from
+    ``numpy.random.default_rng(seed)``).
 
     ``each_step(k, params)``, if given, is called with the parameters after ``k`` steps for
     every ``k`` in ``0..steps`` (the first ``k`` steps of a longer adaptation are the same
@@ -170,9 +178,11 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None):
     sizes = cfg.get("eval_step_sizes") or [cfg.get("fast_lr", 0.1)]
     inner = cfg.get("inner_params", "all")
     try:
-        inner_param_names(params.keys(), inner)
+        names = inner_param_names(params.keys(), inner)
     except ValueError as exc:
         raise UsageError(f"checkpoint config: {exc}") from None
+    if es is not None:
+        return _es_steps(policy, env, params, names, steps, seed, es_step(es, cfg), each_step)
     task = env.task
     kwargs = {k: getattr(env, k) for k in ("control", "episode_seconds") if hasattr(env, k)}
     kwargs = {**dict(cfg.get("env_kwargs") or {}), **kwargs}
@@ -194,6 +204,36 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None):
                 each_step(k + 1, params)
     finally:
         sampler.close()
+    return params
+
+
+def es_step(es, cfg: Optional[dict] = None):
+    """An :class:`~aedist_ros.learn.es_step.ESStep` from ``es`` (one, or a mapping with
+    ``sigma``, ``step_size`` and optional ``episodes``: default the checkpoint config's
+    ``trajs_per_task``, as the VPG step's batch); bad values are a UsageError."""
+    from aedist_ros.learn.es_step import ESStep
+    if isinstance(es, ESStep):
+        return es
+    episodes = es.get("episodes") or int((cfg or {}).get("trajs_per_task", 10))
+    try:
+        return ESStep(es.get("sigma"), es.get("step_size"), episodes)
+    except ValueError as exc:
+        raise UsageError(f"--inner-step es: {exc}") from None
+
+
+def _es_steps(policy, env, params, names, steps, seed, es, each_step):
+    """The ES branch of :func:`adapt_params`."""
+    from aedist_ros.learn.es_step import ES_RESET_SEED_OFFSET, es_adapt
+    rng = np.random.default_rng(seed)
+    for k in range(steps):
+        first = seed + ES_RESET_SEED_OFFSET + k * es.episodes
+
+        def score(p, i, first=first):
+            return run_episode(env, policy, p, True, first + i, np.random.default_rng(0))[
+                "return"]
+        params = es_adapt(params, names, score, es, rng)
+        if each_step is not None:
+            each_step(k + 1, params)
     return params
 
 
@@ -246,8 +286,9 @@ def mean_row(rows: Sequence[dict], keys: Optional[Sequence[str]] = None) -> dict
 
 def evaluate(checkpoint: str, env_id: str, task: Optional[str] = None,
              env_kwargs: Optional[dict] = None, adapt_steps: int = 0, episodes: int = 1,
-             seed: int = 0, sampled: bool = True) -> dict[str, Any]:
-    """The JSON object of ``evaluate_policy`` (raises UsageError for bad input)."""
+             seed: int = 0, sampled: bool = True, es=None) -> dict[str, Any]:
+    """The JSON object of ``evaluate_policy`` (raises UsageError for bad input); ``es``: adapt
+    with ES steps instead of VPG (:func:`es_step`)."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise UsageError(f"--episodes must be an integer >= 1, got {episodes!r}")
     if isinstance(adapt_steps, bool) or not isinstance(adapt_steps, int) or adapt_steps < 0:
@@ -258,15 +299,15 @@ def evaluate(checkpoint: str, env_id: str, task: Optional[str] = None,
         policy, ckpt = load_policy(checkpoint, env)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            params = adapt_params(policy, ckpt, env, adapt_steps, seed)
+            params = adapt_params(policy, ckpt, env, adapt_steps, seed, es=es)
         rows = [run_episode(env, policy, params, True, seed + i, np.random.default_rng(0))
                 for i in range(episodes)]
         out = {"env": env_id, "env_kwargs": env_kwargs,
                "task": getattr(getattr(env, "task", None), "name", None),
                "checkpoint": str(checkpoint),
                "policy_class": ckpt.policy_spec.get("policy_class", "gaussian_mlp"),
-               "adapt_steps": adapt_steps, "seed": seed, "deterministic": True,
-               "episodes": rows, "mean": mean_row(rows)}
+               "adapt_steps": adapt_steps, "inner_step": inner_step_row(es, ckpt),
+               "seed": seed, "deterministic": True, "episodes": rows, "mean": mean_row(rows)}
         if sampled:
             rng = np.random.default_rng(seed)
             srows = [run_episode(env, policy, params, False, seed + i, rng)
@@ -277,9 +318,18 @@ def evaluate(checkpoint: str, env_id: str, task: Optional[str] = None,
         env.close()
 
 
+def inner_step_row(es, ckpt) -> dict[str, Any]:
+    """What adapted the policy, for the JSON: ``{"kind": "vpg"}`` or the ES settings."""
+    if es is None:
+        return {"kind": "vpg"}
+    st = es_step(es, ckpt.config)
+    return {"kind": "es", "sigma": st.sigma, "step_size": st.step_size,
+            "episodes": st.episodes}
+
+
 def evaluate_steps(checkpoint: str, env_id: str, task: Optional[str] = None,
                    env_kwargs: Optional[dict] = None, max_steps: int = 3, episodes: int = 1,
-                   seed: int = 0) -> list[dict[str, Any]]:
+                   seed: int = 0, es=None) -> list[dict[str, Any]]:
     """``[evaluate(..., adapt_steps=k, sampled=False) for k in 0..max_steps]`` from one
     adaptation run (each ``k``-step policy is the first ``k`` steps of the ``max_steps`` one, so
     the results are the same at about half the sampling)."""
@@ -300,11 +350,12 @@ def evaluate_steps(checkpoint: str, env_id: str, task: Optional[str] = None,
                          "task": getattr(getattr(env, "task", None), "name", None),
                          "checkpoint": str(checkpoint),
                          "policy_class": ckpt.policy_spec.get("policy_class", "gaussian_mlp"),
-                         "adapt_steps": k, "seed": seed, "deterministic": True,
+                         "adapt_steps": k, "inner_step": inner_step_row(es, ckpt),
+                         "seed": seed, "deterministic": True,
                          "episodes": rows, "mean": mean_row(rows)})
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            adapt_params(policy, ckpt, env, max_steps, seed, each_step=measure)
+            adapt_params(policy, ckpt, env, max_steps, seed, each_step=measure, es=es)
         return outs
     finally:
         env.close()
@@ -322,6 +373,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="env constructor arguments, values as YAML (e.g. control=landing)")
     p.add_argument("--adapt-steps", type=int, default=0,
                    help="VPG adaptation steps on the task before evaluating (default 0)")
+    p.add_argument("--inner-step", choices=("vpg", "es"), default="vpg",
+                   help="what --adapt-steps takes: VPG steps as MAML's evaluation (default), "
+                        "or ES steps on the same parameters (mean-action episodes at "
+                        "antithetic perturbations; needs --es-sigma and --es-step-size)")
+    p.add_argument("--es-sigma", type=float, help="ES perturbation scale (> 0)")
+    p.add_argument("--es-step-size", type=float, help="ES step size (> 0)")
+    p.add_argument("--es-episodes", type=int,
+                   help="ES episodes per step (even; default the checkpoint's trajs_per_task)")
     p.add_argument("--episodes", type=int, required=True, help="episodes (>= 1)")
     p.add_argument("--seed", type=int, default=0, help="reset / noise seed (default 0)")
     p.add_argument("--no-sampled", action="store_true",
@@ -335,8 +394,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         if args.seed < 0:
             raise UsageError(f"--seed must be >= 0, got {args.seed}")
+        es = None
+        if args.inner_step == "es":
+            es = {"sigma": args.es_sigma, "step_size": args.es_step_size,
+                  "episodes": args.es_episodes}
+        elif any(v is not None for v in (args.es_sigma, args.es_step_size, args.es_episodes)):
+            raise UsageError("--es-sigma, --es-step-size and --es-episodes need "
+                             "--inner-step es")
         out = evaluate(args.checkpoint, args.env, args.task, parse_env_kwargs(args.env_kwargs),
-                       args.adapt_steps, args.episodes, args.seed, not args.no_sampled)
+                       args.adapt_steps, args.episodes, args.seed, not args.no_sampled, es)
     except UsageError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
