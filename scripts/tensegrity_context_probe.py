@@ -133,6 +133,24 @@ def es_job(args):
     return out
 
 
+def checkpoint_es_job(args):
+    """One ES step of ``evaluate_policy --inner-step es`` from a ``gait_context`` checkpoint
+    (its own start, basis and rest; reset and perturbation seeds as :func:`es_job`)."""
+    ckpt, incline, seed, alpha, mults, trajs, sigma = args
+    from aedist_ros.learn.evaluate import evaluate_steps
+    after = {}
+    for c in mults:
+        res = evaluate_steps(ckpt, ENV, f"tensegrity_incline:incline={incline}", dict(KW), 1,
+                             3, seed=seed, es={"sigma": sigma, "step_size": c * alpha,
+                                               "episodes": int(trajs or 8)})
+        after[str(c)] = res[1]["mean"]["speed_bar_lengths_s"]
+    out = {"t0": Path(ckpt).stem, "checkpoint": ckpt, "incline": incline, "seed": seed,
+           "alpha": alpha, "trajs": int(trajs or 8), "es_sigma": sigma,
+           "speed_0": res[0]["mean"]["speed_bar_lengths_s"], "speed_line": after}
+    print(json.dumps(out), flush=True)
+    return out
+
+
 def line_job(args):
     t, incline = args
     from aedist_ros.learn.evaluate import make_env
@@ -168,7 +186,8 @@ def summarise(paths) -> str:
     def variant(r):
         es = (f"ES sigma {r['es_sigma']:g} alpha {r['alpha']:g}, " if "es_sigma" in r
               else "VPG, ")
-        return es + f"{r.get('trajs', 8)} episodes", tuple(r["speed_line"])
+        ck = f", evaluate_policy from {Path(r['checkpoint']).stem}" if "checkpoint" in r else ""
+        return es + f"{r.get('trajs', 8)} episodes{ck}", tuple(r["speed_line"])
 
     groups: dict = {}
     for r in rows:
@@ -177,8 +196,13 @@ def summarise(paths) -> str:
     from tensegrity_locomotion_table import mean_t_interval
     lines = out + ["| inner batch | start t0 | step | share per seed | mean [95 % interval] | "
                    "mean speed per incline before -> after |", "|---|---|---|---|---|---|"]
-    for (v, _), t0 in sorted({k[:2] for k in groups}):
-        by_seed = [rs for ((vv, _), t, _), rs in sorted(groups.items()) if (vv, t) == (v, t0)]
+
+    def order(key):
+        return tuple(str(x) if i == 1 else x for i, x in enumerate(key))
+
+    for (v, _), t0 in sorted({k[:2] for k in groups}, key=order):
+        by_seed = [rs for ((vv, _), t, _), rs in sorted(groups.items(), key=lambda kv: order(
+            kv[0])) if (vv, t) == (v, t0)]
         first = by_seed[0][0]
         along = "ES step x" if "es_sigma" in first else "projected x"
         steps = ([] if "es_sigma" in first else [None]) + list(first["speed_line"])
@@ -220,6 +244,9 @@ def main(argv=None) -> int:
     p.add_argument("--es", type=float, metavar="SIGMA",
                    help="an ES step on the line instead of the VPG step: --trajs mean-action "
                         "episodes (default 8) at t0 +- SIGMA eps, step --alpha (no bias step)")
+    p.add_argument("--checkpoint", metavar="CKPT",
+                   help="with --es: start from this gait_context checkpoint (its context, basis "
+                        "and policy) through evaluate_policy's ES step instead of the line")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out")
     a = p.parse_args(argv)
@@ -235,10 +262,14 @@ def main(argv=None) -> int:
         Path(a.out).write_text(json.dumps({"command": " ".join(sys.argv), "rows": rows},
                                           indent=1))
         return 0
+    if a.checkpoint and not a.es:
+        p.error("--checkpoint needs --es SIGMA")
+    starts = [a.checkpoint] if a.checkpoint else a.t0
     todo = [(t0, inc, s, a.alpha, a.mult, a.trajs) + ((a.es,) if a.es else ())
-            for t0 in a.t0 for s in a.seeds for inc in a.inclines]
+            for t0 in starts for s in a.seeds for inc in a.inclines]
+    fn = checkpoint_es_job if a.checkpoint else es_job if a.es else job
     with Pool(a.jobs) as pool:
-        rows = pool.map(es_job if a.es else job, todo, chunksize=1)
+        rows = pool.map(fn, todo, chunksize=1)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps({"command": " ".join(sys.argv), "rows": rows}, indent=1))
     return 0

@@ -42,3 +42,19 @@ def test_the_summary_needs_no_line_rows(tmp_path):
     assert probe.summarise([str(path)]).splitlines()[2] == "| 0.5 | 0.250 |"
     with pytest.raises(SystemExit):
         probe.main([])
+
+
+def test_checkpoint_rows_sort_beside_line_rows(tmp_path):
+    e = json.loads((probe.R / "table.json").read_text())["rows"][0]["expert"][
+        "speed_bar_lengths_s"]
+    ck = dict(es_row(0, 1e-3, 0.4 * e), t0="m", checkpoint="meta/m.safetensors")
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps({"rows": [es_row(0, 1e-3, 0.5 * e), ck]}))
+    out = probe.summarise([str(path)])
+    assert "evaluate_policy from m | m |" in out and "| 0.6 | ES step x1.0 |" in out
+
+
+def test_checkpoint_needs_es(capsys):
+    with pytest.raises(SystemExit) as exc:
+        probe.main(["--checkpoint", "x.safetensors", "--out", "o.json"])
+    assert exc.value.code == 2 and "--checkpoint needs --es" in capsys.readouterr().err
