@@ -55,12 +55,14 @@ def variants() -> dict[str, mujoco.MjModel]:
         m.opt.density = 0.0
         m.opt.viscosity = 0.0
 
+    def bare(m):
+        off(DSBL.mjDSBL_SENSOR, DSBL.mjDSBL_CONSTRAINT)(m)
+        no_drag(m)
+
     return {"shipped": load(), "no sensors": load(off(DSBL.mjDSBL_SENSOR)),
             "no air drag": load(no_drag), "no contacts": load(off(DSBL.mjDSBL_CONTACT)),
             "no constraints": load(off(DSBL.mjDSBL_CONSTRAINT)),
-            "no sensors, drag, constraints": load(lambda m: (off(DSBL.mjDSBL_SENSOR,
-                                                                 DSBL.mjDSBL_CONSTRAINT)(m),
-                                                             no_drag(m)))}
+            "no sensors, drag, constraints": load(bare)}
 
 
 def main(argv=None) -> int:

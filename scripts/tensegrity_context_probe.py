@@ -107,7 +107,9 @@ def job(args):
 
 def es_job(args):
     """One ES step on the line from ``t0`` (antithetic pairs t0 +- sigma eps, one mean-action
-    episode each on reset seeds seed + 500 + i): dt = alpha * sum_i R_i eps_i / (n sigma)."""
+    episode each on reset seeds seed + 500 + i): dt = alpha * sum_i R_i eps_i / (n sigma).
+    The package's step is :func:`aedist_ros.learn.es_step.es_adapt` (``--checkpoint`` uses it);
+    this float64 copy on t stays so that the committed line probes regenerate bitwise."""
     t0, incline, seed, alpha, mults, trajs, sigma = args
     from aedist_ros.learn.evaluate import make_env, run_episode
     policy, pa, bias_b, _ = _setup()
@@ -200,9 +202,9 @@ def summarise(paths) -> str:
     def order(key):
         return tuple(str(x) if i == 1 else x for i, x in enumerate(key))
 
+    items = sorted(groups.items(), key=lambda kv: order(kv[0]))
     for (v, _), t0 in sorted({k[:2] for k in groups}, key=order):
-        by_seed = [rs for ((vv, _), t, _), rs in sorted(groups.items(), key=lambda kv: order(
-            kv[0])) if (vv, t) == (v, t0)]
+        by_seed = [rs for ((vv, _), t, _), rs in items if (vv, t) == (v, t0)]
         first = by_seed[0][0]
         along = "ES step x" if "es_sigma" in first else "projected x"
         steps = ([] if "es_sigma" in first else [None]) + list(first["speed_line"])

@@ -182,7 +182,8 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None, es=No
     except ValueError as exc:
         raise UsageError(f"checkpoint config: {exc}") from None
     if es is not None:
-        return _es_steps(policy, env, params, names, steps, seed, es_step(es, cfg), each_step)
+        return _es_steps(policy, env, params, names, steps, seed, as_es_step(es, cfg),
+                         each_step)
     task = env.task
     kwargs = {k: getattr(env, k) for k in ("control", "episode_seconds") if hasattr(env, k)}
     kwargs = {**dict(cfg.get("env_kwargs") or {}), **kwargs}
@@ -207,7 +208,7 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None, es=No
     return params
 
 
-def es_step(es, cfg: Optional[dict] = None):
+def as_es_step(es, cfg: Optional[dict] = None):
     """An :class:`~aedist_ros.learn.es_step.ESStep` from ``es`` (one, or a mapping with
     ``sigma``, ``step_size`` and optional ``episodes``: default the checkpoint config's
     ``trajs_per_task``, as the VPG step's batch); bad values are a UsageError."""
@@ -288,7 +289,7 @@ def evaluate(checkpoint: str, env_id: str, task: Optional[str] = None,
              env_kwargs: Optional[dict] = None, adapt_steps: int = 0, episodes: int = 1,
              seed: int = 0, sampled: bool = True, es=None) -> dict[str, Any]:
     """The JSON object of ``evaluate_policy`` (raises UsageError for bad input); ``es``: adapt
-    with ES steps instead of VPG (:func:`es_step`)."""
+    with ES steps instead of VPG (:func:`as_es_step`)."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise UsageError(f"--episodes must be an integer >= 1, got {episodes!r}")
     if isinstance(adapt_steps, bool) or not isinstance(adapt_steps, int) or adapt_steps < 0:
@@ -297,6 +298,7 @@ def evaluate(checkpoint: str, env_id: str, task: Optional[str] = None,
     env = make_env(env_id, env_kwargs, task, seed)
     try:
         policy, ckpt = load_policy(checkpoint, env)
+        es = None if es is None else as_es_step(es, ckpt.config)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             params = adapt_params(policy, ckpt, env, adapt_steps, seed, es=es)
@@ -306,7 +308,7 @@ def evaluate(checkpoint: str, env_id: str, task: Optional[str] = None,
                "task": getattr(getattr(env, "task", None), "name", None),
                "checkpoint": str(checkpoint),
                "policy_class": ckpt.policy_spec.get("policy_class", "gaussian_mlp"),
-               "adapt_steps": adapt_steps, "inner_step": inner_step_row(es, ckpt),
+               "adapt_steps": adapt_steps, "inner_step": inner_step_row(es),
                "seed": seed, "deterministic": True, "episodes": rows, "mean": mean_row(rows)}
         if sampled:
             rng = np.random.default_rng(seed)
@@ -318,13 +320,13 @@ def evaluate(checkpoint: str, env_id: str, task: Optional[str] = None,
         env.close()
 
 
-def inner_step_row(es, ckpt) -> dict[str, Any]:
-    """What adapted the policy, for the JSON: ``{"kind": "vpg"}`` or the ES settings."""
+def inner_step_row(es) -> dict[str, Any]:
+    """What adapted the policy, for the JSON: ``{"kind": "vpg"}`` or the ES settings of
+    ``es`` (an :class:`~aedist_ros.learn.es_step.ESStep`)."""
     if es is None:
         return {"kind": "vpg"}
-    st = es_step(es, ckpt.config)
-    return {"kind": "es", "sigma": st.sigma, "step_size": st.step_size,
-            "episodes": st.episodes}
+    return {"kind": "es", "sigma": es.sigma, "step_size": es.step_size,
+            "episodes": es.episodes}
 
 
 def evaluate_steps(checkpoint: str, env_id: str, task: Optional[str] = None,
@@ -342,6 +344,7 @@ def evaluate_steps(checkpoint: str, env_id: str, task: Optional[str] = None,
     outs: list[dict[str, Any]] = []
     try:
         policy, ckpt = load_policy(checkpoint, env)
+        es = None if es is None else as_es_step(es, ckpt.config)
 
         def measure(k, params):
             rows = [run_episode(env, policy, params, True, seed + i, np.random.default_rng(0))
@@ -350,7 +353,7 @@ def evaluate_steps(checkpoint: str, env_id: str, task: Optional[str] = None,
                          "task": getattr(getattr(env, "task", None), "name", None),
                          "checkpoint": str(checkpoint),
                          "policy_class": ckpt.policy_spec.get("policy_class", "gaussian_mlp"),
-                         "adapt_steps": k, "inner_step": inner_step_row(es, ckpt),
+                         "adapt_steps": k, "inner_step": inner_step_row(es),
                          "seed": seed, "deterministic": True,
                          "episodes": rows, "mean": mean_row(rows)})
         with torch.random.fork_rng(devices=[]):
