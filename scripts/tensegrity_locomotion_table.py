@@ -13,7 +13,10 @@ root)::
 each incline) and merges their columns into the existing ``table.json`` (every other number
 kept as it is); the summaries of every meta-policy are recomputed from the merged rows.
 ``--adapt-seeds N`` adapts each of them with N sampler seeds per incline: the columns hold the
-seed means and each seed's run, the summary the one-step share per seed with its 95 % interval.
+seed means and each seed's run, the summary the one-step share per seed with its 95 % interval;
+``--first-seed S`` starts the seeds at S (fresh seeds for an inner step tuned on 0, 1000, ...).
+An ES-MAML meta-policy (``algo: es_maml``) is adapted with its own ES step (evaluate_policy's
+default for it), every other with VPG steps.
 
 Rows: ``scripted`` (the open-loop tuned gait of ``tensegrity_demo``), ``landing_zero`` (the
 gait-residual policy at initialisation: the scripted pattern and timing under landing control,
@@ -167,7 +170,7 @@ def meta_column(runs: list[dict], seeds: list[int], digest: str | None = None) -
     ``digest`` (:func:`checkpoint_digest`) records which checkpoint the runs adapted."""
     col = {str(k): mean_row([r[str(k)] for r in runs], keys=list(runs[0][str(k)]))
            for k in range(4)}
-    if len(runs) > 1:
+    if len(runs) > 1 or list(seeds) != [0]:
         col["adapt_seeds"] = seeds
         col["by_seed"] = runs
     if digest is not None:
@@ -208,7 +211,7 @@ def only_meta(out: Path, args, all_metas: list[Path]) -> int:
         print(f"tensegrity_locomotion_table: --only-meta: inclines {unknown} have no row in "
               f"{table_path}", file=sys.stderr)
         return 2
-    seeds = [ADAPT_SEED_STRIDE * j for j in range(args.adapt_seeds)]
+    seeds = [args.first_seed + ADAPT_SEED_STRIDE * j for j in range(args.adapt_seeds)]
     if args.cache:
         Path(args.cache).mkdir(parents=True, exist_ok=True)
     digests = {m.stem: checkpoint_digest(m) for m in metas}
@@ -251,6 +254,10 @@ def main(argv=None) -> int:
     p.add_argument("--adapt-seeds", type=int, default=1, metavar="N",
                    help="with --only-meta: adapt each meta-policy with N sampler seeds (0, "
                         f"{ADAPT_SEED_STRIDE}, ...) per incline and average (default 1: seed 0)")
+    p.add_argument("--first-seed", type=int, default=0, metavar="S",
+                   help="with --only-meta: the adaptation seeds start here (S, S + "
+                        f"{ADAPT_SEED_STRIDE}, ...; default 0): fresh seeds for an inner step "
+                        "whose settings were chosen on seeds 0, 1000, ...")
     p.add_argument("--cache", metavar="DIR",
                    help="with --only-meta: keep each adaptation run in DIR as it finishes and "
                         "reuse the ones there (an interrupted evaluation resumes)")
@@ -259,6 +266,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.adapt_seeds < 1:
         p.error(f"--adapt-seeds must be >= 1, got {args.adapt_seeds}")
+    if args.first_seed < 0:
+        p.error(f"--first-seed must be >= 0, got {args.first_seed}")
     out = Path(args.out)
     if args.markdown:
         if not (out / "table.json").is_file():

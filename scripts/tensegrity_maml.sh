@@ -26,14 +26,14 @@ init=${INIT:-results/tensegrity_locomotion/search/gait_10.safetensors}
 export OMP_NUM_THREADS=1
 out=runs/tensegrity_maml
 mkdir -p "$out"
-algo=${ALGO:-maml}
+algo=${ALGO:-}   # empty: the preset's own algo
 preset=${PRESET:-tensegrity_locomotion}
 name=${NAME:+${NAME}_}s$seed
 run=$out/$name
 nice_value=${NICE:-10}
 if [ "$algo" = pretrain ]; then run=$out/pretrain_$name; nice_value=${NICE:-15}; fi
 if [ -f "$run.pid" ] && kill -0 "$(cat "$run.pid")" 2>/dev/null; then
-  echo "tensegrity $algo seed $seed: already running (pid $(cat "$run.pid"))"
+  echo "tensegrity ${algo:-$preset} seed $seed: already running (pid $(cat "$run.pid"))"
   exit 0
 fi
 sets=()
@@ -41,6 +41,6 @@ for kv in ${SET:-}; do sets+=(--set "$kv"); done
 resume=
 [ -f "$run/checkpoints/last.safetensors" ] && resume=--resume
 bash scripts/background.sh $nice_value "$run.log" "$venv/bin/train_maml" \
-  --preset "$preset" --algo "$algo" --out "$run" --seed "$seed" \
+  --preset "$preset" ${algo:+--algo "$algo"} --out "$run" --seed "$seed" \
   --set "init_checkpoint=$init" ${iters:+--set num_iterations=$iters} "${sets[@]}" --no-progress $resume > "$run.pid"
-echo "tensegrity $algo seed $seed: started (pid $(cat "$run.pid")), log $run.log"
+echo "tensegrity ${algo:-$preset} seed $seed: started (pid $(cat "$run.pid")), log $run.log"

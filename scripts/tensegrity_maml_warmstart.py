@@ -25,6 +25,13 @@ biases (``--toward`` minus ``--init``) and ``context`` = T, so the policy's gait
         --init results/tensegrity_locomotion/search/gait_10.safetensors \
         --toward results/tensegrity_locomotion/curriculum/gait_24c.safetensors --start 0.6 \
         --out results/tensegrity_locomotion/meta/warmstart_context.safetensors
+
+An ES-MAML preset (``algo: es_maml``) gives its iteration-0 checkpoint the same way: the
+warm start adapted, by ``evaluate_policy`` and the table, with that preset's ES step::
+
+    .venv/bin/python scripts/tensegrity_maml_warmstart.py --preset tensegrity_locomotion_es \
+        --init results/tensegrity_locomotion/meta/warmstart_context.safetensors \
+        --out results/tensegrity_locomotion/meta/warmstart_es.safetensors
 """
 import argparse
 import sys
@@ -81,7 +88,11 @@ def main(argv=None) -> int:
         init = "" if a.toward else a.init
         cfg = load_preset(a.preset, {**over, "init_checkpoint": init, "num_workers": 1})
         with tempfile.TemporaryDirectory() as tmp:
-            tr = Trainer(cfg, tmp)
+            if cfg.algo == "es_maml":
+                from aedist_ros.learn.es_maml import ESMAMLTrainer
+                tr = ESMAMLTrainer(cfg, tmp)
+            else:
+                tr = Trainer(cfg, tmp)
             if a.toward:
                 set_context_line(tr.policy, a.init, a.toward, a.start)
             path = tr.save("last")

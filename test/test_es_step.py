@@ -103,7 +103,7 @@ def test_evaluate_policy_adapts_with_es_steps_on_the_inner_params(context_ckpt, 
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--inner-step", "es", "--es-step-size", "0.1"], "sigma must be a finite number > 0"),
+    (["--inner-step", "es", "--es-step-size", "0.1"], "needs --es-sigma"),
     (["--inner-step", "es", "--es-sigma", "0.1", "--es-step-size", "0.1", "--es-episodes",
       "3"], "episodes must be an even integer >= 2"),
     (["--es-sigma", "0.1"], "need --inner-step es"),

@@ -17,7 +17,7 @@ from typing import Any, ClassVar, Mapping, Optional, Sequence, Union
 from aedist_ros.spec import Spec, SpecError, SpecTypeError, parse_set_items
 
 #: algorithms the trainer runs
-ALGOS = ("maml", "pretrain")
+ALGOS = ("maml", "pretrain", "es_maml")
 #: hidden activations of the policy
 ACTIVATION_NAMES = ("relu", "tanh")
 #: KL Hessian-vector product methods (all exact; see MAMLTRPO)
@@ -153,8 +153,10 @@ class MAMLConfig(PolicyTRPOSpec):
     preset: str = ""
     """Name of the preset this config came from (informational)."""
     algo: str = "maml"
-    """'maml' (MAML-TRPO) or 'pretrain' (plain multi-task TRPO on the pre-adaptation loss of
-    the same task distribution: the 'pretrained' baseline)."""
+    """'maml' (MAML-TRPO), 'pretrain' (plain multi-task TRPO on the pre-adaptation loss of
+    the same task distribution: the 'pretrained' baseline) or 'es_maml' (ES-MAML, Song et al.
+    ICLR 2020: an ES inner step and an ES outer step, no gradients at all;
+    :mod:`aedist_ros.learn.es_maml` and the ``es_*`` fields below)."""
     meta_batch_size: int = 20
     """Tasks per meta-iteration (M; 'meta_batch_size' in the reference)."""
 
@@ -184,6 +186,24 @@ class MAMLConfig(PolicyTRPOSpec):
     (train_maml's evaluation, adapt_maml's MAML row, evaluate_policy --adapt-steps, the online
     adapter) then steps with it instead of ``fast_lr`` / ``eval_step_sizes``. Default false:
     the fixed step ``fast_lr``."""
+
+    # -- ES-MAML (algo 'es_maml') ------------------------------------------------------------
+    es_sigma: float = 0.15
+    """ES-MAML's inner step: scale of the antithetic perturbations of the ``inner_params``
+    (parameter units). Its step size is ``fast_lr``, its batch ``trajs_per_task`` mean-action
+    episodes (even: antithetic pairs), ``num_inner_steps`` steps; ``evaluate_policy`` and the
+    table adapt an ES-MAML checkpoint with these same settings."""
+    es_outer_params: tuple[str, ...] = ("context", "context_basis")
+    """ES-MAML's outer step: the policy parameters it moves (by name; the others keep their
+    initial or warm-start values). The default is the gait_context policy's start and basis."""
+    es_outer_sigma: float = 0.05
+    """ES-MAML's outer step: scale of the antithetic perturbations of ``es_outer_params``, one
+    pair per meta-batch task (both members of a pair share the task, inner perturbations and
+    reset seeds: common random numbers)."""
+    es_outer_lr: float = 0.01
+    """ES-MAML's outer step: Adam step size (ascent on the post-adaptation return)."""
+    es_post_episodes: int = 1
+    """ES-MAML: mean-action episodes that score each adapted outer perturbation."""
 
     # -- evaluation -------------------------------------------------------------------------
     eval_interval: int = 0
@@ -218,10 +238,33 @@ class MAMLConfig(PolicyTRPOSpec):
             raise ConfigError("num_inner_steps must be >= 1 for algo 'maml' (use algo "
                               "'pretrain' for training without adaptation)")
         _interval("fast_lr", self.fast_lr, 0.0, math.inf, "the inner step size must be >= 0")
+        if self.algo == "es_maml":
+            self._check_es_maml()
         if not self.eval_step_sizes:
             raise ConfigError("eval_step_sizes needs at least one step size")
         for v in self.eval_step_sizes:
             _interval("eval_step_sizes entry", v, 0.0, math.inf)
+
+    def _check_es_maml(self) -> None:
+        """The fields ES-MAML needs (algo 'es_maml')."""
+        for name in ("es_sigma", "es_outer_sigma", "es_outer_lr", "fast_lr"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be a positive finite number for algo "
+                                  f"'es_maml', got {v!r}")
+        if self.trajs_per_task < 2 or self.trajs_per_task % 2:
+            raise ConfigError(f"trajs_per_task must be an even integer >= 2 for algo "
+                              f"'es_maml' (the ES step scores antithetic pairs), got "
+                              f"{self.trajs_per_task!r}")
+        _at_least("es_post_episodes", self.es_post_episodes, 1)
+        if not self.es_outer_params or len(set(self.es_outer_params)) != len(
+                self.es_outer_params):
+            raise ConfigError(f"es_outer_params must name at least one policy parameter, "
+                              f"each once, got {list(self.es_outer_params)}")
+        if self.learn_inner_lr:
+            raise ConfigError("learn_inner_lr (Meta-SGD) is not available with algo "
+                              "'es_maml'; the outer step can learn the context basis, whose "
+                              "length scales the inner step")
 
 
 def field_names() -> list[str]:

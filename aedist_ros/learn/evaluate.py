@@ -3,7 +3,7 @@
 ::
 
     evaluate_policy --checkpoint CKPT --env ENV_ID [--task SPEC] [--env-kwargs k=v ...]
-                    [--adapt-steps K [--inner-step es --es-sigma S --es-step-size A]]
+                    [--adapt-steps K [--inner-step {vpg,es} --es-sigma S --es-step-size A]]
                     --episodes N [--seed S] [--json]
 
 * ``CKPT``: a policy checkpoint (meta-policy, expert, adapted; :mod:`aedist_ros.learn.checkpoint`;
@@ -14,14 +14,18 @@
   ``tensegrity_incline:incline=12.5``; any value in the family's range. Default: the env's
   default task.
 * ``--env-kwargs k=v``: constructor arguments (values parsed as YAML), e.g. ``control=landing``.
-* ``--adapt-steps K``: first adapt the policy with K VPG steps on the task (sampled rollouts;
+* ``--adapt-steps K``: first adapt the policy with K steps of its own kind on the task: ES
+  steps for an ES-MAML checkpoint (``algo: es_maml``, below, with the settings it was
+  meta-trained with), else VPG steps (sampled rollouts;
   step sizes, batch, advantages and adapted parameters from the checkpoint's config:
   ``eval_step_sizes`` or ``fast_lr``, ``trajs_per_task``, ``gamma``, ``gae_lambda``,
   ``baseline_reg``, ``normalize_advantages``, ``inner_params``), as MAML's evaluation does; 0
   (default) evaluates the checkpoint as is.
-  ``--inner-step es --es-sigma S --es-step-size A [--es-episodes N]``: ES steps instead
+  ``--inner-step es --es-sigma S --es-step-size A [--es-episodes N]``: ES steps
   (:mod:`aedist_ros.learn.es_step`) on the same ``inner_params``: N mean-action episodes (default
-  ``trajs_per_task``) at antithetic perturbations of scale S, step A along the estimate.
+  ``trajs_per_task``) at antithetic perturbations of scale S, step A along the estimate (an
+  ES-MAML checkpoint's ``es_sigma`` / ``fast_lr`` where not given); ``--inner-step vpg`` takes
+  VPG steps whatever trained the checkpoint.
 
 Every episode runs the deterministic mean action; the same number of episodes with sampled
 actions is reported beside them (``sampled``). Distance is the centre of mass's displacement
@@ -127,7 +131,8 @@ def make_env(env_id: str, env_kwargs: dict[str, Any], task_spec: Optional[str], 
             raise UsageError(f"--task {task_spec!r}: family {task.family!r} is not hosted by "
                              f"{env_id} (hosts: {', '.join(families)})")
     kwargs = dict(env_kwargs)
-    kwargs.setdefault("seed", seed)
+    if "seed" in params or accepts_any:     # point navigation's env takes no seed
+        kwargs.setdefault("seed", seed)
     try:
         env = cls(family=task.family if task else None, **kwargs) if "family" in params \
             else cls(**kwargs)
@@ -182,8 +187,9 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None, es=No
     except ValueError as exc:
         raise UsageError(f"checkpoint config: {exc}") from None
     if es is not None:
-        return _es_steps(policy, env, params, names, steps, seed, as_es_step(es, cfg),
-                         each_step)
+        from aedist_ros.learn.es_step import es_adapt_on_env
+        return es_adapt_on_env(env, policy, params, names, steps, seed, as_es_step(es, cfg),
+                               each_step)
     task = env.task
     kwargs = {k: getattr(env, k) for k in ("control", "episode_seconds") if hasattr(env, k)}
     kwargs = {**dict(cfg.get("env_kwargs") or {}), **kwargs}
@@ -208,34 +214,43 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None, es=No
     return params
 
 
-def as_es_step(es, cfg: Optional[dict] = None):
-    """An :class:`~aedist_ros.learn.es_step.ESStep` from ``es`` (one, or a mapping with
-    ``sigma``, ``step_size`` and optional ``episodes``: default the checkpoint config's
-    ``trajs_per_task``, as the VPG step's batch); bad values are a UsageError."""
+def as_es_step(es, cfg: Optional[dict] = None, inner_step: Optional[str] = None):
+    """The ES step to adapt with, or None for VPG steps.
+
+    ``inner_step``: ``"vpg"``, ``"es"`` or None (default: ``"es"`` when ``es`` is given or the
+    checkpoint was trained by ES-MAML, ``algo: es_maml``, else ``"vpg"``). ``es``: an
+    :class:`~aedist_ros.learn.es_step.ESStep`, or a mapping with ``sigma``, ``step_size`` and
+    ``episodes`` whose missing (None) entries come from an ES-MAML checkpoint's config
+    (``es_sigma``, ``fast_lr``, ``trajs_per_task``: the step it was meta-trained with);
+    ``episodes`` otherwise defaults to ``trajs_per_task``, as the VPG step's batch. Bad or
+    missing values are a UsageError."""
     from aedist_ros.learn.es_step import ESStep
+    cfg = cfg or {}
+    own = cfg.get("algo") == "es_maml"
+    if inner_step is None:
+        inner_step = "es" if es is not None or own else "vpg"
+    if inner_step not in ("vpg", "es"):
+        raise UsageError(f"--inner-step must be vpg or es, got {inner_step!r}")
+    if inner_step == "vpg":
+        if es is not None:
+            raise UsageError("--es-sigma, --es-step-size and --es-episodes need "
+                             "--inner-step es")
+        return None
     if isinstance(es, ESStep):
         return es
-    episodes = es.get("episodes") or int((cfg or {}).get("trajs_per_task", 10))
+    es = {k: v for k, v in dict(es or {}).items() if v is not None}
+    if own:
+        es = {"sigma": cfg.get("es_sigma"), "step_size": cfg.get("fast_lr"), **es}
+    es.setdefault("episodes", int(cfg.get("trajs_per_task", 10)))
+    missing = [f"--es-{k.replace('_', '-')}" for k in ("sigma", "step_size") if k not in es]
+    if missing:
+        raise UsageError(f"--inner-step es needs {' and '.join(missing)} (the checkpoint was "
+                         f"trained by algo {cfg.get('algo', 'unknown')!r}, not es_maml, so it "
+                         "has no ES step of its own)")
     try:
-        return ESStep(es.get("sigma"), es.get("step_size"), episodes)
+        return ESStep(es["sigma"], es["step_size"], es["episodes"])
     except ValueError as exc:
         raise UsageError(f"--inner-step es: {exc}") from None
-
-
-def _es_steps(policy, env, params, names, steps, seed, es, each_step):
-    """The ES branch of :func:`adapt_params`."""
-    from aedist_ros.learn.es_step import ES_RESET_SEED_OFFSET, es_adapt
-    rng = np.random.default_rng(seed)
-    for k in range(steps):
-        first = seed + ES_RESET_SEED_OFFSET + k * es.episodes
-
-        def score(p, i, first=first):
-            return run_episode(env, policy, p, True, first + i, np.random.default_rng(0))[
-                "return"]
-        params = es_adapt(params, names, score, es, rng)
-        if each_step is not None:
-            each_step(k + 1, params)
-    return params
 
 
 def run_episode(env, policy, params, deterministic: bool, seed: int,
@@ -261,7 +276,9 @@ def run_episode(env, policy, params, deterministic: bool, seed: int,
             x_last = fwd()
         if term or trunc:
             break
-    seconds = env.sim_time() if hasattr(env, "sim_time") else steps * float(env.dt)
+    # an env without a time step (point navigation) counts steps as its seconds
+    seconds = env.sim_time() if hasattr(env, "sim_time") else \
+        steps * float(getattr(env, "dt", 1.0))
     dist = None if x0 is None else float(x_last - x0)
     speed = None if dist is None or seconds <= 0 else dist / seconds
     bar = getattr(env, "bar_length", None)
@@ -287,9 +304,10 @@ def mean_row(rows: Sequence[dict], keys: Optional[Sequence[str]] = None) -> dict
 
 def evaluate(checkpoint: str, env_id: str, task: Optional[str] = None,
              env_kwargs: Optional[dict] = None, adapt_steps: int = 0, episodes: int = 1,
-             seed: int = 0, sampled: bool = True, es=None) -> dict[str, Any]:
-    """The JSON object of ``evaluate_policy`` (raises UsageError for bad input); ``es``: adapt
-    with ES steps instead of VPG (:func:`as_es_step`)."""
+             seed: int = 0, sampled: bool = True, es=None,
+             inner_step: Optional[str] = None) -> dict[str, Any]:
+    """The JSON object of ``evaluate_policy`` (raises UsageError for bad input); ``es`` and
+    ``inner_step``: what adapts it (:func:`as_es_step`; default the checkpoint's own step)."""
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise UsageError(f"--episodes must be an integer >= 1, got {episodes!r}")
     if isinstance(adapt_steps, bool) or not isinstance(adapt_steps, int) or adapt_steps < 0:
@@ -298,7 +316,7 @@ def evaluate(checkpoint: str, env_id: str, task: Optional[str] = None,
     env = make_env(env_id, env_kwargs, task, seed)
     try:
         policy, ckpt = load_policy(checkpoint, env)
-        es = None if es is None else as_es_step(es, ckpt.config)
+        es = as_es_step(es, ckpt.config, inner_step)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             params = adapt_params(policy, ckpt, env, adapt_steps, seed, es=es)
@@ -331,7 +349,8 @@ def inner_step_row(es) -> dict[str, Any]:
 
 def evaluate_steps(checkpoint: str, env_id: str, task: Optional[str] = None,
                    env_kwargs: Optional[dict] = None, max_steps: int = 3, episodes: int = 1,
-                   seed: int = 0, es=None) -> list[dict[str, Any]]:
+                   seed: int = 0, es=None,
+                   inner_step: Optional[str] = None) -> list[dict[str, Any]]:
     """``[evaluate(..., adapt_steps=k, sampled=False) for k in 0..max_steps]`` from one
     adaptation run (each ``k``-step policy is the first ``k`` steps of the ``max_steps`` one, so
     the results are the same at about half the sampling)."""
@@ -344,7 +363,7 @@ def evaluate_steps(checkpoint: str, env_id: str, task: Optional[str] = None,
     outs: list[dict[str, Any]] = []
     try:
         policy, ckpt = load_policy(checkpoint, env)
-        es = None if es is None else as_es_step(es, ckpt.config)
+        es = as_es_step(es, ckpt.config, inner_step)
 
         def measure(k, params):
             rows = [run_episode(env, policy, params, True, seed + i, np.random.default_rng(0))
@@ -376,12 +395,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="env constructor arguments, values as YAML (e.g. control=landing)")
     p.add_argument("--adapt-steps", type=int, default=0,
                    help="VPG adaptation steps on the task before evaluating (default 0)")
-    p.add_argument("--inner-step", choices=("vpg", "es"), default="vpg",
-                   help="what --adapt-steps takes: VPG steps as MAML's evaluation (default), "
-                        "or ES steps on the same parameters (mean-action episodes at "
-                        "antithetic perturbations; needs --es-sigma and --es-step-size)")
-    p.add_argument("--es-sigma", type=float, help="ES perturbation scale (> 0)")
-    p.add_argument("--es-step-size", type=float, help="ES step size (> 0)")
+    p.add_argument("--inner-step", choices=("vpg", "es"),
+                   help="what --adapt-steps takes: VPG steps as MAML's evaluation, or ES steps "
+                        "on the same parameters (mean-action episodes at antithetic "
+                        "perturbations; --es-sigma and --es-step-size, default an ES-MAML "
+                        "checkpoint's own). Default: the checkpoint's own step (es for algo "
+                        "es_maml, else vpg)")
+    p.add_argument("--es-sigma", type=float,
+                   help="ES perturbation scale (> 0; default an ES-MAML checkpoint's es_sigma)")
+    p.add_argument("--es-step-size", type=float,
+                   help="ES step size (> 0; default an ES-MAML checkpoint's fast_lr)")
     p.add_argument("--es-episodes", type=int,
                    help="ES episodes per step (even; default the checkpoint's trajs_per_task)")
     p.add_argument("--episodes", type=int, required=True, help="episodes (>= 1)")
@@ -398,14 +421,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if args.seed < 0:
             raise UsageError(f"--seed must be >= 0, got {args.seed}")
         es = None
-        if args.inner_step == "es":
+        if any(v is not None for v in (args.es_sigma, args.es_step_size, args.es_episodes)):
+            if args.inner_step != "es":
+                raise UsageError("--es-sigma, --es-step-size and --es-episodes need "
+                                 "--inner-step es")
             es = {"sigma": args.es_sigma, "step_size": args.es_step_size,
                   "episodes": args.es_episodes}
-        elif any(v is not None for v in (args.es_sigma, args.es_step_size, args.es_episodes)):
-            raise UsageError("--es-sigma, --es-step-size and --es-episodes need "
-                             "--inner-step es")
         out = evaluate(args.checkpoint, args.env, args.task, parse_env_kwargs(args.env_kwargs),
-                       args.adapt_steps, args.episodes, args.seed, not args.no_sampled, es)
+                       args.adapt_steps, args.episodes, args.seed, not args.no_sampled, es,
+                       args.inner_step)
     except UsageError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2

@@ -38,7 +38,8 @@ import torch
 
 from aedist_ros.learn.checkpoint import (CheckpointError, load_checkpoint, restore_rng,
                                          save_checkpoint)
-from aedist_ros.learn.config import (ConfigError, MAMLConfig, load_preset, parse_overrides)
+from aedist_ros.learn.config import (ALGOS, ConfigError, MAMLConfig, load_preset,
+                                     parse_overrides)
 from aedist_ros.learn.hooks import MetaHook, combine_task_weights
 from aedist_ros.learn.maml import MAMLTRPO, evaluate_adaptation
 from aedist_ros.learn.gait_policy import make_policy
@@ -63,7 +64,183 @@ def unresumable_differences(config: MAMLConfig, saved: MAMLConfig) -> list[str]:
             if k not in RESUMABLE_FIELDS and old.get(k) != v]
 
 
-class Trainer:
+class RunLoop:
+    """What a meta-trainer's run directory needs, shared by :class:`Trainer` and
+    :class:`~aedist_ros.learn.es_maml.ESMAMLTrainer`: the training loop (best score, periodic
+    evaluation, curves and checkpoints), the checkpoint folder, the curve files and the curve
+    rows a resumed run keeps. A subclass provides ``config``, ``out_dir``, ``progress``,
+    ``iteration``, ``history``, ``eval_history``, ``best_return``, ``best_iteration``,
+    :meth:`run_iteration`, :meth:`evaluate`, :meth:`save` and :meth:`plot`."""
+
+    #: curve.csv columns, in order (others found in the rows follow)
+    curve_columns: Sequence[str] = CURVE_COLUMNS
+    #: (column, label) pairs of the plot's lower panel
+    plot_lower: Sequence[tuple] = (("kl", "mean KL"),
+                                   ("surrogate_improvement", "surrogate improvement"))
+    #: the label of ``pre_return`` in the plot
+    pre_label = "pre-adaptation"
+
+    def _score(self, row: dict) -> float:
+        """The number ``best`` checkpoints are chosen by."""
+        return row["post_return"]
+
+    def _postfix(self, row: dict) -> dict:
+        """The progress bar's figures for ``row``."""
+        return {"pre": f"{row['pre_return']:.2f}", "post": f"{row['post_return']:.2f}"}
+
+    def _train_start(self) -> None:
+        """Called before the first iteration of :meth:`train`."""
+
+    def _train_end(self) -> None:
+        """Called when :meth:`train` has finished (not after an exception)."""
+
+    def _train_finally(self) -> None:
+        """Called when :meth:`train` returns or raises."""
+
+    def train(self, num_iterations: Optional[int] = None) -> list[dict]:
+        """Run until ``num_iterations`` iterations are complete in total (default: the
+        config's); writes curves and checkpoints when ``out_dir`` is set. Returns the
+        learning curve."""
+        total = self.config.num_iterations if num_iterations is None else int(num_iterations)
+        cfg = self.config
+        self._train_start()
+        if self.out_dir is not None:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            (self.out_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
+        from tqdm import tqdm
+        bar = tqdm(total=total, initial=min(self.iteration, total), file=sys.stderr,
+                   disable=not self.progress, desc=f"{cfg.algo}:{cfg.family}", unit="it",
+                   dynamic_ncols=True)
+        try:
+            while self.iteration < total:
+                row = self.run_iteration()
+                score = self._score(row)
+                improved = score > self.best_return
+                if improved:
+                    self.best_return, self.best_iteration = score, row["iteration"]
+                if cfg.eval_interval and (self.iteration % cfg.eval_interval == 0
+                                          or self.iteration == total):
+                    self.evaluate()
+                if self.out_dir is not None:
+                    self._write_curves()
+                    if improved:
+                        self.save("best")
+                    if cfg.checkpoint_interval and self.iteration % cfg.checkpoint_interval == 0:
+                        self.save(f"iter_{self.iteration:06d}")
+                        self.plot()
+                    self.save("last")
+                bar.update(1)
+                bar.set_postfix(**self._postfix(row))
+        finally:
+            bar.close()
+            self._train_finally()
+        if self.out_dir is not None:
+            self._write_curves()
+            self.plot()
+        self._train_end()
+        return self.history
+
+    @property
+    def checkpoint_dir(self) -> Path:
+        """``out_dir / 'checkpoints'``."""
+        if self.out_dir is None:
+            raise ValueError("this trainer has no out_dir")
+        return self.out_dir / "checkpoints"
+
+    def _write_curves(self) -> None:
+        assert self.out_dir is not None
+        extra = [k for r in self.history for k in r if k not in self.curve_columns]
+        _write_rows(self.out_dir / "curve", self.history,
+                    list(self.curve_columns) + list(dict.fromkeys(extra)))
+        if self.eval_history:
+            cols = list(self.eval_history[-1].keys())
+            _write_rows(self.out_dir / "eval", self.eval_history, cols)
+
+    def plot(self, path: Union[str, Path, None] = None) -> Optional[Path]:
+        """Plot the learning curve to a PNG: returns above (pre- and, with an inner step,
+        post-adaptation; evaluations), :attr:`plot_lower` columns below."""
+        if not self.history:
+            return None
+        if path is None:
+            if self.out_dir is None:
+                raise ValueError("plot needs a path when the trainer has no out_dir")
+            path = self.out_dir / "curve.png"
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        it = [r["iteration"] for r in self.history]
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        ax1.plot(it, [r["pre_return"] for r in self.history], label=self.pre_label)
+        if any(math.isfinite(r["post_return"]) for r in self.history):
+            ax1.plot(it, [r["post_return"] for r in self.history], label="post-adaptation")
+        for r_key in sorted({k for r in self.eval_history for k in r if k.startswith("return")}):
+            ax1.plot([r["iteration"] - 1 for r in self.eval_history],
+                     [r[r_key] for r in self.eval_history], "o--", ms=3,
+                     label=f"eval {r_key.replace('return_', '')}")
+        ax1.set_ylabel("mean return")
+        ax1.set_title(f"{self.config.algo} on {self.config.family}")
+        ax1.legend(fontsize=8)
+        ax1.grid(alpha=0.3)
+        for key, label in self.plot_lower:
+            ax2.plot(it, [r[key] for r in self.history], label=label)
+        ax2.set_xlabel("meta-iteration")
+        ax2.legend(fontsize=8)
+        ax2.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        return Path(path)
+
+    def _reset_counters(self) -> None:
+        """A fresh run's loop counters and curves (:meth:`_restore_run` sets them on
+        resume)."""
+        self.iteration = 0
+        self.env_steps = 0
+        self.wall_time = 0.0
+        self.best_return = -math.inf
+        self.best_iteration = -1
+        self.history: list[dict] = []
+        self.eval_history: list[dict] = []
+
+    def _restore_run(self, rngs: dict):
+        """On resume: read ``checkpoints/last.safetensors``, check that the config may resume
+        it (:func:`unresumable_differences`), restore the ``rngs`` streams (name ->
+        generator), the loop's counters and the curve rows up to the saved iteration; returns
+        the checkpoint (the subclass restores its own parameters and state from it)."""
+        path = self.checkpoint_dir / "last.safetensors"
+        ckpt = load_checkpoint(path)
+        diff = unresumable_differences(self.config, ckpt.typed_config())
+        if diff:
+            raise CheckpointError(
+                f"cannot resume {str(path)!r} with a different config: {diff} differ "
+                f"(only {', '.join(RESUMABLE_FIELDS)} may change on resume)")
+        for name, gen in rngs.items():
+            if name not in ckpt.rng_states:
+                raise CheckpointError(f"checkpoint {str(path)!r} lacks the rng state {name!r}")
+            restore_rng(gen, ckpt.rng_states[name])
+        st = ckpt.state
+        try:
+            self.iteration = int(st["iteration"])
+            self.env_steps = int(st["env_steps"])
+            self.wall_time = float(st["wall_time"])
+            self.best_return = float(st["best_return"])
+            self.best_iteration = int(st["best_iteration"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CheckpointError(f"checkpoint {str(path)!r} has an incomplete trainer state "
+                                  f"({exc!r})") from None
+        self._read_curves()
+        return ckpt
+
+    def _read_curves(self) -> None:
+        """On resume: the saved curve rows up to :attr:`iteration`."""
+        self.history = [r for r in _read_json_rows(self.out_dir / "curve.json")
+                        if r.get("iteration", math.inf) < self.iteration]
+        self.eval_history = [r for r in _read_json_rows(self.out_dir / "eval.json")
+                             if r.get("iteration", math.inf) <= self.iteration]
+
+
+class Trainer(RunLoop):
     """MAML-TRPO / multi-task TRPO trainer usable from Python.
 
     Parameters
@@ -92,6 +269,9 @@ class Trainer:
         if not isinstance(config, MAMLConfig):
             raise TypeError(f"config must be a MAMLConfig, got {type(config).__name__}")
         config.validate()
+        if config.algo == "es_maml":
+            raise ConfigError("algo 'es_maml' runs on aedist_ros.learn.es_maml.ESMAMLTrainer "
+                              "(train_maml picks it), not on the MAML-TRPO Trainer")
         self.config = config
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.hooks: list[MetaHook] = []
@@ -126,13 +306,7 @@ class Trainer:
         self.eval_tasks = self.sampler.sample_tasks(config.eval_num_tasks,
                                                     make_rng(s_eval_tasks))
         self._eval_sampler: Optional[BatchSampler] = None
-        self.iteration = 0
-        self.env_steps = 0
-        self.wall_time = 0.0
-        self.best_return = -math.inf
-        self.best_iteration = -1
-        self.history: list[dict] = []
-        self.eval_history: list[dict] = []
+        self._reset_counters()
         self.last_stats: dict = {}
         if resume:
             if self.out_dir is None:
@@ -226,51 +400,20 @@ class Trainer:
             h.on_iteration_end(it, tasks, train, valid, stats)
         return row
 
-    # -- training loop -----------------------------------------------------------------------
-    def train(self, num_iterations: Optional[int] = None) -> list[dict]:
-        """Run until ``num_iterations`` iterations are complete in total (default: the
-        config's); writes curves and checkpoints when ``out_dir`` is set. Returns the
-        learning curve."""
-        total = self.config.num_iterations if num_iterations is None else int(num_iterations)
-        cfg = self.config
+    # -- training loop (RunLoop.train) -------------------------------------------------------
+    def _score(self, row: dict) -> float:
+        return row["pre_return"] if self.num_inner_steps == 0 else row["post_return"]
+
+    def _postfix(self, row: dict) -> dict:
+        return {**super()._postfix(row), "kl": f"{row['kl']:.4f}"}
+
+    def _train_start(self) -> None:
         for h in self.hooks:
             h.on_train_start(self)
-        if self.out_dir is not None:
-            self.out_dir.mkdir(parents=True, exist_ok=True)
-            (self.out_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
-        from tqdm import tqdm
-        bar = tqdm(total=total, initial=min(self.iteration, total), file=sys.stderr,
-                   disable=not self.progress, desc=f"{cfg.algo}:{cfg.family}", unit="it",
-                   dynamic_ncols=True)
-        try:
-            while self.iteration < total:
-                row = self.run_iteration()
-                score = row["pre_return"] if self.num_inner_steps == 0 else row["post_return"]
-                improved = score > self.best_return
-                if improved:
-                    self.best_return, self.best_iteration = score, row["iteration"]
-                if cfg.eval_interval and (self.iteration % cfg.eval_interval == 0
-                                          or self.iteration == total):
-                    self.evaluate()
-                if self.out_dir is not None:
-                    self._write_curves()
-                    if improved:
-                        self.save("best")
-                    if cfg.checkpoint_interval and self.iteration % cfg.checkpoint_interval == 0:
-                        self.save(f"iter_{self.iteration:06d}")
-                        self.plot()
-                    self.save("last")
-                bar.update(1)
-                bar.set_postfix(pre=f"{row['pre_return']:.2f}", post=f"{row['post_return']:.2f}",
-                                kl=f"{row['kl']:.4f}")
-        finally:
-            bar.close()
-        if self.out_dir is not None:
-            self._write_curves()
-            self.plot()
+
+    def _train_end(self) -> None:
         for h in self.hooks:
             h.on_train_end(self)
-        return self.history
 
     # -- evaluation --------------------------------------------------------------------------
     def evaluate(self, tasks: Optional[Sequence[Any]] = None,
@@ -299,13 +442,6 @@ class Trainer:
         return res
 
     # -- persistence -------------------------------------------------------------------------
-    @property
-    def checkpoint_dir(self) -> Path:
-        """``out_dir / 'checkpoints'``."""
-        if self.out_dir is None:
-            raise ValueError("this trainer has no out_dir")
-        return self.out_dir / "checkpoints"
-
     def state_dict(self) -> dict:
         """JSON trainer state saved in checkpoints."""
         return {"iteration": self.iteration, "env_steps": self.env_steps,
@@ -331,83 +467,14 @@ class Trainer:
                 a.copy_(saved[n].to(a.dtype))
 
     def _resume(self) -> None:
-        path = self.checkpoint_dir / "last.safetensors"
-        ckpt = load_checkpoint(path)
-        saved = ckpt.typed_config()
-        diff = unresumable_differences(self.config, saved)
-        if diff:
-            raise CheckpointError(
-                f"cannot resume {str(path)!r} with a different config: {diff} differ "
-                f"(only {', '.join(RESUMABLE_FIELDS)} may change on resume)")
+        ckpt = self._restore_run({"task": self.task_rng, "sampler": self.sampler.rng})
+        path = ckpt.path
         ckpt.load_into(self.policy)
         if self.maml.inner_lr is not None:
             if not ckpt.inner_lr:
                 raise CheckpointError(f"checkpoint {str(path)!r} lacks the learned inner step "
                                       "size (inner_lr.* tensors) of this Meta-SGD run")
             self._load_inner_lr(ckpt.inner_lr, path)
-        for name, gen in (("task", self.task_rng), ("sampler", self.sampler.rng)):
-            if name not in ckpt.rng_states:
-                raise CheckpointError(f"checkpoint {str(path)!r} lacks the rng state {name!r}")
-            restore_rng(gen, ckpt.rng_states[name])
-        st = ckpt.state
-        try:
-            self.iteration = int(st["iteration"])
-            self.env_steps = int(st["env_steps"])
-            self.wall_time = float(st["wall_time"])
-            self.best_return = float(st["best_return"])
-            self.best_iteration = int(st["best_iteration"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise CheckpointError(f"checkpoint {str(path)!r} has an incomplete trainer state "
-                                  f"({exc!r})") from None
-        self.history = [r for r in _read_json_rows(self.out_dir / "curve.json")
-                        if r.get("iteration", math.inf) < self.iteration]
-        self.eval_history = [r for r in _read_json_rows(self.out_dir / "eval.json")
-                             if r.get("iteration", math.inf) <= self.iteration]
-
-    def _write_curves(self) -> None:
-        assert self.out_dir is not None
-        extra = [k for r in self.history for k in r if k not in CURVE_COLUMNS]
-        _write_rows(self.out_dir / "curve", self.history,
-                    list(CURVE_COLUMNS) + list(dict.fromkeys(extra)))
-        if self.eval_history:
-            cols = list(self.eval_history[-1].keys())
-            _write_rows(self.out_dir / "eval", self.eval_history, cols)
-
-    def plot(self, path: Union[str, Path, None] = None) -> Optional[Path]:
-        """Plot the learning curve (returns, KL, surrogate improvement) to a PNG."""
-        if not self.history:
-            return None
-        if path is None:
-            if self.out_dir is None:
-                raise ValueError("plot needs a path when the trainer has no out_dir")
-            path = self.out_dir / "curve.png"
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        it = [r["iteration"] for r in self.history]
-        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-        ax1.plot(it, [r["pre_return"] for r in self.history], label="pre-adaptation")
-        if self.num_inner_steps:
-            ax1.plot(it, [r["post_return"] for r in self.history], label="post-adaptation")
-        for r_key in sorted({k for r in self.eval_history for k in r if k.startswith("return")}):
-            ax1.plot([r["iteration"] - 1 for r in self.eval_history],
-                     [r[r_key] for r in self.eval_history], "o--", ms=3,
-                     label=f"eval {r_key.replace('return_', '')}")
-        ax1.set_ylabel("mean return")
-        ax1.set_title(f"{self.config.algo} on {self.config.family}")
-        ax1.legend(fontsize=8)
-        ax1.grid(alpha=0.3)
-        ax2.plot(it, [r["kl"] for r in self.history], label="mean KL")
-        ax2.plot(it, [r["surrogate_improvement"] for r in self.history],
-                 label="surrogate improvement")
-        ax2.set_xlabel("meta-iteration")
-        ax2.legend(fontsize=8)
-        ax2.grid(alpha=0.3)
-        fig.tight_layout()
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        return Path(path)
 
 
 def _clean(v: Any) -> Any:
@@ -462,8 +529,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="run directory (curves, plot, checkpoints)")
     p.add_argument("--iterations", type=int, help="total meta-iterations (num_iterations)")
     p.add_argument("--seed", type=int, help="master seed")
-    p.add_argument("--algo", choices=("maml", "pretrain"),
-                   help="maml (default) or pretrain (multi-task TRPO baseline)")
+    p.add_argument("--algo", choices=ALGOS,
+                   help="maml (default), pretrain (multi-task TRPO baseline) or es_maml "
+                        "(ES-MAML: ES inner and outer steps, aedist_ros.learn.es_maml)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from checkpoints/last.safetensors")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -517,6 +585,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 raise ConfigError(f"{str(out)!r} already holds a run; pass --resume to "
                                   "continue it or choose another --out")
             config = load_preset(args.preset, overrides)
+        if config.algo == "es_maml":
+            if args.mode != "vanilla" or args.experts or args.a1_config or args.a1_overrides:
+                raise ConfigError("--mode, --a1-config, --a1 and --experts (Algorithm 1's "
+                                  "hooks) need a MAML-TRPO run; algo 'es_maml' takes none")
+            from aedist_ros.learn.es_maml import ESMAMLTrainer
+            trainer = ESMAMLTrainer(config, out, resume=args.resume,
+                                    progress=not args.no_progress)
+            trainer.train()
+            return _print_summary(out, trainer)
         from aedist_ros.learn.algorithm1 import (expert_protocol, load_algorithm1_config,
                                                  make_hooks)
         a1_config = load_algorithm1_config(args.a1_config, parse_overrides(args.a1_overrides),
@@ -538,6 +615,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"train_maml: sampling failed (resume from the last checkpoint with --resume): "
               f"{exc}", file=sys.stderr)
         return 1
+    return _print_summary(out, trainer)
+
+
+def _print_summary(out: Path, trainer) -> int:
+    """Print the run's one-line JSON summary; returns 0."""
     last_row = trainer.history[-1] if trainer.history else {}
     summary = {"out": str(out), "iterations": trainer.iteration,
                "env_steps": trainer.env_steps, "best_return": trainer.best_return,
