@@ -167,3 +167,14 @@ def test_evaluate_policy_adapts_an_es_maml_checkpoint_with_its_own_step(tmp_path
                                measure=True))
     assert task is not None
     assert res["steps"] == pytest.approx([s["mean"]["return"] for s in steps], rel=1e-6)
+
+
+def test_a_failing_job_stops_the_iteration_naming_its_task_and_seed(monkeypatch):
+    from aedist_ros.sim.parallel import WorkerError
+    tr = ESMAMLTrainer(config(num_workers=2))
+    own = tr._job
+    monkeypatch.setattr(tr, "_job", lambda *a, **k: {**own(*a, **k), "names": ["nope"]})
+    with pytest.raises(WorkerError, match=r"ES-MAML job on task point_goal\[goal=.*\] with "
+                                          r"seed \d+ failed: ValueError: .*no parameter"):
+        tr.run_iteration()
+    assert tr._pool is None and tr.iteration == 0

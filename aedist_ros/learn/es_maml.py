@@ -85,9 +85,11 @@ def score_job(job: dict) -> dict:
     """One ES-MAML job: adapt ``job['params']`` on ``job['task']`` with the inner ES step(s),
     then score the result (and, with ``job['measure']``, the return after every step).
 
-    Returns ``{"inner": [returns of the inner step's episodes], "post": [returns after the
-    last step], "steps": [mean return after 0..K steps] (measure only), "nan": count}``, or
-    ``{"error": text}`` when anything raised (the caller names the job)."""
+    Returns ``{"inner": [returns of the inner steps' episodes], "post": mean return after
+    the last step, "steps": [mean return after 0..K steps] (measure only), "nan": episodes
+    that diverged (inner and scoring; a diverged episode keeps the return up to its last
+    finite state)}``, or ``{"error": text}`` when anything raised (the caller names the
+    job)."""
     try:
         from aedist_ros.learn.evaluate import run_episode
         env, policy = _env_and_policy(job["family"], job["env_kwargs"], job["policy_spec"])
@@ -108,9 +110,10 @@ def score_job(job: dict) -> dict:
         adapted = es_adapt_on_env(
             env, policy, params, job["names"], int(job["inner_steps"]), seed, step,
             each_step=(lambda k, p: steps.append(score(p))) if job.get("measure") else None,
-            returns=inner)
+            episodes=inner)
         post = steps[-1] if job.get("measure") else score(adapted)
-        return {"inner": inner, "post": post, "steps": steps, "nan": nan[0]}
+        return {"inner": [r["return"] for r in inner], "post": post, "steps": steps,
+                "nan": nan[0] + sum(bool(r["nan"]) for r in inner)}
     except Exception as exc:  # reported with the job's task and seed by the trainer
         return {"error": f"{type(exc).__name__}: {exc}"}
 
