@@ -16,7 +16,9 @@ kept as it is); the summaries of every meta-policy are recomputed from the merge
 seed means and each seed's run, the summary the one-step share per seed with its 95 % interval;
 ``--first-seed S`` starts the seeds at S (fresh seeds for an inner step tuned on 0, 1000, ...).
 An ES-MAML meta-policy (``algo: es_maml``) is adapted with its own ES step (evaluate_policy's
-default for it), every other with VPG steps.
+default for it), every other with VPG steps. ``--paired A B`` records the per-seed difference
+of two such columns' one-step shares (same seeds) with its 95 % interval under ``paired`` in
+table.json (and in table.md): for example a meta-policy against its own warm start.
 
 Rows: ``scripted`` (the open-loop tuned gait of ``tensegrity_demo``), ``landing_zero`` (the
 gait-residual policy at initialisation: the scripted pattern and timing under landing control,
@@ -189,6 +191,22 @@ def runs_in_table(col: dict | None, digest: str) -> dict[int, dict]:
     return {0: {str(k): col[str(k)] for k in range(4)}}
 
 
+def record_pairs(out: Path, pairs) -> int:
+    """``--paired``: the paired comparisons into table.json (and table.md)."""
+    path = out / "table.json"
+    table = json.loads(path.read_text())
+    try:
+        got = {f"{a} - {b}": paired_share(table.get("meta_summary", {}), a, b)
+               for a, b in pairs}
+    except ValueError as exc:
+        print(f"tensegrity_locomotion_table: {exc}", file=sys.stderr)
+        return 2
+    table["paired"] = {**table.get("paired", {}), **got}
+    path.write_text(json.dumps(table, indent=2) + "\n")
+    write_markdown(out, table)
+    return 0
+
+
 def only_meta(out: Path, args, all_metas: list[Path]) -> int:
     """``--only-meta``: new meta-policy columns merged into the existing table.json."""
     table_path = out / "table.json"
@@ -261,6 +279,10 @@ def main(argv=None) -> int:
     p.add_argument("--cache", metavar="DIR",
                    help="with --only-meta: keep each adaptation run in DIR as it finishes and "
                         "reuse the ones there (an interrupted evaluation resumes)")
+    p.add_argument("--paired", nargs=2, action="append", default=[], metavar=("A", "B"),
+                   help="record in table.json the per-seed difference of the one-step shares "
+                        "of meta-policies A and B (columns over the same adaptation seeds), "
+                        "after --only-meta or alone (repeatable)")
     p.add_argument("--markdown", action="store_true",
                    help="only rewrite table.md from the existing table.json")
     args = p.parse_args(argv)
@@ -269,6 +291,10 @@ def main(argv=None) -> int:
     if args.first_seed < 0:
         p.error(f"--first-seed must be >= 0, got {args.first_seed}")
     out = Path(args.out)
+    if args.paired and not args.only_meta:
+        if not (out / "table.json").is_file():
+            p.error(f"--paired needs an existing {out / 'table.json'}")
+        return record_pairs(out, args.paired)
     if args.markdown:
         if not (out / "table.json").is_file():
             p.error(f"--markdown needs an existing {out / 'table.json'}")
@@ -276,7 +302,8 @@ def main(argv=None) -> int:
         return 0
     if args.only_meta:
         metas = sorted((out / "meta").glob("*.safetensors")) if (out / "meta").is_dir() else []
-        return only_meta(out, args, metas)
+        rc = only_meta(out, args, metas)
+        return record_pairs(out, args.paired) if rc == 0 and args.paired else rc
     found = searched_gaits(out)
     ex = experts_by_incline(out, found)
     init = out / "checkpoints" / "init_gait_residual.safetensors"
@@ -305,7 +332,8 @@ def meta_summary(rows: list[dict], meta: Path) -> dict:
     """Issue 15's MAML figure for one meta-policy: over the table's inclines inside its
     meta-training range, the mean speeds after 0..3 steps, the experts' mean, and the share of
     the mean gap between meta-policy and experts that one adaptation step closes (>= 0.5)."""
-    dist = load_checkpoint(meta).config["env_kwargs"]["task_config"]["incline"]
+    config = load_checkpoint(meta).config
+    dist = config["env_kwargs"]["task_config"]["incline"]
     low, high = float(dist["low"]), float(dist["high"])
     key = f"meta:{meta.stem}"
     inside = [r for r in rows if low <= r["incline_deg"] <= high and key in r and "expert" in r]
@@ -316,7 +344,8 @@ def meta_summary(rows: list[dict], meta: Path) -> dict:
     expert = float(np.mean([r["expert"]["speed_bar_lengths_s"] for r in inside]))
     gap = expert - steps[0]
     share = (steps[1] - steps[0]) / gap if gap > 0 else None
-    out = {"training_range_deg": [low, high], "inclines": [r["incline_deg"] for r in inside],
+    out = {"inner_step": inner_step_text(config),
+           "training_range_deg": [low, high], "inclines": [r["incline_deg"] for r in inside],
            "mean_speed_by_steps": steps, "mean_expert_speed": expert,
            "share_of_gap_closed_by_one_step": share, "target_share": 0.5,
            "target_met": share is not None and share >= 0.5}
@@ -324,6 +353,32 @@ def meta_summary(rows: list[dict], meta: Path) -> dict:
     if len(seeds) == 1 and len(next(iter(seeds))) > 1:
         out.update(seed_spread(inside, key, expert, list(next(iter(seeds)))))
     return out
+
+
+def inner_step_text(config: dict) -> str:
+    """What adapts the meta-policy in its columns (evaluate_policy's default for it)."""
+    if config.get("algo") == "es_maml":
+        return (f"ES (sigma {config['es_sigma']:g}, step {config['fast_lr']:g}, "
+                f"{config['trajs_per_task']} mean-action episodes)")
+    return "VPG on sampled episodes"
+
+
+def paired_share(summary: dict, a: str, b: str) -> dict:
+    """The one-step share of meta-policy ``a`` minus that of ``b``, per adaptation seed (the
+    same seeds: the same reset seeds and, for the same kind of step, the same perturbations or
+    sampler streams), its mean and 95 % t interval; ValueError when they were not adapted
+    with the same seeds."""
+    sa, sb = summary.get(a, {}), summary.get(b, {})
+    if "share_by_seed" not in sa or "share_by_seed" not in sb:
+        raise ValueError(f"--paired {a} {b}: both need a column over several adaptation seeds "
+                         "in table.json (--only-meta ... --adapt-seeds N)")
+    if sa["adapt_seeds"] != sb["adapt_seeds"]:
+        raise ValueError(f"--paired {a} {b}: adapted with different seeds "
+                         f"({sa['adapt_seeds']} and {sb['adapt_seeds']})")
+    diff = [x - y for x, y in zip(sa["share_by_seed"], sb["share_by_seed"])]
+    mean, se, ci = mean_t_interval(diff)
+    return {"a": a, "b": b, "adapt_seeds": sa["adapt_seeds"], "difference_by_seed": diff,
+            "mean": mean, "standard_error": se, "ci95": ci}
 
 
 def mean_t_interval(values) -> tuple[float, float, list[float]]:
@@ -375,6 +430,7 @@ def write_markdown(out: Path, table: dict) -> None:
     metas = sorted({k for r in table["rows"] for k in r if k.startswith("meta:")})
     if metas:
         text += meta_markdown(table, metas)
+    text += paired_markdown(table)
     (out / "table.md").write_text(text)
 
 
@@ -385,8 +441,10 @@ def meta_markdown(table: dict, metas: list[str]) -> str:
         return "-" if v is None else f"{v:.3f}"
     text = ""
     for meta in metas:
-        lines = [f"\n## {meta[5:]}: 0-3 adaptation steps (VPG on sampled episodes of the "
-                 "incline, then the deterministic mean action)\n",
+        step = table.get("meta_summary", {}).get(meta[5:], {}).get(
+            "inner_step", "VPG on sampled episodes")
+        lines = [f"\n## {meta[5:]}: 0-3 adaptation steps ({step} of the incline, then the "
+                 "deterministic mean action)\n",
                  "| incline (deg) | 0 steps | 1 step | 2 steps | 3 steps | expert | "
                  "share of the gap closed by 1 step | adaptation seeds (mean of) |",
                  "|---|---|---|---|---|---|---|---|"]
@@ -415,6 +473,19 @@ def meta_markdown(table: dict, metas: list[str]) -> str:
                     + f"; mean {m['share_seed_mean']:.3f}, 95 % interval "
                     f"[{m['share_seed_ci95'][0]:.3f}, {m['share_seed_ci95'][1]:.3f}].")
         text += "\n".join(lines) + "\n"
+    return text
+
+
+def paired_markdown(table: dict) -> str:
+    """The ``--paired`` comparisons of table.json as a Markdown section ('' when none)."""
+    pairs = table.get("paired", {})
+    if not pairs:
+        return ""
+    text = ("\n## Paired comparisons (one-step share of A minus B, per adaptation seed)\n\n"
+            "| A | B | seeds | mean difference [95 % interval] |\n|---|---|---|---|\n")
+    for c in pairs.values():
+        text += (f"| {c['a']} | {c['b']} | {len(c['adapt_seeds'])} | {c['mean']:+.3f} "
+                 f"[{c['ci95'][0]:+.3f}, {c['ci95'][1]:+.3f}] |\n")
     return text
 
 

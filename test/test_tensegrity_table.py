@@ -101,3 +101,48 @@ def test_more_seeds_compute_only_the_runs_the_table_lacks(tmp_path, monkeypatch)
     assert col["by_seed"][:2] == first["by_seed"] and col["adapt_seeds"] == [0, 1000, 2000]
     meta.write_bytes(b"retrained")                    # another checkpoint: every seed again
     assert tab.main(args + ["--adapt-seeds", "2"]) == 0 and calls[3:] == [0, 1000]
+
+
+def test_first_seed_starts_the_seeds_and_a_single_fresh_seed_keeps_its_number(tmp_path,
+                                                                              monkeypatch):
+    out = tmp_path / "res"
+    (out / "meta").mkdir(parents=True)
+    (out / "meta" / "m.safetensors").write_bytes(b"weights")
+    calls = []
+
+    def fake_steps(ckpt, env, task, kwargs, steps, episodes, seed=0):
+        calls.append(seed)
+        return [{"mean": {"speed_bar_lengths_s": 0.1 * k, "speed_m_s": 0.0, "distance_m": 0.0,
+                          "return": 0.0, "nan": False}} for k in range(steps + 1)]
+
+    monkeypatch.setattr(tab, "evaluate_steps", fake_steps)
+    monkeypatch.setattr(tab, "write_markdown", lambda out, table: None)
+    monkeypatch.setattr(tab, "meta_summary", lambda rows, m: {})
+    (out / "table.json").write_text(tab.json.dumps({"episodes": 3,
+                                                    "rows": [{"incline_deg": 5.0}]}))
+    args = ["--out", str(out), "--only-meta", "m", "--inclines", "5", "--first-seed", "10000"]
+    assert tab.main(args) == 0 and calls == [10000]
+    col = tab.json.loads((out / "table.json").read_text())["rows"][0]["meta:m"]
+    assert col["adapt_seeds"] == [10000]           # not mistaken for seed 0 on reuse
+    assert tab.main(args + ["--adapt-seeds", "2"]) == 0 and calls == [10000, 11000]
+
+
+def test_paired_share_differences_per_seed(tmp_path, capsys):
+    summary = {"a": {"adapt_seeds": [0, 1000, 2000], "share_by_seed": [0.6, 0.7, 0.5]},
+               "b": {"adapt_seeds": [0, 1000, 2000], "share_by_seed": [0.5, 0.5, 0.5]},
+               "c": {"adapt_seeds": [1, 2, 3], "share_by_seed": [0.1, 0.1, 0.1]}}
+    got = tab.paired_share(summary, "a", "b")
+    assert got["difference_by_seed"] == pytest.approx([0.1, 0.2, 0.0])
+    assert got["mean"] == pytest.approx(0.1) and got["ci95"][0] < 0.0 < got["ci95"][1]
+    with pytest.raises(ValueError, match="different seeds"):
+        tab.paired_share(summary, "a", "c")
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "table.json").write_text(tab.json.dumps({"episodes": 3, "rows": [],
+                                                    "meta_summary": summary}))
+    assert tab.main(["--out", str(out), "--paired", "a", "b"]) == 0
+    assert "a - b" in tab.json.loads((out / "table.json").read_text())["paired"]
+    assert "| a | b | 3 | +0.100" in (out / "table.md").read_text()
+    assert tab.main(["--out", str(out), "--paired", "a", "zz"]) == 2
+    err = capsys.readouterr().err
+    assert "--paired a zz: both need" in err and len(err.strip().splitlines()) == 1
