@@ -146,3 +146,33 @@ def test_paired_share_differences_per_seed(tmp_path, capsys):
     assert tab.main(["--out", str(out), "--paired", "a", "zz"]) == 2
     err = capsys.readouterr().err
     assert "--paired a zz: both need" in err and len(err.strip().splitlines()) == 1
+
+
+def test_heldout_check_summarises_like_the_table(tmp_path, monkeypatch, capsys):
+    import shutil
+    import tensegrity_heldout as ho
+    res = tmp_path / "res"
+    (res / "meta").mkdir(parents=True)
+    src = Path(__file__).resolve().parents[1] / "results/tensegrity_locomotion/meta"
+    for m in ("a", "b"):
+        shutil.copy(src / "warmstart_es.safetensors", res / "meta" / f"{m}.safetensors")
+
+    def fake_run(inc, meta, episodes, seed, cache=None):
+        gain = 0.6 if meta.stem == "a" else 0.5
+        return run([0.0, gain + seed / 1e6, 0.0, 0.0])
+    monkeypatch.setattr(tab, "adapt_run", fake_run)
+    monkeypatch.setattr(ho, "expert_row", lambda inc, out, ep: {"speed_bar_lengths_s": 1.0})
+    out = tmp_path / "heldout.json"
+    args = ["--results", str(res), "--metas", "a", "b", "--inclines", "3", "19",
+            "--adapt-seeds", "3", "--paired", "a", "b", "--out", str(out)]
+    assert ho.main(args) == 0
+    got = tab.json.loads(out.read_text())
+    assert got["meta_summary"]["a"]["share_by_seed"] == pytest.approx([0.61, 0.611, 0.612])
+    assert got["paired"]["a - b"]["mean"] == pytest.approx(0.1)
+    assert "## a: 0-3 adaptation steps (ES (sigma 0.15" in out.with_suffix(".md").read_text()
+    assert ho.main(args) == 0                        # its own file: replaced
+    other = tmp_path / "other.json"
+    other.write_text("{}")
+    with pytest.raises(SystemExit):
+        ho.main(args[:-1] + [str(other)])
+    assert "was not written by this script" in capsys.readouterr().err
