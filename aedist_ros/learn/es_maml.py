@@ -31,7 +31,13 @@ Run directory, checkpoints and resumption as :class:`~aedist_ros.learn.train.Tra
 (``train_maml --preset ... --out DIR [--resume]`` dispatches here for ``algo: es_maml``): the
 checkpoint's trainer state holds the iteration, the best return and Adam's moments, its RNG
 streams the task and perturbation generators, so a resumed run continues bitwise as if it
-had not stopped (tested). Curve columns: :data:`ES_CURVE_COLUMNS`.
+had not stopped (tested). Curve columns (:data:`ES_CURVE_COLUMNS`): ``episodes`` (mean-action
+episodes run so far, evaluation excluded), ``pre_return`` (mean return of the inner steps'
+perturbed episodes: about the return before adaptation), ``post_return`` (mean over the pairs'
+members of the adapted policies' return), ``post_gain`` (their difference), ``grad_norm`` and
+``step_norm`` (the outer estimate's and Adam's step's lengths), ``nan_episodes``, ``time_jobs``
+(seconds in the scoring jobs) and, for the gait_context policy, ``context`` and
+``basis_norm``.
 """
 from __future__ import annotations
 
