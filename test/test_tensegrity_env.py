@@ -87,6 +87,20 @@ def test_same_seed_and_actions_give_identical_trajectories():
     assert np.array_equal(c.reset()[0], d.reset()[0])
 
 
+def test_sensors_off_in_the_middle_substeps_change_nothing(monkeypatch):
+    """The step runs its unread substeps without sensors: bitwise the same trajectory as with
+    sensors on every substep, and the model's own disable flags are left as they were."""
+    import aedist_ros.sim.tensegrity as tensegrity
+    actions = np.random.default_rng(6).uniform(-1, 1, size=(30, 24))
+    a = TensegrityEnv(task=make_task(8.0), seed=3)
+    flags = a._model.opt.disableflags
+    oa, ra = _rollout(a, actions, seed=4)
+    assert a._model.opt.disableflags == flags
+    monkeypatch.setattr(tensegrity, "_SENSOR_OFF", 0)     # sensors on every substep
+    ob, rb = _rollout(TensegrityEnv(task=make_task(8.0), seed=3), actions, seed=4)
+    assert np.array_equal(oa, ob) and np.array_equal(ra, rb)
+
+
 def test_reward_terms_sum_and_forward_is_com_velocity():
     e = TensegrityEnv(task=make_task(5.0, 30.0), seed=0)
     e.reset(seed=0)

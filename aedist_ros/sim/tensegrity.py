@@ -307,6 +307,10 @@ _mj_step, _mj_step1, _mj_step2 = mujoco.mj_step, mujoco.mj_step1, mujoco.mj_step
 _F64 = np.dtype(np.float64)
 _W = mujoco.mjtWarning
 _DIVERGED = (int(_W.mjWARN_BADQPOS), int(_W.mjWARN_BADQVEL), int(_W.mjWARN_BADQACC))
+#: Sensors are switched off for the substeps whose readings nobody reads (every one but the
+#: last of a control step); they feed nothing back into the physics, so the trajectory is
+#: bitwise the same (tested) at about 8 % less cost (benchmarks/tensegrity_cost_breakdown.py)
+_SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 _clip_ufunc = getattr(getattr(np, "_core", None), "umath", None)
 _clip_ufunc = getattr(_clip_ufunc, "clip", None) or np.clip
 
@@ -652,7 +656,8 @@ class TensegrityEnv(TaskEnv):
         The hot path: no name lookups; sensors are read in place. The MuJoCo steps are split as
         ``mj_step2, mj_step x (frame_skip - 1), mj_step1`` (the same arithmetic as
         ``frame_skip`` calls of ``mj_step``) so the sensors describe the state after the step,
-        not the one before the last substep.
+        not the one before the last substep; the middle substeps run without sensors (nothing
+        reads them there).
         """
         if self._t < 0:
             raise RuntimeError("TensegrityEnv.step() called before reset(); call reset() first")
@@ -673,7 +678,13 @@ class TensegrityEnv(TaskEnv):
         x0 = self._x_fwd
         _mj_step2(m, d)
         if self.frame_skip > 1:
-            _mj_step(m, d, self.frame_skip - 1)
+            opt = m.opt
+            flags = opt.disableflags
+            opt.disableflags = flags | _SENSOR_OFF
+            try:
+                _mj_step(m, d, self.frame_skip - 1)
+            finally:
+                opt.disableflags = flags
         _mj_step1(m, d)
         obs = self._observe()
         reward, info = reward_info({"forward": forward_reward(x0, self._x_fwd, self.dt),
