@@ -2,7 +2,7 @@
 strategies, for policies whose return is a stepped, non-smooth function of the parameters.
 
 The objective is MAML's, with the ES adaptation operator ``U`` of
-:func:`~aedist_ros.learn.es_step.es_adapt_on_env` (the protocol ``evaluate_policy --inner-step
+:func:`~aedist_ros.learn.evaluate.es_adapt_on_env` (the protocol ``evaluate_policy --inner-step
 es`` runs):
 
     f(theta) = E_task[ J_task(U_task(theta)) ]
@@ -53,9 +53,10 @@ import torch
 
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from aedist_ros.learn.config import ConfigError, MAMLConfig
-from aedist_ros.learn.es_step import ESStep, es_adapt_on_env
+from aedist_ros.learn.es_step import ESStep
+from aedist_ros.learn.evaluate import es_adapt_on_env, run_episode
 from aedist_ros.learn.gait_policy import make_policy, policy_from_spec
-from aedist_ros.learn.train import RunLoop
+from aedist_ros.learn.runloop import RunLoop
 from aedist_ros.seeding import make_rng, seed_everything, spawn_seeds
 from aedist_ros.sim.parallel import WorkerError, resolve_num_workers
 
@@ -97,7 +98,6 @@ def score_job(job: dict) -> dict:
     finite state)}``, or ``{"error": text}`` when anything raised (the caller names the
     job)."""
     try:
-        from aedist_ros.learn.evaluate import run_episode
         env, policy = _env_and_policy(job["family"], job["env_kwargs"], job["policy_spec"])
         env.set_task(job["task"])
         params = {n: torch.from_numpy(np.array(a)) for n, a in job["params"].items()}
@@ -127,9 +127,9 @@ def score_job(job: dict) -> dict:
 class ESMAMLTrainer(RunLoop):
     """ES-MAML trainer usable from Python (see the module docstring).
 
-    The training loop, checkpoint folder and curve files are :class:`~aedist_ros.learn.train.
-    RunLoop`'s, as the MAML-TRPO trainer's. Parameters and attributes as
-    :class:`~aedist_ros.learn.train.Trainer` where they exist
+    The training loop, checkpoint folder and curve files are
+    :class:`~aedist_ros.learn.runloop.RunLoop`'s, as the MAML-TRPO trainer's. Parameters and
+    attributes as :class:`~aedist_ros.learn.train.Trainer` where they exist
     (``config``, ``out_dir``, ``policy``, ``iteration``, ``env_steps`` (here: episodes),
     ``history``, ``eval_history``, ``best_return``, ``best_iteration``), plus ``theta`` (the
     flat float64 vector of ``es_outer_params``) and ``adam`` (its moments and step count).

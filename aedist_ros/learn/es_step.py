@@ -76,32 +76,3 @@ def es_adapt(params: Mapping[str, torch.Tensor], names: Sequence[str],
                         for i, e in enumerate(eps)])
     grad = (returns - returns.mean()) @ eps / (step.episodes * step.sigma)
     return moved(step.step_size * grad)
-
-
-def es_adapt_on_env(env, policy, params: Mapping[str, torch.Tensor], names: Sequence[str],
-                    steps: int, seed: int, step: ESStep, each_step=None,
-                    episodes: list | None = None) -> dict[str, torch.Tensor]:
-    """``steps`` ES steps of ``policy`` on ``env``'s current task: the protocol of
-    ``evaluate_policy --inner-step es`` and of ES-MAML's inner loop
-    (:mod:`aedist_ros.learn.es_maml`), one definition for both.
-
-    Step ``k`` scores its perturbed policies with one mean-action episode each on reset seeds
-    ``seed + ES_RESET_SEED_OFFSET + k * step.episodes + i``; the perturbations come from
-    ``numpy.random.default_rng(seed)``. ``each_step(k, params)``, if given, sees the parameters
-    after ``k`` steps (``k`` = 1..steps); ``episodes``, if given, receives every scored
-    episode's row (:func:`~aedist_ros.learn.evaluate.run_episode`: return, nan flag, ...) in
-    order. Returns the adapted parameters (new tensors for ``names``)."""
-    from aedist_ros.learn.evaluate import run_episode
-    rng = np.random.default_rng(seed)
-    for k in range(steps):
-        first = seed + ES_RESET_SEED_OFFSET + k * step.episodes
-
-        def score(p, i, first=first):
-            row = run_episode(env, policy, p, True, first + i, np.random.default_rng(0))
-            if episodes is not None:
-                episodes.append(row)
-            return row["return"]
-        params = es_adapt(params, names, score, step, rng)
-        if each_step is not None:
-            each_step(k + 1, params)
-    return params

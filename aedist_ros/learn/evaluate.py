@@ -51,7 +51,7 @@ import importlib
 import json
 import math
 import sys
-from typing import Any, Optional, Sequence
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 import torch
@@ -187,7 +187,6 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None, es=No
     except ValueError as exc:
         raise UsageError(f"checkpoint config: {exc}") from None
     if es is not None:
-        from aedist_ros.learn.es_step import es_adapt_on_env
         return es_adapt_on_env(env, policy, params, names, steps, seed, as_es_step(es, cfg),
                                each_step)
     task = env.task
@@ -251,6 +250,36 @@ def as_es_step(es, cfg: Optional[dict] = None, inner_step: Optional[str] = None)
         return ESStep(es["sigma"], es["step_size"], es["episodes"])
     except ValueError as exc:
         raise UsageError(f"--inner-step es: {exc}") from None
+
+
+def es_adapt_on_env(env, policy, params: Mapping[str, torch.Tensor], names: Sequence[str],
+                    steps: int, seed: int, step, each_step=None,
+                    episodes: list | None = None) -> dict[str, torch.Tensor]:
+    """``steps`` ES steps (``step``: an :class:`~aedist_ros.learn.es_step.ESStep`) of
+    ``policy`` on ``env``'s current task: the protocol of
+    ``evaluate_policy --inner-step es`` and of ES-MAML's inner loop
+    (:mod:`aedist_ros.learn.es_maml`), one definition for both.
+
+    Step ``k`` scores its perturbed policies with one mean-action episode each on reset seeds
+    ``seed + ES_RESET_SEED_OFFSET + k * step.episodes + i``; the perturbations come from
+    ``numpy.random.default_rng(seed)``. ``each_step(k, params)``, if given, sees the parameters
+    after ``k`` steps (``k`` = 1..steps); ``episodes``, if given, receives every scored
+    episode's row (:func:`run_episode`: return, nan flag, ...) in
+    order. Returns the adapted parameters (new tensors for ``names``)."""
+    from aedist_ros.learn.es_step import ES_RESET_SEED_OFFSET, es_adapt
+    rng = np.random.default_rng(seed)
+    for k in range(steps):
+        first = seed + ES_RESET_SEED_OFFSET + k * step.episodes
+
+        def score(p, i, first=first):
+            row = run_episode(env, policy, p, True, first + i, np.random.default_rng(0))
+            if episodes is not None:
+                episodes.append(row)
+            return row["return"]
+        params = es_adapt(params, names, score, step, rng)
+        if each_step is not None:
+            each_step(k + 1, params)
+    return params
 
 
 def run_episode(env, policy, params, deterministic: bool, seed: int,
