@@ -31,9 +31,9 @@ import tensegrity_locomotion_table as tab  # noqa: E402
 HELDOUT = (2.5, 7.5, 12.5, 16.0, 19.0, 21.0, 23.0)
 
 
-def expert_row(inc: float, out: Path, episodes: int) -> dict:
-    """The table's expert entry for incline ``inc`` (nearest trained incline's expert)."""
-    ex = tab.experts_by_incline(out, tab.searched_gaits(out))
+def expert_row(inc: float, out: Path, ex: dict, episodes: int) -> dict:
+    """The table's expert entry for incline ``inc``: of ``ex``
+    (:func:`tensegrity_locomotion_table.experts_by_incline`), the nearest trained incline's."""
     src = min(ex, key=lambda k: (abs(k - inc), -k))
     res = tab.evaluate(str(ex[src]), tab.ENV, f"tensegrity_incline:incline={inc:g}",
                        tab.KWARGS, 0, episodes)
@@ -81,7 +81,8 @@ def main(argv=None) -> int:
         Path(a.cache).mkdir(parents=True, exist_ok=True)
     jobs = [(inc, metas[m], a.episodes, s, a.cache) for inc in a.inclines for m in metas
             for s in seeds]
-    experts = [(inc, res, a.episodes) for inc in a.inclines]
+    ex = tab.experts_by_incline(res, tab.searched_gaits(res))
+    experts = [(inc, res, ex, a.episodes) for inc in a.inclines]
     if a.jobs > 1:
         from multiprocessing import Pool
         with Pool(a.jobs) as pool:

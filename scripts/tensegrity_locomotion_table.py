@@ -42,6 +42,7 @@ import numpy as np
 
 from aedist_ros.learn.checkpoint import load_checkpoint
 from aedist_ros.experiments.study.graph import write_json_atomic
+from aedist_ros.learn.es_step import es_step_of
 from aedist_ros.learn.evaluate import evaluate, evaluate_steps, mean_row
 from aedist_ros.sim.gait import gait_speed
 
@@ -358,8 +359,9 @@ def meta_summary(rows: list[dict], meta: Path) -> dict:
 def inner_step_text(config: dict) -> str:
     """What adapts the meta-policy in its columns (evaluate_policy's default for it)."""
     if config.get("algo") == "es_maml":
-        return (f"ES (sigma {config['es_sigma']:g}, step {config['fast_lr']:g}, "
-                f"{config['trajs_per_task']} mean-action episodes)")
+        step = es_step_of(config)
+        return (f"ES (sigma {step.sigma:g}, step {step.step_size:g}, {step.episodes} "
+                "mean-action episodes)")
     return "VPG on sampled episodes"
 
 

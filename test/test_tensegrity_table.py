@@ -161,7 +161,9 @@ def test_heldout_check_summarises_like_the_table(tmp_path, monkeypatch, capsys):
         gain = 0.6 if meta.stem == "a" else 0.5
         return run([0.0, gain + seed / 1e6, 0.0, 0.0])
     monkeypatch.setattr(tab, "adapt_run", fake_run)
-    monkeypatch.setattr(ho, "expert_row", lambda inc, out, ep: {"speed_bar_lengths_s": 1.0})
+    monkeypatch.setattr(tab, "experts_by_incline", lambda out, found: {})
+    monkeypatch.setattr(tab, "searched_gaits", lambda out: {})
+    monkeypatch.setattr(ho, "expert_row", lambda inc, out, ex, ep: {"speed_bar_lengths_s": 1.0})
     out = tmp_path / "heldout.json"
     args = ["--results", str(res), "--metas", "a", "b", "--inclines", "3", "19",
             "--adapt-seeds", "3", "--paired", "a", "b", "--out", str(out)]

@@ -53,7 +53,7 @@ import torch
 
 from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from aedist_ros.learn.config import ConfigError, MAMLConfig
-from aedist_ros.learn.es_step import ESStep
+from aedist_ros.learn.es_step import es_step_of
 from aedist_ros.learn.evaluate import es_adapt_on_env, run_episode
 from aedist_ros.learn.gait_policy import make_policy, policy_from_spec
 from aedist_ros.learn.runloop import RunLoop
@@ -112,7 +112,7 @@ def score_job(job: dict) -> dict:
 
         steps = [score(params)] if job.get("measure") else []
         inner: list = []
-        step = ESStep(*job["step"])
+        step = job["step"]
         adapted = es_adapt_on_env(
             env, policy, params, job["names"], int(job["inner_steps"]), seed, step,
             each_step=(lambda k, p: steps.append(score(p))) if job.get("measure") else None,
@@ -181,6 +181,8 @@ class ESMAMLTrainer(RunLoop):
             raise ConfigError(f"es_outer_params {bad} are no parameters of the "
                               f"{config.policy_class} policy; it has {', '.join(own)}")
         self.outer_names = list(config.es_outer_params)
+        #: the inner ES step (the one evaluate_policy adapts the checkpoints with)
+        self.step = es_step_of(config.to_dict())
         self.theta = self._flat()
         self.adam = {"m": np.zeros_like(self.theta), "v": np.zeros_like(self.theta), "t": 0}
         self.eval_tasks = self.env.sample_tasks(config.eval_num_tasks, make_rng(s_eval_tasks))
@@ -222,7 +224,7 @@ class ESMAMLTrainer(RunLoop):
         return {"family": cfg.family, "env_kwargs": self.env_kwargs,
                 "policy_spec": self.policy.spec(), "params": self._params_at(theta),
                 "task": task, "seed": int(seed), "names": self.inner_names,
-                "step": (cfg.es_sigma, cfg.fast_lr, cfg.trajs_per_task),
+                "step": self.step,
                 "inner_steps": (cfg.eval_inner_steps if measure else cfg.num_inner_steps),
                 "post_episodes": (cfg.eval_trajs_per_task if measure else
                                   cfg.es_post_episodes), "measure": measure}
@@ -328,20 +330,20 @@ class ESMAMLTrainer(RunLoop):
 
     # -- persistence -------------------------------------------------------------------------
     def state_dict(self) -> dict:
-        """JSON trainer state saved in checkpoints (Adam's moments as exact float lists)."""
+        """JSON trainer state saved in checkpoints (the float64 outer vector and Adam's
+        moments as exact float lists)."""
         return {"iteration": self.iteration, "env_steps": self.env_steps,
                 "wall_time": self.wall_time, "best_return": self.best_return,
                 "best_iteration": self.best_iteration, "algo": self.config.algo,
+                "theta": self.theta.tolist(),
                 "adam": {"m": self.adam["m"].tolist(), "v": self.adam["v"].tolist(),
                          "t": self.adam["t"]}}
 
     def save(self, name: str) -> Path:
         """Write ``checkpoints/<name>.safetensors`` (the policy's float32 parameters; the
         float64 outer vector and Adam's moments in the trainer state)."""
-        state = self.state_dict()
-        state["theta"] = self.theta.tolist()
         return save_checkpoint(self.checkpoint_dir / f"{name}.safetensors", self.policy,
-                               self.config, state,
+                               self.config, self.state_dict(),
                                {"task": self.task_rng, "outer": self.outer_rng})
 
     def _resume(self) -> None:

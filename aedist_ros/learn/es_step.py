@@ -46,6 +46,13 @@ class ESStep:
                              f"got {e!r}")
 
 
+def es_step_of(config: Mapping) -> ESStep:
+    """The ES step an ES-MAML config (``algo: es_maml``; a config dict or mapping) meta-trains
+    and adapts with: ``es_sigma``, step ``fast_lr``, ``trajs_per_task`` episodes."""
+    return ESStep(float(config["es_sigma"]), float(config["fast_lr"]),
+                  int(config["trajs_per_task"]))
+
+
 def es_adapt(params: Mapping[str, torch.Tensor], names: Sequence[str],
              episode_return: Callable[[dict, int], float], step: ESStep,
              rng: np.random.Generator) -> dict[str, torch.Tensor]:

@@ -47,6 +47,7 @@ whose action space does not match the env, unknown env kwargs) is one line on st
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import json
 import math
@@ -223,7 +224,7 @@ def as_es_step(es, cfg: Optional[dict] = None, inner_step: Optional[str] = None)
     (``es_sigma``, ``fast_lr``, ``trajs_per_task``: the step it was meta-trained with);
     ``episodes`` otherwise defaults to ``trajs_per_task``, as the VPG step's batch. Bad or
     missing values are a UsageError."""
-    from aedist_ros.learn.es_step import ESStep
+    from aedist_ros.learn.es_step import ESStep, es_step_of
     cfg = cfg or {}
     own = cfg.get("algo") == "es_maml"
     if inner_step is None:
@@ -238,8 +239,11 @@ def as_es_step(es, cfg: Optional[dict] = None, inner_step: Optional[str] = None)
     if isinstance(es, ESStep):
         return es
     es = {k: v for k, v in dict(es or {}).items() if v is not None}
-    if own:
-        es = {"sigma": cfg.get("es_sigma"), "step_size": cfg.get("fast_lr"), **es}
+    try:
+        if own:     # the step it was meta-trained with, where not given
+            es = {**dataclasses.asdict(es_step_of(cfg)), **es}
+    except (ValueError, KeyError) as exc:
+        raise UsageError(f"--inner-step es: the checkpoint's ES settings: {exc}") from None
     es.setdefault("episodes", int(cfg.get("trajs_per_task", 10)))
     missing = [f"--es-{k.replace('_', '-')}" for k in ("sigma", "step_size") if k not in es]
     if missing:

@@ -321,6 +321,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _algorithm1_hooks(args: argparse.Namespace, config: MAMLConfig) -> list:
+    """The hooks of the seed's Algorithm 1 scheme ``--mode`` (with ``--experts``' returns and
+    rollouts where the scheme needs them)."""
+    from aedist_ros.learn.algorithm1 import (expert_protocol, load_algorithm1_config,
+                                             make_hooks)
+    a1_config = load_algorithm1_config(args.a1_config, parse_overrides(args.a1_overrides),
+                                       mode=args.mode)
+    expert_return = expert_rollouts = None
+    if args.experts is not None:
+        from aedist_ros.learn.experts import ExpertLibrary
+        library = ExpertLibrary.open(args.experts, config.family, train_missing=False)
+        expert_return, expert_rollouts = expert_protocol(
+            library, n_trajs=args.expert_trajs, seed=config.seed)
+    return make_hooks(a1_config, expert_return, expert_rollouts)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``train_maml``; returns the exit status (0 ok, 2 bad input, 1 a sampler
     worker failed)."""
@@ -359,21 +375,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             from aedist_ros.learn.es_maml import ESMAMLTrainer
             trainer = ESMAMLTrainer(config, out, resume=args.resume,
                                     progress=not args.no_progress)
-            trainer.train()
-            return _print_summary(out, trainer)
-        from aedist_ros.learn.algorithm1 import (expert_protocol, load_algorithm1_config,
-                                                 make_hooks)
-        a1_config = load_algorithm1_config(args.a1_config, parse_overrides(args.a1_overrides),
-                                           mode=args.mode)
-        expert_return = expert_rollouts = None
-        if args.experts is not None:
-            from aedist_ros.learn.experts import ExpertLibrary
-            library = ExpertLibrary.open(args.experts, config.family, train_missing=False)
-            expert_return, expert_rollouts = expert_protocol(
-                library, n_trajs=args.expert_trajs, seed=config.seed)
-        hooks = make_hooks(a1_config, expert_return, expert_rollouts)
-        trainer = Trainer(config, out, hooks=hooks, resume=args.resume,
-                          progress=not args.no_progress)
+        else:
+            trainer = Trainer(config, out, hooks=_algorithm1_hooks(args, config),
+                              resume=args.resume, progress=not args.no_progress)
         trainer.train()
     except (ConfigError, CheckpointError, FileNotFoundError) as exc:
         print(f"train_maml: error: {' '.join(str(exc).split())}", file=sys.stderr)
@@ -382,11 +386,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"train_maml: sampling failed (resume from the last checkpoint with --resume): "
               f"{exc}", file=sys.stderr)
         return 1
-    return _print_summary(out, trainer)
-
-
-def _print_summary(out: Path, trainer) -> int:
-    """Print the run's one-line JSON summary; returns 0."""
     last_row = trainer.history[-1] if trainer.history else {}
     summary = {"out": str(out), "iterations": trainer.iteration,
                "env_steps": trainer.env_steps, "best_return": trainer.best_return,
