@@ -3,7 +3,8 @@
 #   1. gait search per incline (aedist_ros.learn.gait_search: cross-entropy search over the
 #      gait-residual policy's mean, 12 generations x 16 candidates x 2 seeds of 30 s);
 #      from the scripted gait (--start zero) below 20 deg, from a holding pattern (--start hold)
-#      from 20 deg on (START_<deg>=zero|hold|quick and SD_<deg>=0.4 override);
+#      from 20 deg on (START_<deg>=zero|hold|quick and SD_<deg>=0.4 override; <deg> with
+#      '-' as 'm' and '.' as '_': START_m10, SD_17_5);
 #      INIT_<deg>=CKPT warm-starts an incline from another's result instead;
 #   2. TRPO experts warm-started from it (train_experts, params/experts/tensegrity_locomotion.yaml,
 #      --set init_checkpoint=..., 15 iterations of 12 episodes, std 0.1), cached like every
@@ -23,13 +24,14 @@ INCLINES=("$@")
 mkdir -p "$RUNS/search" "$RUNS/logs" "$OUT/search"
 for inc in "${INCLINES[@]}"; do
   ck="$RUNS/search/gait_$inc.safetensors"
-  init_var="INIT_$inc"
+  key=${inc//-/m}; key=${key//./_}   # a variable-name form of the incline: -7.5 -> m7_5
+  init_var="INIT_$key"
   init=${!init_var:-}
   start=zero
   if [ "${inc%.*}" -ge 20 ]; then start=hold; fi
-  start_var="START_$inc"
+  start_var="START_$key"
   start=${!start_var:-$start}
-  sd_var="SD_$inc"
+  sd_var="SD_$key"
   if [ ! -f "$ck" ]; then
     $PY -m aedist_ros.learn.gait_search --incline "$inc" --out "$ck" --start "$start" \
       --init-sd "${!sd_var:-0.4}" ${init:+--init "$init"}

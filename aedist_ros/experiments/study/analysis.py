@@ -137,14 +137,9 @@ def analyse_arm_a(inputs: Mapping[str, Any], deps: Mapping[str, Any]) -> dict:
                 oks = ok & np.isfinite(xs) & np.isfinite(gs)
                 if oks.sum() >= 3 and np.std(xs[oks]) > 0:
                     per_seed.append(st.spearman(xs[oks], gs[oks]))
-            res["per_seed_rho"] = per_seed
-            res["per_seed_mean"] = float(np.mean(per_seed)) if per_seed else None
-            res["per_seed_std"] = float(np.std(per_seed)) if per_seed else None
+            add_per_seed(res, per_seed)
             per_kind[k] = res
-        entry = {"label": VARIANT_LABELS[v], "per_kind": per_kind}
-        if v == PRIMARY:
-            entry["decision"] = st.decide_arm(per_kind)
-        results[v] = entry
+        results[v] = variant_entry(VARIANT_LABELS[v], per_kind, v == PRIMARY)
     out["variants"] = results
     dec = results[PRIMARY]["decision"]
     gate = dec.get("ae", {}).get("verdict") in (st.PREDICTS, st.ADDS_NOTHING)
@@ -155,6 +150,22 @@ def analyse_arm_a(inputs: Mapping[str, Any], deps: Mapping[str, Any]) -> dict:
                 and dec[k]["p_holm"] is not None and dec[k]["p_holm"] < st.ALPHA)
         for k in kinds}
     return out
+
+
+def add_per_seed(res: dict, per_seed: list) -> None:
+    """The per-seed rhos of one predictor, their mean and std, into its result ``res``."""
+    res["per_seed_rho"] = per_seed
+    res["per_seed_mean"] = float(np.mean(per_seed)) if per_seed else None
+    res["per_seed_std"] = float(np.std(per_seed)) if per_seed else None
+
+
+def variant_entry(label: str, per_kind: dict, primary: bool) -> dict:
+    """One variant's section of an arm's stats: its label, per-kind results and, for the
+    primary predictor only, the decision (Holm over the kinds, the decision rule)."""
+    entry = {"label": label, "per_kind": per_kind}
+    if primary:
+        entry["decision"] = st.decide_arm(per_kind)
+    return entry
 
 
 def _yes_no(v: bool, a: Mapping[str, Any], kind: str) -> str:

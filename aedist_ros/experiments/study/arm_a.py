@@ -165,28 +165,36 @@ def protocol(policy, cfg, goals, *, seed: int, chunk: int, num_steps: int, trajs
     share their noise and a rerun reproduces the same rollouts. Returns ``(returns
     (num_steps + 1, n), return_std, {k: [EpisodeBatch per goal] for k in keep})``.
     """
-    from aedist_ros.learn.maml import adapt_stacked
     sampler = make_sampler(cfg, trajs, stream_seed(STREAM["roll"], seed, chunk))
-    tasks = [goal_task(g) for g in goals]
+    try:
+        return vpg_curves(sampler, policy, [goal_task(g) for g in goals], num_steps,
+                          step_sizes, keep)
+    finally:
+        sampler.close()
+
+
+def vpg_curves(sampler, policy, tasks, num_steps: int, step_sizes, keep=()) -> tuple:
+    """The learning curves of 0..num_steps first-order VPG steps from ``policy`` on each of
+    ``tasks``, all sampled together by ``sampler`` (step ``k`` uses ``step_sizes[k]``, the
+    last one after the list ends); returns ``(returns (num_steps + 1, n), return_std,
+    {k: [EpisodeBatch per task] for k in keep})``. Arms A and C share it."""
+    from aedist_ros.learn.maml import adapt_stacked
     p = OrderedDict((k, v.detach()) for k, v in policy.expand_params(len(tasks)).items())
     rets = np.zeros((num_steps + 1, len(tasks)))
     stds = np.zeros_like(rets)
     kept = {}
-    try:
-        for k in range(num_steps + 1):
-            eps = sampler.sample(policy, tasks, params=p)
-            for i, e in enumerate(eps):
-                r = e.episode_returns()
-                rets[k, i], stds[k, i] = float(r.mean()), float(r.std())
-            if k in keep:
-                kept[k] = eps
-            if k < num_steps:
-                lr = float(step_sizes[min(k, len(step_sizes) - 1)])
-                with torch.enable_grad():
-                    p = adapt_stacked(policy, p, eps, lr, first_order=True)
-                p = OrderedDict((n, v.detach()) for n, v in p.items())
-    finally:
-        sampler.close()
+    for k in range(num_steps + 1):
+        eps = sampler.sample(policy, tasks, params=p)
+        for i, e in enumerate(eps):
+            r = e.episode_returns()
+            rets[k, i], stds[k, i] = float(r.mean()), float(r.std())
+        if k in keep:
+            kept[k] = eps
+        if k < num_steps:
+            lr = float(step_sizes[min(k, len(step_sizes) - 1)])
+            with torch.enable_grad():
+                p = adapt_stacked(policy, p, eps, lr, first_order=True)
+            p = OrderedDict((n, v.detach()) for n, v in p.items())
     return rets, stds, kept
 
 

@@ -2,14 +2,17 @@
 
 Usage::
 
-    study [--arm a] [--size {full,smoke}] [--work DIR] [--out DIR]
+    study [--arm {a,c}] [--size {full,smoke}] [--work DIR] [--out DIR]
           [--executor {ray,direct}] [--address HOST:PORT] [--num-cpus N]
           [--overhead] [--no-progress]
 
 ``--work`` holds the job cache (``jobs/<key>.json``) and the long jobs' checkpoints
 (``scratch/``): rerun the same command to resume; another machine given the same work dir
-skips what is done. ``--out`` gets ``arm_a.json`` (every number) and ``arm_a.md`` (generated
-from it). ``--address`` (or ``RAY_ADDRESS``) runs on a Ray cluster, whose nodes must have this
+skips what is done. ``--out`` gets ``arm_<arm>.json`` (every number) and ``arm_<arm>.md``
+(generated from it). Arm A is the positive control on point_goal
+(:mod:`~aedist_ros.experiments.study.arm_a`), arm C the tensegrity incline pairs on the
+committed locomotion experts (:mod:`~aedist_ros.experiments.study.arm_c`).
+``--address`` (or ``RAY_ADDRESS``) runs on a Ray cluster, whose nodes must have this
 package installed; without it a local Ray with ``--num-cpus`` CPUs (default: all) starts and
 stops with the run. ``--overhead`` then runs the jobs after meta-training again, uncached,
 called directly and through Ray with 1 and N CPUs, and records the wall times and CPU use.
@@ -33,8 +36,23 @@ from aedist_ros.experiments.study.graph import (EXECUTORS, GraphError, job_keys,
                                                 run_graph, write_json_atomic)
 
 RESULT_FORMAT = "aedist_ros.study.arm_a/1"
-OUR_FILES = ("arm_a.json", "arm_a.md")
-ARMS = ("a",)
+ARMS = ("a", "c")
+
+
+def result_format(arm: str) -> str:
+    """The ``format`` field of ``arm_<arm>.json``."""
+    return RESULT_FORMAT if arm == "a" else f"aedist_ros.study.arm_{arm}/1"
+
+
+def our_files(arm: str) -> tuple:
+    """The files the study writes into ``--out`` for ``arm``."""
+    return (f"arm_{arm}.json", f"arm_{arm}.md")
+
+
+def arm_module(arm: str):
+    """The module that builds and reports ``arm``."""
+    from aedist_ros.experiments.study import arm_a, arm_c
+    return {"a": arm_a, "c": arm_c}[arm]
 
 
 def _load() -> str:
@@ -56,12 +74,12 @@ def design_commit() -> Optional[str]:
     return out.stdout.strip() or None
 
 
-def check_out_dir(out: Path) -> None:
+def check_out_dir(out: Path, arm: str = "a") -> None:
     """GraphError when ``out`` holds files this program did not write."""
     if out.exists() and not out.is_dir():
         raise GraphError(f"--out {str(out)!r} exists and is not a directory")
     if out.is_dir():
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in OUR_FILES)
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in our_files(arm))
         if foreign:
             raise GraphError(f"--out {str(out)!r} holds files this program did not write "
                              f"({', '.join(foreign[:3])}); give an empty or new directory")
@@ -108,14 +126,14 @@ def cached_only(jobs, work: Path) -> tuple:
     return kept, left
 
 
-def _earlier_runs(out: Path, size: str, jobs) -> list:
-    """The run summaries of an earlier ``arm_a.json`` of the same size in ``out`` (kept, so
+def _earlier_runs(out: Path, size: str, jobs, arm: str = "a") -> list:
+    """The run summaries of an earlier ``arm_<arm>.json`` of the same size in ``out`` (kept, so
     that a resumed or cached rerun does not lose the timing of the run that did the work)."""
     try:
-        old = json.loads((out / "arm_a.json").read_text())
+        old = json.loads((out / f"arm_{arm}.json").read_text())
     except (OSError, ValueError):
         return []
-    if old.get("format") != RESULT_FORMAT or old.get("size") != size:
+    if old.get("format") != result_format(arm) or old.get("size") != size:
         return []
     runs = old.get("runs") or [old["graph"]]
     for r in runs:
@@ -138,10 +156,13 @@ def _add_ideal(run: dict, jobs, records) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``study`` argument parser."""
-    from aedist_ros.experiments.study.arm_a import SIZES
+    from aedist_ros.experiments.study import arm_a, arm_c
+    sizes = sorted(set(arm_a.SIZES) | set(arm_c.SIZES))
     p = argparse.ArgumentParser(prog="study", description=__doc__.split("\n\n")[0])
-    p.add_argument("--arm", choices=ARMS, default="a", help="study arm (only A runs so far)")
-    p.add_argument("--size", choices=sorted(SIZES), default="full",
+    p.add_argument("--arm", choices=ARMS, default="a",
+                   help="study arm: a (positive control, point_goal), c (tensegrity incline "
+                        "pairs); arm B waits on the reference Ant's velocity meta-policies")
+    p.add_argument("--size", choices=sizes, default="full",
                    help="full: the design's size; smoke: a seconds-long check")
     p.add_argument("--work", type=Path, default=None,
                    help="job cache and checkpoints (default runs/study/arm_<arm>_<size>)")
@@ -172,17 +193,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _main(args, argv) -> int:
-    from aedist_ros.experiments.study import analysis, arm_a
+    from aedist_ros.experiments.study import analysis
+    arm = arm_module(args.arm)
     if args.num_cpus is not None and args.num_cpus < 1:
         raise GraphError(f"--num-cpus must be a positive integer, got {args.num_cpus}")
     work = args.work or Path("runs") / "study" / f"arm_{args.arm}_{args.size}"
     out = args.out or (Path("results") / "study" / f"arm_{args.arm}" if args.size == "full"
                        else work / "report")
-    check_out_dir(out)
+    check_out_dir(out, args.arm)
     address = args.address or os.environ.get("RAY_ADDRESS") or None
     if address and args.executor != "ray":
         raise GraphError("--address needs --executor ray")
-    jobs = arm_a.build_jobs(args.size)
+    if args.overhead and args.arm != "a":
+        raise GraphError(f"--overhead is measured on arm a; leave it out for arm {args.arm}")
+    jobs = arm.build_jobs(args.size)
     not_run: list = []
     if args.report_now:
         jobs, not_run = cached_only(jobs, work)
@@ -193,10 +217,10 @@ def _main(args, argv) -> int:
     summary = res.summary()
     summary["computed"] = sorted(n for n in res.records if n not in res.cached)
     summary["load"] = f"{load_start} (start), {_load()} (end)"
-    runs = _earlier_runs(out, args.size, jobs) + [summary]
+    runs = _earlier_runs(out, args.size, jobs, args.arm) + [summary]
     for r in runs:
         _add_ideal(r, jobs, res.records)
-    doc = {"format": RESULT_FORMAT, "arm": args.arm, "size": args.size,
+    doc = {"format": result_format(args.arm), "arm": args.arm, "size": args.size,
            "command": "study " + " ".join(argv if argv is not None else sys.argv[1:]),
            "design_commit": design_commit(), "load": f"{load_start} (start), {_load()} (end)",
            "graph": summary, "runs": runs, "not_run": not_run,
@@ -207,12 +231,13 @@ def _main(args, argv) -> int:
         cpus = args.num_cpus or os.cpu_count() or 1
         doc["overhead"] = measure_overhead(jobs, work, cpus, progress)
     out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "arm_a.json", doc)
+    write_json_atomic(out / f"arm_{args.arm}.json", doc)
+    md = out / f"arm_{args.arm}.md"
     if doc["stats"] is not None:
-        (out / "arm_a.md").write_text(analysis.markdown(doc) + "\n")
+        md.write_text((analysis if args.arm == "a" else arm).markdown(doc) + "\n")
     else:
-        (out / "arm_a.md").write_text(
-            "# Arm A: no report\n\nThe stats job did not finish: "
+        md.write_text(
+            f"# Arm {args.arm.upper()}: no report\n\nThe stats job did not finish: "
             + json.dumps(summary["failed"].get("stats") or summary["skipped"].get("stats"))
             + "\n")
     print(json.dumps({"out": str(out), "done": summary["done"], "jobs": summary["jobs"],

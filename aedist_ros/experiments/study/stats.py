@@ -244,6 +244,33 @@ def mantel(a, b, n_perm: int = N_PERM, seed: int = 0) -> dict:
             "n_cells": int(off.sum())}
 
 
+def partial_mantel(a, b, c, n_perm: int = N_PERM, seed: int = 0) -> dict:
+    """Partial Mantel-type test: Spearman of ``a`` and ``b`` over off-diagonal cells given the
+    baseline matrix ``c``.
+
+    The ranks of ``a``'s and ``b``'s cells are residualised on an intercept and ``c``'s cell
+    ranks; the statistic is the Pearson correlation of the residuals (as
+    :func:`partial_spearman`). The null permutes ``a``'s labels (rows and columns together)
+    and residualises again, so cells that share a label stay dependent. Returns ``{"rho",
+    "p", "n_perm", "n_cells"}``.
+    """
+    a, b, c = _square("a", a), _square("b", b), _square("c", c)
+    if not a.shape == b.shape == c.shape:
+        raise ValueError(f"the matrices must have the same shape, got {a.shape}, {b.shape} "
+                         f"and {c.shape}")
+    k = a.shape[0]
+    off = ~np.eye(k, dtype=bool)
+    m = _residual_maker(_design([_offdiag(c)]))
+    eb = m @ rankdata(_offdiag(b))
+    stat = float(_pearson_rows((m @ rankdata(_offdiag(a)))[None], eb[None])[0])
+    rng = make_rng(seed)
+    perms = np.argsort(rng.random((int(n_perm), k)), axis=1)
+    cells = a[perms[:, :, None], perms[:, None, :]][:, off]
+    null = _pearson_rows(rankdata(cells, axis=1) @ m.T, np.broadcast_to(eb, cells.shape))
+    return {"rho": stat, "p": _p_two_sided(stat, null), "n_perm": int(n_perm),
+            "n_cells": int(off.sum())}
+
+
 def bootstrap_labels(a, b, n_boot: int = N_BOOT, seed: int = 0,
                      levels: Sequence[float] = (0.95, 0.90)) -> dict:
     """Percentile bootstrap of the off-diagonal Spearman rho, resampling labels (not pairs).
