@@ -66,6 +66,9 @@ def main(argv=None) -> int:
     p.add_argument("--paired", nargs=2, action="append", default=[], metavar=("A", "B"))
     p.add_argument("--jobs", type=int, default=1)
     p.add_argument("--cache", metavar="DIR")
+    p.add_argument("--expert-inclines", type=float, nargs="+", metavar="DEG",
+                   help="use only the experts trained at these inclines (default: every one "
+                        "in <results>/experts), e.g. to compare with an earlier run's rows")
     a = p.parse_args(argv)
     res = Path(a.results)
     metas = {m: res / "meta" / f"{m}.safetensors" for m in a.metas}
@@ -82,6 +85,12 @@ def main(argv=None) -> int:
     jobs = [(inc, metas[m], a.episodes, s, a.cache) for inc in a.inclines for m in metas
             for s in seeds]
     ex = tab.experts_by_incline(res, tab.searched_gaits(res))
+    if a.expert_inclines:
+        absent = [f"{x:g}" for x in a.expert_inclines if x not in ex]
+        if absent:
+            p.error(f"--expert-inclines {', '.join(absent)}: no expert trained there; trained: "
+                    f"{', '.join(f'{x:g}' for x in sorted(ex))}")
+        ex = {x: ex[x] for x in a.expert_inclines}
     experts = [(inc, res, ex, a.episodes) for inc in a.inclines]
     if a.jobs > 1:
         from multiprocessing import Pool

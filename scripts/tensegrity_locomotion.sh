@@ -19,6 +19,7 @@ cd "$(dirname "$0")/.."
 PY=${PYTHON:-.venv/bin/python}
 RUNS=${RUNS:-runs/tensegrity_locomotion}
 OUT=${OUT:-results/tensegrity_locomotion}
+PRESET_FILE=params/experts/tensegrity_locomotion.yaml
 INCLINES=("$@")
 [ ${#INCLINES[@]} -eq 0 ] && INCLINES=(0 10 20 24)
 mkdir -p "$RUNS/search" "$RUNS/logs" "$OUT/search"
@@ -37,9 +38,15 @@ for inc in "${INCLINES[@]}"; do
       --init-sd "${!sd_var:-0.4}" ${init:+--init "$init"}
   fi
   cp "$ck" "$OUT/search/"
+  # an incline off the preset's grid is trained as itself (lookup exact), not as the
+  # nearest grid incline (the preset's lookup: nearest, which serves tasks, would otherwise
+  # train that grid incline from this incline's gait)
+  lookup=()
+  $PY -c "import sys, yaml; g = yaml.safe_load(open('$PRESET_FILE'))['grid']['incline']; \
+sys.exit(0 if float('$inc') in [float(x) for x in g] else 1)" || lookup=(--set lookup=exact)
   $PY -m aedist_ros.learn.experts --family tensegrity_incline --cache "$OUT/experts" \
-    --preset params/experts/tensegrity_locomotion.yaml --no-progress \
-    --tasks "tensegrity_incline[incline=$inc.0,heading=0.0]" \
+    --preset "$PRESET_FILE" --no-progress "${lookup[@]}" \
+    --tasks "tensegrity_incline[incline=$inc,heading=0.0]" \
     --set iterations=15 --set init_std=0.1 --set "init_checkpoint=$OUT/search/gait_$inc.safetensors"
 done
 if [ "${TABLE:-1}" = 1 ]; then
