@@ -201,6 +201,22 @@ def test_cli_trains_then_resumes_from_cache(tmp_path, capsys):
     assert lib.config_hash == res["config_hash"] and lib.config.iterations == 2
 
 
+def test_cli_names_an_off_grid_task_it_serves_from_the_nearest(tmp_path, capsys):
+    """With lookup 'nearest' an explicitly named off-grid task is served (and trained) as its
+    nearest grid task: the CLI says so, and --set lookup=exact trains the task itself."""
+    args = ("--family", "point_goal", "--cache", str(tmp_path), "--tasks",
+            "[{goal: [0.31, -0.2]}]", "--set", "lookup=nearest",
+            "--set", "grid={goal: [[0.3, -0.2], [-0.3, 0.0]]}") + CLI_TINY
+    rc, out, err = _cli(capsys, *args)
+    assert rc == 0, err
+    assert "off the grid" in err and "lookup=exact" in err
+    assert list(json.loads(out)["task_to_expert"].values()) == [GOAL.name]
+    rc, out, err = _cli(capsys, *(args + ("--set", "lookup=exact")))
+    assert rc == 0 and "off the grid" not in err
+    mapping = json.loads(out)["task_to_expert"]
+    assert list(mapping.values()) == list(mapping)
+
+
 def test_corrupted_cache_and_retrain(tmp_path, capsys):
     preset = tmp_path / "micro.yaml"
     preset.write_text(yaml.safe_dump(dict(MICRO, family="point_goal", lookup="exact")))

@@ -909,6 +909,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         targets = list(OrderedDict((lib.resolve(t).name, lib.resolve(t)) for t in tasks).values())
         print(f"train_experts: {len(tasks)} task(s) -> {len(targets)} expert(s), config "
               f"{lib.config_hash}, cache {str(lib.root)!r}", file=sys.stderr)
+        for t in tasks:
+            if lib.resolve(t).name != t.name:   # an off-grid task, served by the nearest
+                print(f"train_experts: note: {t.name} is off the grid and served by the "
+                      f"expert of {lib.resolve(t).name} (lookup: nearest); pass --set "
+                      "lookup=exact to train it as itself", file=sys.stderr)
         rows = []
         for i, target in enumerate(targets, 1):
             before = lib.stats["trained"]
