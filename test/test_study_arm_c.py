@@ -88,6 +88,24 @@ def test_analyse_excludes_targets_without_a_span_and_lists_missing_jobs():
     json.dumps(empty, allow_nan=False)
 
 
+def test_every_incline_has_its_own_expert_stream():
+    # negative inclines too (a SeedSequence word must be non-negative)
+    seeds = {arm_c.expert_stream(0, x) for x in arm_c.INCLINES}
+    assert len(seeds) == len(arm_c.INCLINES)
+    assert arm_c.expert_stream(0, -30.0) != arm_c.expert_stream(1, -30.0)
+
+
+def test_pairs_job_on_a_downhill_source():
+    """One pairs job whose source and targets include negative inclines (a tiny size)."""
+    job = arm_c.build_jobs("full")[0]
+    assert job.inputs["source"] == -30.0
+    inputs = dict(job.inputs, inclines=[-30.0, 0.0], trajs=2, K=1, episode_seconds=8.0,
+                  metric_config={"epochs": 1, "min_samples": 2})
+    res = arm_c.pairs_job(inputs, {}, None)
+    assert np.asarray(res["with"]).shape == (2, 2) and np.isfinite(res["R_ref_self"])
+    json.dumps(res, allow_nan=False)
+
+
 def test_build_jobs_names_the_missing_experts(tmp_path):
     with pytest.raises(GraphError) as err:
         arm_c.build_jobs("smoke", cache=tmp_path)

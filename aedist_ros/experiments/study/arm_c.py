@@ -147,12 +147,17 @@ def protocol(policy, cfg, inclines, *, seed: int, stream: int, num_steps: int, t
         sampler.close()
 
 
+def expert_stream(seed: int, incline: float) -> int:
+    """The seed of expert rollouts on ``incline`` (entropy words must be non-negative: the
+    incline enters in hundredths of a degree above -1000)."""
+    return stream_seed(STREAM["expert"], seed, int(round((float(incline) + 1000.0) * 100)))
+
+
 def expert_rollouts(policy, cfg, incline: float, *, seed: int, trajs: int,
                     episode_seconds: float) -> tuple:
     """The expert's sampled episodes on its own ``incline``: ``(mean return, transitions)``,
     from the one stream of (seed, incline), so every job gets the same episodes."""
-    sampler = make_sampler(cfg, trajs, episode_seconds,
-                           stream_seed(STREAM["expert"], seed, int(round(incline * 100))))
+    sampler = make_sampler(cfg, trajs, episode_seconds, expert_stream(seed, incline))
     try:
         (eps,) = sampler.sample(policy, [incline_task(incline)])
     finally:
