@@ -558,8 +558,9 @@ def _atomic_write(path: Path, text: str) -> None:
             os.unlink(tmp)
 
 
-def _file_sha(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+def file_sha256(path: Union[str, os.PathLike]) -> str:
+    """Hex SHA-256 of a file's bytes (cached experts' identity)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 class ExpertLibrary:
@@ -823,7 +824,7 @@ class ExpertLibrary:
         path = self.checkpoint_path(task)
         rpath = path.with_name(path.name[:-len(".safetensors")] + ".returns.json")
         cfg = self.config
-        sha = _file_sha(path)
+        sha = file_sha256(path)
         records: dict = {}
         if rpath.is_file():
             try:

@@ -28,7 +28,6 @@ absolute positions" has nothing to add here and is not computed.
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import warnings
 from pathlib import Path
@@ -65,14 +64,6 @@ SIZES = {
 
 
 # -- experts -----------------------------------------------------------------------------------
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def expert_file_name(incline: float) -> str:
     """The cache file name of the heading-0 expert of ``incline`` (ExpertLibrary layout)."""
     from aedist_ros.learn.experts import task_slug
@@ -85,6 +76,7 @@ def find_experts(inclines, cache: Path = EXPERT_CACHE) -> dict:
     (several configs trained one incline), the one with the best return of its own training.
     Inclines without an expert are left out; an unreadable file is a GraphError."""
     from aedist_ros.learn.checkpoint import CheckpointError, load_checkpoint
+    from aedist_ros.learn.experts import file_sha256
     out = {}
     for inc in inclines:
         paths = sorted((Path(cache) / FAMILY).glob(f"*/{expert_file_name(inc)}"))
@@ -98,7 +90,7 @@ def find_experts(inclines, cache: Path = EXPERT_CACHE) -> dict:
             if best is None or ret > best[1]:
                 best = (p, ret)
         if best is not None:
-            out[float(inc)] = {"path": str(best[0]), "sha256": _sha256(best[0]),
+            out[float(inc)] = {"path": str(best[0]), "sha256": file_sha256(best[0]),
                                "best_return": best[1]}
     return out
 
@@ -106,10 +98,11 @@ def find_experts(inclines, cache: Path = EXPERT_CACHE) -> dict:
 def load_expert(entry: Mapping[str, Any]):
     """The expert policy of a :func:`find_experts` entry, after checking its SHA-256."""
     from aedist_ros.learn.checkpoint import load_checkpoint
+    from aedist_ros.learn.experts import file_sha256
     path = Path(entry["path"])
     if not path.is_file():
         raise FileNotFoundError(f"expert {str(path)!r} is missing")
-    if _sha256(path) != entry["sha256"]:
+    if file_sha256(path) != entry["sha256"]:
         raise ValueError(f"expert {str(path)!r} changed since the graph was built (SHA-256 "
                          "differs); rebuild the graph")
     ckpt = load_checkpoint(path)
@@ -199,8 +192,11 @@ def pairs_job(inputs: Mapping[str, Any], deps: Mapping[str, Any], ctx) -> dict:
             status[f"{k}/fit"] = str(exc)
             values[k] = {v: [None] * len(inclines) for v in values[k]}
     for j, b in enumerate(inclines):
-        pol_b, cfg_b = (src, cfg) if b == a else load_expert(experts[b])
-        _, expert_b = expert_rollouts(pol_b, cfg_b, b, seed=seed, **kw)
+        if b == a:   # expert a on a: the source rollouts (the same stream)
+            expert_b = source
+        else:
+            pol_b, cfg_b = load_expert(experts[b])
+            _, expert_b = expert_rollouts(pol_b, cfg_b, b, seed=seed, **kw)
         sets = {"oracle": transition_set(expert_b, f"b{b:g}"),
                 "expert_free": transition_set(kept[0][j].to_transitions(), f"b{b:g}")}
         for k, m in metrics.items():
