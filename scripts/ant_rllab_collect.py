@@ -275,6 +275,43 @@ def _f(x, nd=1):
     return "-" if x is None else f"{x:.{nd}f}"
 
 
+def per_direction(path: Path) -> Optional[dict]:
+    """Mean return per direction and step of an ``adapt_maml`` run (``path``: its adapt.json):
+    whether the one-step gain is shared by both directions or made by one."""
+    if not path.is_file():
+        return None
+    doc = json.loads(path.read_text())
+    dirs = np.array([t["params"]["direction"] for t in doc["tasks"]])
+    out = {"source": _rel(path), "checkpoint": doc["settings"]["checkpoint"],
+           "num_tasks": doc["num_tasks"], "trajs_per_task": doc["trajs_per_task"],
+           "step_sizes": doc["step_sizes"], "methods": {}}
+    for name, m in doc["methods"].items():
+        r = np.asarray(m["returns"], dtype=float)          # (steps + 1, tasks)
+        out["methods"][name] = {
+            f"direction={d:+g}": {"n_tasks": int((dirs == d).sum()),
+                                  "mean": [float(x) for x in r[:, dirs == d].mean(axis=1)],
+                                  "min": [float(x) for x in r[:, dirs == d].min(axis=1)],
+                                  "max": [float(x) for x in r[:, dirs == d].max(axis=1)]}
+            for d in sorted(set(dirs.tolist()), reverse=True)}
+    return out
+
+
+def _per_direction_lines(pd: Optional[dict]) -> list[str]:
+    if not pd:
+        return []
+    lines = ["## Per direction (`" + pd["source"] + "`)", "",
+             f"`adapt_maml` on the last MAML checkpoint ({pd['num_tasks']} held-out tasks x "
+             f"{pd['trajs_per_task']} trajectories, step size {pd['step_sizes'][0]}; command "
+             "in Notes): mean return over the tasks of each direction, [min, max] over tasks.",
+             "", "| method, direction | tasks | 0 steps | 1 step |", "|---|---|---|---|"]
+    for name, per in pd["methods"].items():
+        for d, v in per.items():
+            cells = " | ".join(f"{_f(m)} [{_f(lo)}, {_f(hi)}]"
+                               for m, lo, hi in zip(v["mean"], v["min"], v["max"]))
+            lines.append(f"| {name}, {d} | {v['n_tasks']} | {cells} |")
+    return lines + [""]
+
+
 def readme(s: dict, checks: Optional[dict] = None) -> str:
     p, b = s["protocol"], s["budget"]
     lines = [
@@ -331,6 +368,7 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
     lines += ["", "Curves: `oracles/curve.png`, `maml_*/curve.png`, `pretrain_*/curve.png`.",
               ""]
     lines += _checks_lines(checks or {})
+    lines += _per_direction_lines(s.get("per_direction"))
     lines += ["## Notes", "",
               "- Meta-batch 20, not the reference's 40: one meta-batch-20 iteration (about "
               "230 000 env steps with early terminations) took 600-750 s on this 2-core "
@@ -351,6 +389,10 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
               "the pre-update returns of all tasks, no inner step), evaluated by the trainer "
               "with the same protocol as the MAML row (0-3 VPG steps from the pretrained "
               "policy).",
+              "- Per-direction table: `adapt_maml --checkpoint "
+              "results/maml_ant_direction_rllab/maml_mb20_s0/checkpoints/last.safetensors "
+              "--family ant_direction_rllab --tasks 40 --trajs 20 --steps 1 --step-sizes 0.1 "
+              "--out <dir>`, its adapt.json and adapt.md in `protocol_last/`.",
               "- Resume in a fresh checkout: `.venv/bin/python scripts/ant_rllab_collect.py "
               "--restore`, then `bash scripts/ant_rllab_evidence.sh`.", ""]
     return "\n".join(lines)
@@ -421,6 +463,7 @@ def main() -> None:
     checks = json.loads(checks_path.read_text()) if checks_path.is_file() else {}
     s = summary(collect_oracles(runs), collect_maml(runs), checks,
                 collect_maml(runs, "pretrain"))
+    s["per_direction"] = per_direction(OUT / "protocol_last" / "adapt.json")
     (OUT / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
     (OUT / "README.md").write_text(readme(s, checks))
     print(json.dumps(s["budget"]))

@@ -98,3 +98,27 @@ def test_collect_and_restore_smoke(tmp_path, monkeypatch):
     col.restore(fresh)
     assert (fresh / "maml_direction_mb2_s0" / "checkpoints" / "last.safetensors").is_file()
     assert (fresh / part.relative_to(runs)).is_file()
+
+
+def test_collect_per_direction_splits_the_adaptation_by_direction(tmp_path, monkeypatch):
+    """The per-direction table of an adapt_maml run: means, min and max per direction."""
+    import json
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import ant_rllab_collect as col
+
+    monkeypatch.setattr(col, "ROOT", tmp_path)
+    assert col.per_direction(tmp_path / "none.json") is None
+    tasks = [{"family": "ant_direction_rllab", "params": {"direction": d}}
+             for d in (1.0, -1.0, 1.0, -1.0)]
+    doc = {"tasks": tasks, "num_tasks": 4, "trajs_per_task": 2, "step_sizes": [0.1],
+           "settings": {"checkpoint": "c.safetensors"},
+           "methods": {"maml": {"returns": [[1.0, 2.0, 3.0, 4.0], [10.0, 0.0, 30.0, 2.0]]}}}
+    path = tmp_path / "adapt.json"
+    path.write_text(json.dumps(doc))
+    pd = col.per_direction(path)
+    fwd, bwd = pd["methods"]["maml"]["direction=+1"], pd["methods"]["maml"]["direction=-1"]
+    assert fwd == {"n_tasks": 2, "mean": [2.0, 20.0], "min": [1.0, 10.0], "max": [3.0, 30.0]}
+    assert bwd == {"n_tasks": 2, "mean": [3.0, 1.0], "min": [2.0, 0.0], "max": [4.0, 2.0]}
+    text = "\n".join(col._per_direction_lines(pd))
+    assert "| maml, direction=+1 | 2 | 2.0 [1.0, 3.0] | 20.0 [10.0, 30.0] |" in text
