@@ -192,8 +192,31 @@ def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
                      "pre_return_last": _num(curve[-1]["pre_return"]) if curve else None,
                      "post_return_last": _num(curve[-1]["post_return"]) if curve else None,
                      "eval_iteration": int(last["iteration"]) if last else None,
-                     "eval_returns": steps, "stalled": _stalled(curve)})
+                     "eval_returns": steps, "stalled": _stalled(curve),
+                     "post_return_first_reaching": first_reaching(
+                         [_num(c["post_return"]) for c in curve])})
     return rows
+
+
+#: training-return levels at which the pace of learning is read off the curves
+PACE_LEVELS = (100, 150, 300, 400, 500)
+PACE_WINDOW = 10
+
+
+def first_reaching(curve, levels=PACE_LEVELS, window: int = PACE_WINDOW) -> dict:
+    """For each level, the first iteration (0-based) whose running mean over the last
+    ``window`` iterations reaches it (None: never): the KL-bounded climb's pace."""
+    x = np.asarray([np.nan if v is None else float(v) for v in curve], dtype=float)
+    out = {}
+    for level in levels:
+        hit = None
+        for i in range(window - 1, len(x)):
+            w = x[i - window + 1:i + 1]
+            if np.isfinite(w).all() and w.mean() >= level:
+                hit = i
+                break
+        out[str(level)] = hit
+    return out
 
 
 def _num(x) -> Optional[float]:
@@ -246,7 +269,8 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict,
                          "held-out tasks, 20 trajectories, step sizes 0.1 then 0.05) of the "
                          "latest evaluated iteration, averaged over seeds; "
                          f"{random_note}; null: not measured yet",
-        "oracle_training": [{k: v for k, v in r.items() if k != "curve"} for r in oracles],
+        "oracle_training": [{**{k: v for k, v in r.items() if k != "curve"},
+                             "first_reaching": first_reaching(r["curve"])} for r in oracles],
         "budget": {"meta_iterations": sum(r["iterations"] for r in maml),
                    "env_steps": sum(r["env_steps"] for r in maml),
                    "wall_s": round(sum(r["wall_s"] for r in maml), 1),
@@ -294,6 +318,27 @@ def per_direction(path: Path) -> Optional[dict]:
                                   "max": [float(x) for x in r[:, dirs == d].max(axis=1)]}
             for d in sorted(set(dirs.tolist()), reverse=True)}
     return out
+
+
+def _pace_lines(s: dict) -> list[str]:
+    rows = [(f"oracle TRPO, {r['task']} (100 trajectories)", r.get("first_reaching"))
+            for r in s["oracle_training"]]
+    rows += [(f"MAML post-update, {r['run']} (meta-batch {r['meta_batch_size']} x "
+              f"{r['trajs_per_task']} trajectories)", r.get("post_return_first_reaching"))
+             for r in s["seeds"]]
+    rows = [(n, fr) for n, fr in rows if fr]
+    if not rows:
+        return []
+    lines = ["## Pace of the KL-bounded climb", "",
+             f"First iteration whose {PACE_WINDOW}-iteration running mean of the training "
+             "return reaches each level ('-': not reached); every iteration is one TRPO step "
+             "of mean KL <= 0.01.", "",
+             "| curve | " + " | ".join(f">= {x}" for x in PACE_LEVELS) + " |",
+             "|---|" + "---|" * len(PACE_LEVELS)]
+    for name, fr in rows:
+        lines.append(f"| {name} | " + " | ".join(
+            "-" if fr.get(str(x)) is None else str(fr[str(x)]) for x in PACE_LEVELS) + " |")
+    return lines + [""]
 
 
 def _per_direction_lines(pd: Optional[dict]) -> list[str]:
@@ -368,6 +413,7 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
     lines += ["", "Curves: `oracles/curve.png`, `maml_*/curve.png`, `pretrain_*/curve.png`.",
               ""]
     lines += _checks_lines(checks or {})
+    lines += _pace_lines(s)
     lines += _per_direction_lines(s.get("per_direction"))
     lines += ["## Notes", "",
               "- Meta-batch 20, not the reference's 40: one meta-batch-20 iteration (about "

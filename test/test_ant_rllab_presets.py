@@ -122,3 +122,12 @@ def test_collect_per_direction_splits_the_adaptation_by_direction(tmp_path, monk
     assert bwd == {"n_tasks": 2, "mean": [3.0, 1.0], "min": [2.0, 0.0], "max": [4.0, 2.0]}
     text = "\n".join(col._per_direction_lines(pd))
     assert "| maml, direction=+1 | 2 | 2.0 [1.0, 3.0] | 20.0 [10.0, 30.0] |" in text
+
+
+def test_collect_first_reaching_reads_the_running_mean():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import ant_rllab_collect as col
+
+    curve = [0.0, 10.0, 20.0, None, 30.0, 40.0, 50.0]
+    fr = col.first_reaching(curve, levels=(15, 45, 99), window=2)
+    assert fr == {"15": 2, "45": 6, "99": None}       # the window holding None is skipped
