@@ -341,6 +341,35 @@ def _pace_lines(s: dict) -> list[str]:
     return lines + [""]
 
 
+def _snr_lines(path: Path) -> list[str]:
+    """The meta-gradient's signal and noise (scripts/ant_rllab_gradient_snr.py), if run."""
+    if not path.is_file():
+        return []
+    d = json.loads(path.read_text())
+    lines = [f"## Signal and noise of the meta-gradient (`{_rel(path)}`)", "",
+             f"`{d['command']}`: {d['n_tasks']} tasks (half each direction) x "
+             f"{d['trajs_per_task']} trajectories before and after the inner step, from the "
+             f"checkpoint of iteration {d['iteration']}; every task's own second-order "
+             "meta-gradient (plain gradient, not the natural step).", "",
+             "| | tasks | unbiased squared norm of the mean gradient | spread per task "
+             "(mean squared distance of g_i to the mean) | signal / noise per task |",
+             "|---|---|---|---|---|"]
+    for name, v in d["per_direction"].items():
+        lines.append(f"| {name} | {v['n_tasks']} | {v['mean_grad_norm2_unbiased']:.4f} | "
+                     f"{v['within_spread']:.3f} | {v['signal_to_noise_per_task']:.4f} |")
+    lines.append(f"| both (the meta-gradient) | {d['n_tasks']} | "
+                 f"{d['mean_grad_norm2_unbiased']:.4f} | {d['total_spread']:.3f} | "
+                 f"{d['signal_to_noise_per_task']:.4f} |")
+    pa = d["predicted_alignment"]
+    cos = ", ".join(f"meta-batch {m}: " + ("not measurable" if v["cos"] is None
+                                           else f"{v['cos']:.2f}") for m, v in pa.items())
+    lines += ["", f"cos(g_+, g_-) of the two directions' mean gradients: "
+              f"{d['cos_between_directions']:+.3f}; predicted alignment of a meta-batch's "
+              f"gradient with the true meta-gradient: {cos} (noise floor of the "
+              f"{d['n_tasks']}-task mean: {d['noise_floor_of_the_mean']:.4f}).", ""]
+    return lines
+
+
 def _per_direction_lines(pd: Optional[dict]) -> list[str]:
     if not pd:
         return []
@@ -415,6 +444,7 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
     lines += _checks_lines(checks or {})
     lines += _pace_lines(s)
     lines += _per_direction_lines(s.get("per_direction"))
+    lines += _snr_lines(OUT / "gradient_snr" / "it500.json")
     lines += ["## Notes", "",
               "- Meta-batch 20, not the reference's 40: one meta-batch-20 iteration (about "
               "230 000 env steps with early terminations) took 600-750 s on this 2-core "

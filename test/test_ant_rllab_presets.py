@@ -131,3 +131,28 @@ def test_collect_first_reaching_reads_the_running_mean():
     curve = [0.0, 10.0, 20.0, None, 30.0, 40.0, 50.0]
     fr = col.first_reaching(curve, levels=(15, 45, 99), window=2)
     assert fr == {"15": 2, "45": 6, "99": None}       # the window holding None is skipped
+
+
+def test_gradient_snr_analysis_on_synthetic_gradients():
+    """scripts/ant_rllab_gradient_snr.py's statistics: signal, noise, direction agreement."""
+    import numpy as np
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import ant_rllab_gradient_snr as snr
+
+    rng = np.random.default_rng(0)
+    n, p = 400, 50
+    dirs = np.array([1.0 if i % 2 == 0 else -1.0 for i in range(n)])
+    up, down = np.zeros(p), np.zeros(p)
+    up[0], down[0], down[1] = 1.0, -0.5, 0.5            # cos(up, down) = -1/sqrt(2)
+    grads = np.where(dirs[:, None] > 0, up, down) + 0.1 * rng.standard_normal((n, p))
+    a = snr.analyse(grads, dirs, batch_sizes=(20, 40))
+    assert abs(a["cos_between_directions"] + 2 ** -0.5) < 0.02
+    assert abs(a["per_direction"]["direction=+1"]["within_spread"] - 0.01 * p) < 0.05
+    c20, c40 = a["predicted_alignment"]["20"]["cos"], a["predicted_alignment"]["40"]["cos"]
+    assert 0 < c20 < c40 < 1
+    noise = rng.standard_normal((40, p))
+    noise -= noise.mean(axis=0)                           # no signal at all: not measurable
+    b = snr.analyse(noise, dirs[:40])
+    assert b["mean_grad_norm2_unbiased"] < 0
+    assert b["predicted_alignment"]["20"] == {"cos2": None, "cos": None}
