@@ -95,3 +95,13 @@ def test_bad_input_is_one_line_and_changes_nothing(tmp_path):
     assert r.returncode == 2 and "expected exactly one" in r.stderr
     assert plain.read_text() == "# a report without the block\n"
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".plain")]
+
+
+def test_significant_verdict_with_an_interval_spanning_zero_is_flagged():
+    with open(os.path.join(ROOT, rep.DEFAULT_JSON["a"])) as f:
+        a = json.load(f)
+    entry = a["stats"]["variants"]["oracle"]
+    assert rep._interval_caveat(entry) == []           # arm A's intervals exclude 0
+    entry["per_kind"]["vae"]["ci95"] = [-0.5, 0.01]
+    line = " ".join(rep._interval_caveat(entry))
+    assert "interval of VAEDist spans 0" in line and "no evidence either way" in line

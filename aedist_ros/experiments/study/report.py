@@ -127,6 +127,23 @@ def _kind_rows(stats: Mapping[str, Any], entry: Mapping[str, Any], *, primary: b
     return lines
 
 
+def _interval_caveat(entry: Mapping[str, Any]) -> list:
+    """A line when a significant verdict's 95 % interval spans 0 (the permutation test and
+    the bootstrap disagree): the rule's verdict stands, the sign is not established."""
+    hits = [KINDS_LABEL.get(k, k) for k, r in entry["per_kind"].items()
+            if r is not None and entry["decision"][k]["verdict"] != INCONCLUSIVE
+            and entry["decision"][k]["p_holm"] is not None
+            and entry["decision"][k]["p_holm"] < 0.05
+            and r["ci95"][0] <= 0 <= r["ci95"][1]]
+    if not hits:
+        return []
+    return ["", f"The 95 % bootstrap interval of {', '.join(hits)} spans 0 although the "
+            "permutation p is below 0.05: the test (labels exchangeable, these targets) and "
+            "the interval (targets resampled) disagree, so the verdict is the rule's and the "
+            "sign is not established beyond these targets: no evidence either way on the "
+            "interval."]
+
+
 def arm_section(arm: str, doc: Optional[dict], path: str, gate_ok: Optional[bool],
                 base: str = "results") -> list:
     """The markdown lines of one arm (links relative to ``base``, the report's folder)."""
@@ -162,6 +179,7 @@ def arm_section(arm: str, doc: Optional[dict], path: str, gate_ok: Optional[bool
         lines += ["", "Baselines alone (the same data, no autoencoder): " + "; ".join(
             f"{n.replace('_', '-')} rho {_f(x['rho'])} (p {_p(x['p'])})"
             for n, x in sorted(b.items())) + "."]
+    lines += _interval_caveat(prim)
     others = [(v, e) for v, e in s["variants"].items() if v != PRIMARY]
     if others:
         kinds = list(prim["per_kind"])
