@@ -158,3 +158,26 @@ def test_smoke_study_of_arm_c(tmp_path):
     rc = main(["--arm", "c", "--size", "smoke", "--work", str(work), "--out", str(out),
                "--executor", "direct", "--no-progress", "--overhead"])
     assert rc == 2
+
+
+def test_arm_c_reading_regenerates_the_committed_json(tmp_path):
+    """scripts/arm_c_reading.py (post-hoc descriptives) from the committed arm C output."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "reading.json"
+    res = subprocess.run([sys.executable, str(root / "scripts" / "arm_c_reading.py"),
+                          "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(out.read_text()) == json.loads(
+        (root / "results" / "study" / "arm_c" / "reading.json").read_text())
+    bad = tmp_path / "bad.json"
+    bad.write_text("[]")
+    res = subprocess.run([sys.executable, str(root / "scripts" / "arm_c_reading.py"),
+                          "--arm-c", str(bad), "--out", str(tmp_path / "o.json")],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "not an arm_c.json" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "o.json").exists()
