@@ -171,7 +171,8 @@ def arm_section(arm: str, doc: Optional[dict], path: str, gate_ok: Optional[bool
     lines += [f"Premise (transfer falls with the task-parameter distance): Spearman(distance, "
               f"G) = {_f(s['premise']['rho_distance_G'])}"
               + (f"; over {_n(s, first)}." if first else "."), ""]
-    lines += [f"Primary endpoint ({prim['label']}): Spearman rho of the metric with the "
+    label = prim["label"].removesuffix(" (primary)")
+    lines += [f"Primary endpoint ({label}): Spearman rho of the metric with the "
               "normalised total-reward gain G (expected sign negative).", ""]
     lines += _kind_rows(s, prim, primary=True, gate_ok=gate_ok, arm=arm)
     if first is not None:
