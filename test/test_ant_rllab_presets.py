@@ -156,3 +156,18 @@ def test_gradient_snr_analysis_on_synthetic_gradients():
     b = snr.analyse(noise, dirs[:40])
     assert b["mean_grad_norm2_unbiased"] < 0
     assert b["predicted_alignment"]["20"] == {"cos2": None, "cos": None}
+
+
+def test_gradient_snr_bad_input_is_one_line(tmp_path):
+    import subprocess
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "ant_rllab_gradient_snr.py"
+    for args, needle in ((["--tasks", "3"], "--tasks must be even"),
+                         (["--trajs", "1"], "--trajs must be >= 2"),
+                         (["--checkpoint", str(tmp_path / "none")], "no checkpoint")):
+        res = subprocess.run([sys.executable, str(script), *args, "--out",
+                              str(tmp_path / "o.json")], capture_output=True, text=True,
+                             timeout=120)
+        assert res.returncode == 2 and needle in res.stderr, res.stderr
+        assert len(res.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "o.json").exists()
