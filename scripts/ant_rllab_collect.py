@@ -245,8 +245,17 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict,
         xs = [x for x in xs if x is not None]
         return float(np.mean(xs)) if xs else None
 
+    def furthest(rows):
+        """The runs evaluated at the furthest iteration any reached (a run still early in
+        its training is not averaged with a finished one)."""
+        done = [r for r in rows if r["eval_returns"]]
+        if not done:
+            return []
+        it = max(r["eval_iteration"] for r in done)
+        return [r for r in done if r["eval_iteration"] == it]
+
     def protocol_row(rows):
-        evals = [r["eval_returns"] for r in rows if r["eval_returns"]]
+        evals = [r["eval_returns"] for r in furthest(rows)]
         return [mean(e[j] for e in evals) for j in range(4)] if evals else [None] * 4
     pretrain = pretrain or []
     proto_maml = protocol_row(maml)
@@ -263,11 +272,18 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict,
     oracle = mean(r["expert_return"] for r in oracles) if oracles and all(
         r["expert_return"] is not None for r in oracles) else None
     return {
+        "protocol_runs": {k: [{"seed": r["seed"], "iteration": r["eval_iteration"]}
+                              for r in furthest(rows)]
+                          for k, rows in (("maml", maml), ("pretrained", pretrain))},
+        "per_seed": [{"run": r["run"], "seed": r["seed"], "iteration": r["eval_iteration"],
+                      "returns": r["eval_returns"]} for r in maml + pretrain
+                     if r["eval_returns"]],
         "protocol": {"maml": proto_maml, "pretrained": protocol_row(pretrain),
                      "random": random, "oracle": oracle},
         "protocol_note": "maml and pretrained: the trainer's periodic evaluation (eval.csv, 40 "
                          "held-out tasks, 20 trajectories, step sizes 0.1 then 0.05) of the "
-                         "latest evaluated iteration, averaged over seeds; "
+                         "furthest evaluated iteration, averaged over the seeds that reached "
+                         "it (protocol_runs; every seed's latest in per_seed); "
                          f"{random_note}; null: not measured yet",
         "oracle_training": [{**{k: v for k, v in r.items() if k != "curve"},
                              "first_reaching": first_reaching(r["curve"])} for r in oracles],
@@ -406,6 +422,14 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
         lines.append(f"| ours {name} | " + " | ".join(_f(x) for x in p[key]) + " |")
     lines.append(f"| reference oracle | {_f(REF['oracle'])} | | | |")
     lines.append(f"| ours oracle | {_f(p['oracle'])} | | | |")
+    pr = s.get("protocol_runs", {})
+    lines += ["", "Ours MAML / pretrained: " + "; ".join(
+        f"{k} seed(s) {', '.join(str(r['seed']) for r in v)} at iteration "
+        f"{v[0]['iteration']}" for k, v in pr.items() if v) + " (the furthest evaluated "
+        "iteration; a run still early in its training is listed below, not averaged in)."]
+    for r in s.get("per_seed", []):
+        lines.append(f"- {r['run']}, latest evaluation (iteration {r['iteration']}): "
+                     + " / ".join(_f(x) for x in r["returns"]))
     lines += ["", "Targets (issue 14): oracle >= 450, MAML after one step >= 400 with 0 steps "
               "<= 20. '-': not measured yet.", "",
               "## Budget so far", "",
