@@ -254,11 +254,11 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict,
         it = max(r["eval_iteration"] for r in done)
         return [r for r in done if r["eval_iteration"] == it]
 
-    def protocol_row(rows):
-        evals = [r["eval_returns"] for r in furthest(rows)]
+    def protocol_row(runs):
+        evals = [r["eval_returns"] for r in runs]
         return [mean(e[j] for e in evals) for j in range(4)] if evals else [None] * 4
     pretrain = pretrain or []
-    proto_maml = protocol_row(maml)
+    averaged = {"maml": furthest(maml), "pretrained": furthest(pretrain)}
     rand0 = (checks.get("random_init") or {}).get("sampled", {}).get("mean_return")
     random = [rand0, None, None, None]
     proto = OUT / "protocol" / "adapt.json"
@@ -273,12 +273,12 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict,
         r["expert_return"] is not None for r in oracles) else None
     return {
         "protocol_runs": {k: [{"seed": r["seed"], "iteration": r["eval_iteration"]}
-                              for r in furthest(rows)]
-                          for k, rows in (("maml", maml), ("pretrained", pretrain))},
+                              for r in runs] for k, runs in averaged.items()},
         "per_seed": [{"run": r["run"], "seed": r["seed"], "iteration": r["eval_iteration"],
                       "returns": r["eval_returns"]} for r in maml + pretrain
                      if r["eval_returns"]],
-        "protocol": {"maml": proto_maml, "pretrained": protocol_row(pretrain),
+        "protocol": {"maml": protocol_row(averaged["maml"]),
+                     "pretrained": protocol_row(averaged["pretrained"]),
                      "random": random, "oracle": oracle},
         "protocol_note": "maml and pretrained: the trainer's periodic evaluation (eval.csv, 40 "
                          "held-out tasks, 20 trajectories, step sizes 0.1 then 0.05) of the "
@@ -357,12 +357,11 @@ def _pace_lines(s: dict) -> list[str]:
     return lines + [""]
 
 
-def _snr_lines(path: Path) -> list[str]:
+def _snr_lines(d: Optional[dict]) -> list[str]:
     """The meta-gradient's signal and noise (scripts/ant_rllab_gradient_snr.py), if run."""
-    if not path.is_file():
+    if not d:
         return []
-    d = json.loads(path.read_text())
-    lines = [f"## Signal and noise of the meta-gradient (`{_rel(path)}`)", "",
+    lines = [f"## Signal and noise of the meta-gradient (`{d['source']}`)", "",
              f"`{d['command']}`: {d['n_tasks']} tasks (half each direction) x "
              f"{d['trajs_per_task']} trajectories before and after the inner step, from the "
              f"checkpoint of iteration {d['iteration']}; every task's own second-order "
@@ -402,7 +401,7 @@ def _per_direction_lines(pd: Optional[dict]) -> list[str]:
     return lines + [""]
 
 
-def readme(s: dict, checks: Optional[dict] = None) -> str:
+def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -> str:
     p, b = s["protocol"], s["budget"]
     lines = [
         "# MAML on rllab's Ant forward/backward (ant_direction_rllab)",
@@ -468,7 +467,7 @@ def readme(s: dict, checks: Optional[dict] = None) -> str:
     lines += _checks_lines(checks or {})
     lines += _pace_lines(s)
     lines += _per_direction_lines(s.get("per_direction"))
-    lines += _snr_lines(OUT / "gradient_snr" / "it500.json")
+    lines += _snr_lines(snr)
     lines += ["## Notes", "",
               "- Meta-batch 20, not the reference's 40: one meta-batch-20 iteration (about "
               "230 000 env steps with early terminations) took 600-750 s on this 2-core "
@@ -565,7 +564,10 @@ def main() -> None:
                 collect_maml(runs, "pretrain"))
     s["per_direction"] = per_direction(OUT / "protocol_last" / "adapt.json")
     (OUT / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
-    (OUT / "README.md").write_text(readme(s, checks))
+    snr_path = OUT / "gradient_snr" / "it500.json"   # scripts/ant_rllab_gradient_snr.py
+    snr = {"source": _rel(snr_path), **json.loads(snr_path.read_text())} \
+        if snr_path.is_file() else None
+    (OUT / "README.md").write_text(readme(s, checks, snr))
     print(json.dumps(s["budget"]))
 
 

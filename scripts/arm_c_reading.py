@@ -26,12 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
+from aedist_ros.experiments.study.stats import spearman
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def spearman(x, y) -> float:
-    from aedist_ros.experiments.study.stats import spearman as sp
-    return float(sp(np.asarray(x, float), np.asarray(y, float)))
 
 
 def reading(doc: dict, jobs_dir: Path) -> dict:
