@@ -14,9 +14,17 @@
    of 50 trajectories are noisy (the first version of this check took the last-5 mean minus
    the first iteration, and its first iteration of rllab's Ant happened to be high).
 
+With ``--family velocity`` (ant_velocity_rllab, v_goal ~ U(0, 3)) the check is the random-init
+row of the velocity table (reference: -78.6): ``paired`` scores every episode under the
+expectation over v_goal of ``-|v_x - v_goal|`` (the trajectory does not depend on v_goal, so
+the goal-averaged return is exact given the trajectory), ``sampled`` is the reference's
+protocol as above; and the zero-action check.
+
 Prints one JSON object (``--out`` also writes it). Usage:
     OMP_NUM_THREADS=1 .venv/bin/python scripts/ant_rllab_checks.py \\
         --out results/maml_ant_direction_rllab/checks.json
+    OMP_NUM_THREADS=1 .venv/bin/python scripts/ant_rllab_checks.py --family velocity \\
+        --out results/maml_ant_velocity_rllab/checks.json
 """
 import argparse
 import json
@@ -32,6 +40,9 @@ from aedist_ros.sim.ant_rllab import AntRllabEnv
 from aedist_ros.sim.base import Task
 
 FAMILY = "ant_direction_rllab"
+VELOCITY_FAMILY = "ant_velocity_rllab"
+#: the reference's random-init step-0 rows (cbfinn/maml_rl, ../shared/reference/maml-rl.md)
+REFERENCE_RANDOM_STEP0 = {FAMILY: 3.1, VELOCITY_FAMILY: -78.6}
 TORQUE_PRESET = {"family": "ant_direction", "env_kwargs": {"action_scale": 150.0,
                                                            "frame_skip": 2}}
 
@@ -70,21 +81,63 @@ def paired_random_return(seed: int, episodes: int, horizon: int = 200) -> dict:
             "forward_return_std": float(np.std(fwd))}
 
 
-def sampled_random_return(seed: int, tasks: int, trajs: int) -> dict:
-    """The reference's protocol: ``tasks`` directions drawn uniformly, ``trajs`` each."""
-    sampler = BatchSampler(FAMILY, trajs, 200, seed=seed)
+def expected_velocity_error(v: float, hi: float = 3.0) -> float:
+    """E|v - g| for g ~ U(0, hi): the velocity term of ant_velocity_rllab averaged over its
+    task distribution."""
+    if v <= 0.0:
+        return hi / 2 - v
+    if v >= hi:
+        return v - hi / 2
+    return (v * v + (hi - v) ** 2) / (2 * hi)
+
+
+def paired_velocity_random_return(seed: int, episodes: int, horizon: int = 200) -> dict:
+    """Goal-averaged step-0 return of the seed-``seed`` initial policy on ant_velocity_rllab:
+    each step's ``-|v_x - v_goal|`` replaced by its expectation over v_goal ~ U(0, 3)."""
+    env = AntRllabEnv(VELOCITY_FAMILY, task=Task.make(VELOCITY_FAMILY, velocity=0.0),
+                      seed=seed, horizon=horizon)
+    policy = policy_for(env, seed)
+    rng = np.random.default_rng(seed)
+    rets, lens = [], []
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed * 10_000 + ep)
+        ret, t = 0.0, 0
+        for t in range(horizon):
+            with torch.no_grad():
+                mean, log_std = policy.mean_log_std(torch.as_tensor(obs, dtype=policy.dtype))
+            std = np.exp(log_std.detach().numpy())
+            obs, r, term, trunc, info = env.step(mean.numpy() + std * rng.standard_normal(8))
+            v = -info["reward_velocity_error"]           # |v_x - 0| = |v_x| under goal 0
+            vx = float(env._data.subtree_linvel[env._torso, 0])  # the COM velocity
+            assert abs(abs(vx) - v) < 1e-9
+            ret += r - info["reward_velocity_error"] - expected_velocity_error(vx)
+            if term or trunc:
+                break
+        rets.append(ret)
+        lens.append(t + 1)
+    return {"seed": seed, "episodes": episodes, "goal_averaged_return": float(np.mean(rets)),
+            "mean_length": float(np.mean(lens))}
+
+
+def sampled_random_return(seed: int, tasks: int, trajs: int, family: str = FAMILY) -> dict:
+    """The reference's protocol: ``tasks`` tasks drawn from the family's distribution
+    (directions uniformly, velocities U(0, 3)), ``trajs`` each."""
+    sampler = BatchSampler(family, trajs, 200, seed=seed)
     policy = policy_for(sampler.env, seed)
     draw = sampler.sample_tasks(tasks, np.random.default_rng(seed))
     eps = sampler.sample(policy, draw)
     per_task = [e.mean_return() for e in eps]
-    return {"seed": seed, "tasks": tasks, "trajs_per_task": trajs,
-            "forward_tasks": int(sum(t.p["direction"] > 0 for t in draw)),
-            "mean_return": float(np.mean(per_task)),
-            "std_over_tasks": float(np.std(per_task))}
+    out = {"seed": seed, "tasks": tasks, "trajs_per_task": trajs,
+           "mean_return": float(np.mean(per_task)),
+           "std_over_tasks": float(np.std(per_task))}
+    if family == FAMILY:
+        out["forward_tasks"] = int(sum(t.p["direction"] > 0 for t in draw))
+    return out
 
 
-def zero_action(episodes: int = 5) -> dict:
-    env = AntRllabEnv(FAMILY, task=Task.make(FAMILY, direction=1.0), seed=0)
+def zero_action(episodes: int = 5, family: str = FAMILY) -> dict:
+    task = Task.make(family, **({"direction": 1.0} if family == FAMILY else {"velocity": 1.5}))
+    env = AntRllabEnv(family, task=task, seed=0)
     lens, rets = [], []
     for ep in range(episodes):
         env.reset(seed=ep)
@@ -143,6 +196,20 @@ def run(seeds: int = 8, episodes: int = 50, tasks: int = 40, trajs: int = 20,
     return out
 
 
+def run_velocity(seeds: int = 8, episodes: int = 50, tasks: int = 40, trajs: int = 20,
+                 seed: int = 0) -> dict:
+    """The velocity family's checks (random-init row, zero action); small arguments: smoke."""
+    paired = [paired_velocity_random_return(s, episodes) for s in range(seeds)]
+    vals = [p["goal_averaged_return"] for p in paired]
+    return {"family": VELOCITY_FAMILY,
+            "reference": {"random_init_step0": REFERENCE_RANDOM_STEP0[VELOCITY_FAMILY]},
+            "random_init": {"paired": paired, "paired_mean": float(np.mean(vals)),
+                            "paired_std_over_seeds": float(np.std(vals)),
+                            "sampled": sampled_random_return(seed, tasks, trajs,
+                                                             VELOCITY_FAMILY)},
+            "zero_action": zero_action(family=VELOCITY_FAMILY)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=8, help="policy seeds of the paired estimate")
@@ -153,11 +220,17 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="seed of the sampled estimate")
     ap.add_argument("--trpo-seeds", type=int, nargs="+", default=[0, 1],
                     help="seeds of the TRPO comparison")
+    ap.add_argument("--family", choices=("direction", "velocity"), default="direction",
+                    help="ant_direction_rllab (every check) or ant_velocity_rllab (random "
+                         "init and zero action)")
     ap.add_argument("--out", help="also write the JSON here")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    out = run(args.seeds, args.episodes, args.tasks, 20, args.iterations, args.trpo_trajs,
-              args.seed, tuple(args.trpo_seeds))
+    if args.family == "velocity":
+        out = run_velocity(args.seeds, args.episodes, args.tasks, 20, args.seed)
+    else:
+        out = run(args.seeds, args.episodes, args.tasks, 20, args.iterations, args.trpo_trajs,
+                  args.seed, tuple(args.trpo_seeds))
     text = json.dumps(out, indent=1)
     if args.out:
         with open(args.out, "w") as f:

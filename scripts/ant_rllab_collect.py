@@ -1,9 +1,10 @@
 """Copy the rllab-Ant long runs' small resumable state and curves into results/, with a table.
 
 Reads what ``scripts/ant_rllab_evidence.sh`` writes under ``runs/ant_rllab/`` and writes
-``results/maml_ant_direction_rllab/``:
+``results/maml_ant_direction_rllab/`` (``--family velocity``: ``results/maml_ant_velocity_rllab/``,
+from the velocity runs):
 
-* ``oracles/<task>.*``: each direction's expert (finished) or its partial run (policy, best
+* ``oracles/<task>.*``: each grid task's expert (finished) or its partial run (policy, best
   parameters, sampler RNG, iteration and curve: what ``train_experts`` resumes from), and
   ``oracles/curve.png``;
 * ``maml_mb<M>_s<S>/`` (and ``pretrain_mb<M>_s<S>/``, the pretrained baseline, alike):
@@ -16,7 +17,8 @@ Reads what ``scripts/ant_rllab_evidence.sh`` writes under ``runs/ant_rllab/`` an
 To resume in a new checkout, copy the directories back (``--restore``) and rerun the evidence
 script. Usage::
 
-    .venv/bin/python scripts/ant_rllab_collect.py [--runs runs/ant_rllab] [--restore]
+    .venv/bin/python scripts/ant_rllab_collect.py [--family velocity] [--runs runs/ant_rllab]
+        [--restore]
 """
 import argparse
 import csv
@@ -28,10 +30,38 @@ from typing import Optional
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "results" / "maml_ant_direction_rllab"
-REF = {"maml": [8.7, 499.2, 500.7, 499.1], "pretrained": [3.2, 1.3, 6.5, 6.9],
-       "random": [3.1, 9.3, 16.0, 26.1], "oracle": 524.8}
-TARGETS = {"oracle": 450.0, "maml_step1": 400.0, "maml_step0_max": 20.0}
+#: per family: its results directory, the reference's rows (cbfinn/maml_rl icml results,
+#: ../shared/reference/maml-rl.md) and issue 14's figures (none are set for velocity)
+FAMILIES = {
+    "direction": {"family": "ant_direction_rllab", "title": "forward/backward",
+                  "ref": {"maml": [8.7, 499.2, 500.7, 499.1], "pretrained": [3.2, 1.3, 6.5, 6.9],
+                          "random": [3.1, 9.3, 16.0, 26.1], "oracle": 524.8},
+                  "targets": {"oracle": 450.0, "maml_step1": 400.0, "maml_step0_max": 20.0}},
+    "velocity": {"family": "ant_velocity_rllab", "title": "target velocity",
+                 "ref": {"maml": [30.6, 96.7, 100.1, 101.4], "pretrained": [-1.8, 6.1, 8.5, 9.5],
+                         "random": [-78.6, -62.8, -48.6, -35.6], "oracle": 107.9},
+                 "targets": {}},
+}
+
+
+def select(name: str) -> None:
+    """Point the module at one family (``FAMILIES``): OUT, REF, TARGETS, FAMILY, RUN_KINDS."""
+    global NAME, FAMILY, OUT, REF, TARGETS, RUN_KINDS
+    f = FAMILIES[name]
+    NAME, FAMILY, REF, TARGETS = name, f["family"], f["ref"], f["targets"]
+    OUT = ROOT / "results" / f"maml_{FAMILY[:-len('_rllab')]}_rllab"
+    #: run directories under runs/ant_rllab and their names under results/ (MAML and the
+    #: 'pretrained' baseline: multi-task TRPO on the same tasks, no inner step)
+    RUN_KINDS = {"maml": (f"maml_{name}_", "maml_"), "pretrain": (f"pretrain_{name}_",
+                                                                  "pretrain_")}
+
+
+NAME = FAMILY = ""
+OUT = ROOT
+REF: dict = {}
+TARGETS: dict = {}
+RUN_KINDS: dict = {}
+select("direction")
 RUN_FILES = ("config.json", "curve.csv", "curve.json", "eval.csv", "eval.json")
 
 
@@ -40,11 +70,11 @@ def _rel(p: Path) -> str:
 
 
 def collect_oracles(runs: Path) -> list[dict]:
-    """Copy each direction's expert or partial run; return one row per direction."""
+    """Copy each grid task's expert or partial run; return one row per task."""
     dst = OUT / "oracles"
     dst.mkdir(parents=True, exist_ok=True)
     rows = []
-    for hash_dir in sorted((runs / "experts" / "ant_direction_rllab").glob("*")):
+    for hash_dir in sorted((runs / "experts" / FAMILY).glob("*")):
         for cfg in hash_dir.glob("config.json"):
             shutil.copy2(cfg, dst / "config.json")
         (dst / "cache.json").write_text(json.dumps({"config_hash": hash_dir.name}) + "\n")
@@ -119,7 +149,8 @@ def _plot_oracles(rows: list[dict], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(6, 3.5))
     for r in rows:
         ax.plot(r["curve"], label=r["task"])
-    ax.axhline(REF["oracle"], color="k", ls="--", lw=0.8, label="reference oracle 524.8")
+    ax.axhline(REF["oracle"], color="k", ls="--", lw=0.8,
+               label=f"reference oracle {REF['oracle']}")
     ax.set_xlabel("TRPO iteration (20 000 steps)")
     ax.set_ylabel("mean training return")
     ax.legend(fontsize=7)
@@ -147,12 +178,6 @@ def _plot_maml(curve: list[dict], path: Path, title: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
-
-
-#: run directories under runs/ant_rllab and their names under results/ (MAML and the
-#: 'pretrained' baseline: multi-task TRPO on the same tasks, no inner step)
-RUN_KINDS = {"maml": ("maml_direction_", "maml_"), "pretrain": ("pretrain_direction_",
-                                                                "pretrain_")}
 
 
 def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
@@ -404,12 +429,12 @@ def _per_direction_lines(pd: Optional[dict]) -> list[str]:
 def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -> str:
     p, b = s["protocol"], s["budget"]
     lines = [
-        "# MAML on rllab's Ant forward/backward (ant_direction_rllab)",
+        f"# MAML on rllab's Ant {FAMILIES[NAME]['title']} ({FAMILY})",
         "",
         "rllab's Ant (`aedist_ros/AntRllab-v0`, the reference's conventions; see "
-        "`aedist_ros/sim/ant_rllab.py`), preset `params/maml/ant_direction_rllab.yaml` with "
+        f"`aedist_ros/sim/ant_rllab.py`), preset `params/maml/{FAMILY}.yaml` with "
         "the meta-batch given below. Runs: `scripts/ant_rllab_evidence.sh` (background, "
-        "resumable); this directory: `scripts/ant_rllab_collect.py`. "
+        f"resumable); this directory: `scripts/ant_rllab_collect.py{_flag()}`. "
         "Runs still in progress: every number is the state at collection time.",
         "",
         "| row | 0 steps | 1 step | 2 steps | 3 steps |",
@@ -422,15 +447,16 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
     lines.append(f"| reference oracle | {_f(REF['oracle'])} | | | |")
     lines.append(f"| ours oracle | {_f(p['oracle'])} | | | |")
     pr = s.get("protocol_runs", {})
-    lines += ["", "Ours MAML / pretrained: " + "; ".join(
+    lines += [""] if not any(pr.values()) else ["", "Ours MAML / pretrained: " + "; ".join(
         f"{k} seed(s) {', '.join(str(r['seed']) for r in v)} at iteration "
         f"{v[0]['iteration']}" for k, v in pr.items() if v) + " (the furthest evaluated "
         "iteration; a run still early in its training is listed below, not averaged in)."]
     for r in s.get("per_seed", []):
         lines.append(f"- {r['run']}, latest evaluation (iteration {r['iteration']}): "
                      + " / ".join(_f(x) for x in r["returns"]))
-    lines += ["", "Targets (issue 14): oracle >= 450, MAML after one step >= 400 with 0 steps "
-              "<= 20. '-': not measured yet.", "",
+    lines += ["", ("Targets (issue 14): oracle >= 450, MAML after one step >= 400 with 0 "
+                   "steps <= 20. " if TARGETS else "Issue 14 sets no figure for this family; "
+                   "the reference's rows are beside ours. ") + "'-': not measured yet.", "",
               "## Budget so far", "",
               f"- MAML: {b['meta_iterations']} meta-iterations, {b['env_steps']:,} env steps, "
               f"{b['wall_s']:.0f} s of training wall time (reference: 500-800 meta-iterations, "
@@ -449,7 +475,8 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
                      f"{r['iterations']} | {r['env_steps']:,} | {_f(r['pre_return_first'])} / "
                      f"{_f(r['post_return_first'])} | {_f(r['pre_return_last'])} / "
                      f"{_f(r['post_return_last'])} |")
-    lines += ["", "## Oracles (single-task TRPO per direction, 100 trajectories per iteration)",
+    lines += ["", f"## Oracles (single-task TRPO per {ORACLE_UNIT[NAME]}, 100 trajectories per "
+              "iteration)",
               "", "| task | finished | iterations | env steps | best training return | "
               "mean of last 10 | R_expert sampled | R_expert mean action |",
               "|---|---|---|---|---|---|---|---|"]
@@ -458,16 +485,18 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
                      f"{r['env_steps']:,} | {_f(r['best_training_return'])} | "
                      f"{_f(r['last10_training_return'])} | {_f(r['expert_return'])} | "
                      f"{_f(r.get('expert_return_mean_action'))} |")
-    lines += ["", f"R_expert: the best-so-far policy of each direction (the partial run's "
+    lines += ["", f"R_expert: the best-so-far policy of each task (the partial run's "
               f"best iteration while unfinished), {EVAL_EPISODES} episodes of "
               "`evaluate_policy` (seed 0), sampled actions (as the reference's returns; the "
               "'ours oracle' row) and the deterministic mean action."]
     lines += ["", "Curves: `oracles/curve.png`, `maml_*/curve.png`, `pretrain_*/curve.png`.",
               ""]
-    lines += _checks_lines(checks or {})
+    lines += (_checks_lines if NAME == "direction" else _velocity_checks_lines)(checks or {})
     lines += _pace_lines(s)
     lines += _per_direction_lines(s.get("per_direction"))
     lines += _snr_lines(snr)
+    if NAME == "velocity":
+        return "\n".join(lines + VELOCITY_NOTES)
     lines += ["## Notes", "",
               "- Meta-batch 20, not the reference's 40: one meta-batch-20 iteration (about "
               "230 000 env steps with early terminations) took 600-750 s on this 2-core "
@@ -495,6 +524,45 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
               "- Resume in a fresh checkout: `.venv/bin/python scripts/ant_rllab_collect.py "
               "--restore`, then `bash scripts/ant_rllab_evidence.sh`.", ""]
     return "\n".join(lines)
+
+
+#: what one oracle is trained on, per family
+ORACLE_UNIT = {"direction": "direction", "velocity": "grid velocity (0, 0.25, ..., 3 m/s)"}
+VELOCITY_NOTES = [
+    "## Notes", "",
+    "- Meta-batch 40 with 20 trajectories per task, the reference's settings (the same env "
+    "steps per iteration as the direction runs' meta-batch 20 with 40 trajectories).",
+    "- The oracles are single-task TRPO per grid velocity (13 tasks 0.25 m/s apart, the "
+    "nearest one serves a task off the grid: `params/experts/ant_velocity_rllab.yaml`); the "
+    "reference's oracle is one policy with the target velocity in its observation.",
+    "- MuJoCo >= 2 cannot reproduce the reference's MuJoCo 1.31 contacts exactly "
+    "(`mjcf/ant_rllab.xml` documents the approximation).",
+    "- Runs: `bash scripts/ant_rllab_evidence.sh 40 SEED velocity` (`ORACLES=0` leaves the "
+    "oracle lane alone). Resume in a fresh checkout: `.venv/bin/python "
+    "scripts/ant_rllab_collect.py --family velocity --restore`, then the same command.", ""]
+
+
+def _flag() -> str:
+    return "" if NAME == "direction" else f" --family {NAME}"
+
+
+def _velocity_checks_lines(c: dict) -> list[str]:
+    """The velocity family's cheap checks (checks.json) as README lines."""
+    if not c:
+        return []
+    ri, z = c["random_init"], c["zero_action"]
+    return ["## Cheap checks (`checks.json`, `scripts/ant_rllab_checks.py --family velocity`)",
+            "",
+            f"- Random init (std 1) at step 0, each step's -|v_x - v_goal| averaged over v_goal "
+            f"~ U(0, 3): {ri['paired_mean']:.2f} (spread {ri['paired_std_over_seeds']:.2f} over "
+            f"{len(ri['paired'])} policy seeds of {ri['paired'][0]['episodes']} episodes); the "
+            f"reference's protocol ({ri['sampled']['tasks']} tasks x "
+            f"{ri['sampled']['trajs_per_task']} trajectories, seed {ri['sampled']['seed']}): "
+            f"{ri['sampled']['mean_return']:.2f} (standard error "
+            f"{ri['sampled']['std_over_tasks'] / np.sqrt(ri['sampled']['tasks']):.1f}); "
+            f"reference {c['reference']['random_init_step0']}.",
+            f"- Zero action (v_goal 1.5): episodes of {sorted(set(z['lengths']))} steps, return "
+            f"{z['mean_return']:.2f}.", ""]
 
 
 def _checks_lines(c: dict) -> list[str]:
@@ -538,7 +606,7 @@ def restore(runs: Path) -> None:
     cache = OUT / "oracles" / "cache.json"
     if cache.is_file():
         h = json.loads(cache.read_text())["config_hash"]
-        dst = runs / "experts" / "ant_direction_rllab" / h
+        dst = runs / "experts" / FAMILY / h
         dst.mkdir(parents=True, exist_ok=True)
         for f in (OUT / "oracles").glob("*.safetensors"):
             shutil.copy2(f, dst / f.name)
@@ -550,9 +618,12 @@ def restore(runs: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", default=str(ROOT / "runs" / "ant_rllab"))
+    ap.add_argument("--family", choices=sorted(FAMILIES), default="direction",
+                    help="which family's runs (default direction)")
     ap.add_argument("--restore", action="store_true",
                     help="copy the committed state back into --runs instead")
     args = ap.parse_args()
+    select(args.family)
     runs = Path(args.runs)
     if args.restore:
         restore(runs)
@@ -562,7 +633,8 @@ def main() -> None:
     checks = json.loads(checks_path.read_text()) if checks_path.is_file() else {}
     s = summary(collect_oracles(runs), collect_maml(runs), checks,
                 collect_maml(runs, "pretrain"))
-    s["per_direction"] = per_direction(OUT / "protocol_last" / "adapt.json")
+    if NAME == "direction":
+        s["per_direction"] = per_direction(OUT / "protocol_last" / "adapt.json")
     (OUT / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
     snr_path = OUT / "gradient_snr" / "it500.json"   # scripts/ant_rllab_gradient_snr.py
     snr = {"source": _rel(snr_path), **json.loads(snr_path.read_text())} \

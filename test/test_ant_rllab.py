@@ -140,6 +140,23 @@ def test_random_policy_step0_return_is_about_the_references():
     assert got["mean_length"] > 60
 
 
+def test_velocity_random_policy_step0_return_is_about_the_references():
+    """Goal-averaged step-0 return of the initial policy (std 1) on ant_velocity_rllab, each
+    step's -|v_x - v_goal| replaced by its mean over v_goal ~ U(0, 3). Reference (cbfinn/maml_rl
+    velocity random init, 0 steps): -78.6. The bounds come from
+    results/maml_ant_velocity_rllab/checks.json: -77.6 with a spread of 4.0 over 8 seeds of 50
+    episodes (-86.1 to -73.4); 20 episodes, about 6.5: -77.6 +- 17."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from ant_rllab_checks import expected_velocity_error, paired_velocity_random_return
+    assert expected_velocity_error(1.5) == 0.75 and expected_velocity_error(0.0) == 1.5
+    assert expected_velocity_error(-1.0) == 2.5 and expected_velocity_error(4.0) == 2.5
+    got = paired_velocity_random_return(seed=0, episodes=20)
+    assert -95.0 <= got["goal_averaged_return"] <= -60.0, got
+    assert got["mean_length"] > 60
+
+
 def test_non_finite_state_terminates():
     env = AntRllabEnv(seed=0)
     env.reset(seed=0)
@@ -155,6 +172,29 @@ def test_termination_on_height():
     mujoco.mj_forward(env.physics.model, env.physics.data)
     _, _, term, _, _ = env.step(np.zeros(8))
     assert term
+
+
+@pytest.mark.parametrize("family,params,names", [
+    ("ant_direction_rllab", {"direction": -1.0}, ("task_direction",)),
+    ("ant_velocity_rllab", {"velocity": 0.7}, ("task_velocity",)),
+    ("ant_goal_rllab", {"goal": (1.0, -2.0)}, ("task_goal_x", "task_goal_y"))])
+def test_task_in_observation_appends_the_current_task(family, params, names):
+    """The reference's oracle envs: the task's parameters after rllab's 125 values; a task
+    switched at reset shows from that reset on; the rest of the observation is unchanged."""
+    task = Task.make(family, **params)
+    plain = AntRllabEnv(family, task=task, seed=3)
+    env = AntRllabEnv(family, task=task, seed=3, task_in_observation=True)
+    assert env.observation_space.shape == (125 + len(names),) and env.obs_names[125:] == names
+    o0, _ = plain.reset(seed=1)
+    o1, _ = env.reset(seed=1)
+    np.testing.assert_array_equal(o1[:125], o0)
+    want = np.ravel(list(params.values())).astype(float)
+    np.testing.assert_array_equal(o1[125:], want)
+    o2, *_ = env.step(np.full(8, 0.3))
+    np.testing.assert_array_equal(o2[:125], plain.step(np.full(8, 0.3))[0])
+    other = env.sample_tasks(1, np.random.default_rng(0))[0]
+    o3, _ = env.reset(options={"task": other})
+    np.testing.assert_array_equal(o3[125:], np.ravel(list(other.p.values())).astype(float))
 
 
 # -- bad input -------------------------------------------------------------------------------
@@ -175,6 +215,16 @@ def test_bad_actions_and_families():
         env.step(np.full(8, np.nan))
     with pytest.raises(ValueError, match="allowed: ant_direction_rllab"):
         AntRllabEnv(family="ant_direction")
+
+
+def test_task_in_observation_bad_input():
+    with pytest.raises(ValueError, match="task_in_observation must be true or false, got 'yes'"):
+        AntRllabEnv(task_in_observation="yes")
+    env = AntRllabEnv("ant_velocity_rllab", seed=0, task_in_observation=True)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="has 2 parameter.*holds 1"):
+        env.reset(options={"task": Task.make("ant_goal_rllab", goal=(1.0, 1.0))})
+    assert env.reset(seed=0)[0].shape == (126,)   # the env still works, its task unchanged
 
 
 def test_task_spec_conventions():

@@ -34,6 +34,17 @@ def test_expert_presets(preset):
     assert cfg.max_kl == 0.01 and cfg.env_kwargs == {}
 
 
+def test_velocity_oracle_preset_is_the_references_oracle():
+    """One TRPO policy with v_goal in its observation, 20 000 steps per iteration, 2000
+    iterations (cluster_trpo_ant.py on AntEnvOracle)."""
+    cfg = load_preset("ant_velocity_rllab_oracle")
+    assert cfg.algo == "pretrain" and cfg.family == "ant_velocity_rllab"
+    assert cfg.env_kwargs == {"task_in_observation": True}
+    assert cfg.meta_batch_size * cfg.trajs_per_task * cfg.horizon == 20_000
+    assert cfg.num_iterations == 2000 and cfg.max_kl == 0.01 and cfg.eval_interval == 0
+    assert cfg.hidden_sizes == (100, 100) and cfg.init_std == 1.0
+
+
 def test_maml_smoke_on_rllab_ant(tmp_path):
     cfg = load_preset("ant_direction_rllab", {
         "meta_batch_size": 2, "trajs_per_task": 2, "horizon": 10, "num_iterations": 2,
@@ -52,6 +63,16 @@ def test_checks_script_smoke():
     assert out["zero_action"]["lengths"] == [200] * 5
     assert isinstance(out["trpo"]["rllab_rises_faster"], bool)
     assert {"slope", "rise"} <= set(out["trpo"]["per_seed"][0]["rllab"])
+
+
+def test_velocity_checks_script_smoke():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from ant_rllab_checks import run_velocity
+    out = run_velocity(seeds=1, episodes=2, tasks=2, trajs=2)
+    assert out["family"] == "ant_velocity_rllab"
+    assert out["reference"]["random_init_step0"] == -78.6
+    assert out["zero_action"]["lengths"] == [200] * 5
+    assert "forward_tasks" not in out["random_init"]["sampled"]
 
 
 def test_collect_and_restore_smoke(tmp_path, monkeypatch):
@@ -98,6 +119,25 @@ def test_collect_and_restore_smoke(tmp_path, monkeypatch):
     col.restore(fresh)
     assert (fresh / "maml_direction_mb2_s0" / "checkpoints" / "last.safetensors").is_file()
     assert (fresh / part.relative_to(runs)).is_file()
+
+
+def test_collect_selects_the_velocity_family(tmp_path, monkeypatch):
+    """--family velocity: its own results directory, run prefixes, expert family and
+    reference rows; the README of an empty collection says no figure is set."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import ant_rllab_collect as col
+    try:
+        col.select("velocity")
+        assert col.OUT.name == "maml_ant_velocity_rllab" and col.FAMILY == "ant_velocity_rllab"
+        assert col.RUN_KINDS["maml"] == ("maml_velocity_", "maml_")
+        monkeypatch.setattr(col, "OUT", tmp_path)
+        text = col.readme(col.summary([], [], {}))
+        assert "| reference MAML | 30.6 | 96.7 | 100.1 | 101.4 |" in text
+        assert "sets no figure" in text and "collect.py --family velocity" in text
+        assert "Ours MAML / pretrained:" not in text
+    finally:
+        col.select("direction")
+    assert col.OUT.name == "maml_ant_direction_rllab"
 
 
 def test_collect_per_direction_splits_the_adaptation_by_direction(tmp_path, monkeypatch):

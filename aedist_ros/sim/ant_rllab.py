@@ -98,6 +98,11 @@ HEALTHY_Z_RANGE = ant.HEALTHY_Z_RANGE
 VELOCITY_RANGE = ant.VELOCITY_RANGE
 GOAL_RANGE = ant.GOAL_RANGE
 TORSO_BODY = "torso"
+#: what ``task_in_observation`` appends, per (project) family: the task's parameters, as the
+#: reference's oracle envs (AntEnvOracle appends the goal velocity, AntEnvDirecOracle the
+#: direction, AntEnvRandGoalOracle the goal)
+TASK_OBS_NAMES = {"ant_direction": ("task_direction",), "ant_velocity": ("task_velocity",),
+                  "ant_goal": ("task_goal_x", "task_goal_y")}
 ROOT_JOINT = "root"
 
 _WARN_BAD = (int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -139,6 +144,12 @@ class AntRllabEnv(TaskEnv):
         Cost weights (0.5e-2 and 0.5e-3, the reference's).
     render_mode:
         None or ``"rgb_array"`` (needs an OpenGL backend, e.g. ``MUJOCO_GL=egl``).
+    task_in_observation:
+        Append the current task's parameters to the observation (``TASK_OBS_NAMES``: the
+        direction, the target velocity or the goal), as the reference's oracle envs do: one
+        TRPO policy trained on it over the task distribution is the family's oracle (for
+        example ``train_maml --algo pretrain`` with ``env_kwargs: {task_in_observation:
+        true}``). The env then hosts only tasks with as many parameters.
     """
 
     families = FAMILIES
@@ -150,7 +161,10 @@ class AntRllabEnv(TaskEnv):
                  task_config: Optional[Mapping[str, Any] | str | os.PathLike] = None,
                  ctrl_cost_weight: float = CTRL_COST_WEIGHT,
                  contact_cost_weight: float = CONTACT_COST_WEIGHT,
-                 render_mode: Optional[str] = None) -> None:
+                 render_mode: Optional[str] = None, task_in_observation: bool = False) -> None:
+        if not isinstance(task_in_observation, (bool, np.bool_)):
+            raise ValueError(f"task_in_observation must be true or false, got "
+                             f"{task_in_observation!r}")
         check_positive_int("horizon", horizon)
         self.check_render_mode(render_mode)
         self.ctrl_cost_weight = check_weight("ctrl_cost_weight", ctrl_cost_weight)
@@ -167,7 +181,15 @@ class AntRllabEnv(TaskEnv):
         self.dt = self.physics.timestep  # frame skip 1
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / self.dt))}
         self._renderer = None
+        self.task_in_observation = False
         super().__init__(family=family, task=task)
+        if task_in_observation:   # the reference's oracle envs: the task joins the observation
+            self.task_in_observation = True
+            names = TASK_OBS_NAMES[base_family(self.family)]
+            self.obs_names = self.obs_names + names
+            self._obs_len += len(names)
+            self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self._obs_len,),
+                                                dtype=np.float64)
         self._task_rng = make_rng(seeds[1])
         self.np_random = make_rng(seeds[0])
         self._t = -1
@@ -225,7 +247,7 @@ class AntRllabEnv(TaskEnv):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(m.nu,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(names),),
                                             dtype=np.float64)
-        self._obs_len = len(names)
+        self._obs_len = self._base_obs_len = len(names)
 
     # -- tasks: the project's Ant families' sampling and validation, under the rllab names ----
     def _sample_task(self, rng: np.random.Generator) -> Task:
@@ -235,6 +257,11 @@ class AntRllabEnv(TaskEnv):
     def _apply_task(self, task: Task) -> None:
         shim = _FamilyShim(base_family(task.family), self.task_config)
         ant.AntEnv._apply_task(shim, Task(shim.family, task.params))  # validates (ValueError)
+        n = self._obs_len - self._base_obs_len
+        if self.task_in_observation and len(TASK_OBS_NAMES[shim.family]) != n:
+            raise ValueError(f"task {task.name!r} has {len(TASK_OBS_NAMES[shim.family])} "
+                             f"parameter(s), but with task_in_observation this env's "
+                             f"observation holds {n}: it hosts only tasks of its family's size")
         self._pending = shim._pending  # (family code, p0, p1); takes effect at the next reset
 
     # -- gymnasium API -----------------------------------------------------------------------
@@ -264,6 +291,10 @@ class AntRllabEnv(TaskEnv):
     def _observation(self) -> np.ndarray:
         d = self._data
         _clip(self._cfrc, -1.0, 1.0, out=self._cbuf)
+        if self.task_in_observation:
+            task = (self._p0, self._p1)[:self._obs_len - self._base_obs_len]
+            return np.concatenate((d.qpos, d.qvel, self._cbuf, d.xmat[self._torso],
+                                   d.subtree_com[self._torso], task))
         return np.concatenate((d.qpos, d.qvel, self._cbuf, d.xmat[self._torso],
                                d.subtree_com[self._torso]))
 

@@ -157,9 +157,10 @@ def goal_task(goal):
 
 
 def protocol(policy, cfg, goals, *, seed: int, chunk: int, num_steps: int, trajs: int,
-             step_sizes, keep=()) -> tuple:
+             step_sizes, keep=(), task=None) -> tuple:
     """0..num_steps VPG steps on each of ``goals`` (the adaptation protocol of
-    ``learn/adapt.py``), all goals sampled together.
+    ``learn/adapt.py``), all goals sampled together; ``task`` makes a goal's task
+    (default :func:`goal_task`; arm B passes its velocity task).
 
     The rollout stream depends on (seed, chunk) only, so the curves with and without transfer
     share their noise and a rerun reproduces the same rollouts. Returns ``(returns
@@ -167,7 +168,7 @@ def protocol(policy, cfg, goals, *, seed: int, chunk: int, num_steps: int, trajs
     """
     sampler = make_sampler(cfg, trajs, stream_seed(STREAM["roll"], seed, chunk))
     try:
-        return vpg_curves(sampler, policy, [goal_task(g) for g in goals], num_steps,
+        return vpg_curves(sampler, policy, [(task or goal_task)(g) for g in goals], num_steps,
                           step_sizes, keep)
     finally:
         sampler.close()
@@ -327,10 +328,37 @@ def finetune_job(inputs: Mapping[str, Any], deps: Mapping[str, Any], ctx) -> dic
     return {"targets": out}
 
 
+def fit_and_score(kind: str, metric_config: Mapping[str, Any], source: Mapping[str, Any],
+                  to_set, targets) -> tuple:
+    """Fit metric ``kind`` on the ``source`` transitions (with and without positions, through
+    ``to_set(tr, task_id, positions)``) and score every target of ``targets``, an iterable of
+    ``(task_id, step0, oracle, step1)`` transition dicts, on the five variants (arms A and B).
+    Returns ``({variant: [value or None per target]}, {variant/task_id: why not scored})``."""
+    from aedist_ros.metric import make_metric
+    metrics = {pos: make_metric(kind, **metric_config).fit(to_set(source, "source", pos))
+               for pos in (False, True)}
+    variants: dict = {"expert_free": [], "positions": [], "oracle": [], "oracle_positions": [],
+                      "adapted1": []}
+    status: dict = {}
+
+    def score(name, tr, pos, tid):
+        res = metrics[pos].score(to_set(tr, tid, pos))
+        variants[name].append(res.value if res.ok else None)
+        if not res.ok:
+            status[f"{name}/{tid}"] = res.message
+
+    for tid, step0, orc, step1 in targets:
+        score("expert_free", step0, False, tid)
+        score("positions", step0, True, tid)
+        score("oracle", orc, False, tid)
+        score("oracle_positions", orc, True, tid)
+        score("adapted1", step1, False, tid)
+    return variants, status
+
+
 def metric_job(inputs: Mapping[str, Any], deps: Mapping[str, Any], ctx) -> dict:
     """One metric kind for one seed: fitted on the source rollouts, scored on every target
     (primary: expert-free, no positions) and on the labelled variants."""
-    from aedist_ros.metric import make_metric
     torch.set_num_threads(1)
     train = deps[inputs["train"]]
     cfg = _config(train)
@@ -339,36 +367,22 @@ def metric_job(inputs: Mapping[str, Any], deps: Mapping[str, Any], ctx) -> dict:
     source = source_transitions(meta, cfg, seed, int(inputs["source_tasks"]),
                                 int(inputs["source_trajs"]))
     mseed = stream_seed(STREAM["metric"], seed) % (2 ** 31)
-    mcfg = dict(inputs["metric_config"], seed=mseed)
-    metrics = {pos: make_metric(inputs["kind"], **mcfg).fit(
-        transition_set(source, "source", pos)) for pos in (False, True)}
-    variants = {"expert_free": [], "positions": [], "oracle": [], "oracle_positions": [],
-                "adapted1": []}
-    status: dict = {}
 
-    def score(name, tr, pos, tid):
-        res = metrics[pos].score(transition_set(tr, tid, pos))
-        variants[name].append(res.value if res.ok else None)
-        if not res.ok:
-            status[f"{name}/{tid}"] = res.message
-
-    targets = inputs["targets"]
-    for c, start in enumerate(range(0, len(targets), int(inputs["chunk_size"]))):
-        goals = targets[start:start + int(inputs["chunk_size"])]
-        _, _, kept = protocol(meta, cfg, goals, seed=seed, chunk=c, num_steps=1,
-                              trajs=int(inputs["trajs"]), step_sizes=inputs["step_sizes"],
-                              keep=(0, 1))
-        for j, goal in enumerate(goals):
-            i = start + j
-            tid = f"t{i:03d}"
-            step0, step1 = kept[0][j].to_transitions(), kept[1][j].to_transitions()
-            _, orc = oracle_rollouts(cfg, goal, int(inputs["trajs"]), ORACLE_NOISE,
-                                     stream_seed(STREAM["oracle"], seed, i))
-            score("expert_free", step0, False, tid)
-            score("positions", step0, True, tid)
-            score("oracle", orc, False, tid)
-            score("oracle_positions", orc, True, tid)
-            score("adapted1", step1, False, tid)
+    def rollouts():
+        targets = inputs["targets"]
+        for c, start in enumerate(range(0, len(targets), int(inputs["chunk_size"]))):
+            goals = targets[start:start + int(inputs["chunk_size"])]
+            _, _, kept = protocol(meta, cfg, goals, seed=seed, chunk=c, num_steps=1,
+                                  trajs=int(inputs["trajs"]), step_sizes=inputs["step_sizes"],
+                                  keep=(0, 1))
+            for j, goal in enumerate(goals):
+                i = start + j
+                _, orc = oracle_rollouts(cfg, goal, int(inputs["trajs"]), ORACLE_NOISE,
+                                         stream_seed(STREAM["oracle"], seed, i))
+                yield (f"t{i:03d}", kept[0][j].to_transitions(), orc,
+                       kept[1][j].to_transitions())
+    variants, status = fit_and_score(inputs["kind"], dict(inputs["metric_config"], seed=mseed),
+                                     source, transition_set, rollouts())
     return {"kind": inputs["kind"], "values": variants, "not_scored": status,
             "source_tuples": int(len(source["s"]))}
 

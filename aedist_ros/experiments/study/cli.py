@@ -2,7 +2,7 @@
 
 Usage::
 
-    study [--arm {a,c}] [--size {full,smoke}] [--work DIR] [--out DIR]
+    study [--arm {a,b,c}] [--size {full,smoke}] [--work DIR] [--out DIR]
           [--executor {ray,direct}] [--address HOST:PORT] [--num-cpus N]
           [--overhead] [--no-progress]
 
@@ -10,8 +10,10 @@ Usage::
 (``scratch/``): rerun the same command to resume; another machine given the same work dir
 skips what is done. ``--out`` gets ``arm_<arm>.json`` (every number) and ``arm_<arm>.md``
 (generated from it). Arm A is the positive control on point_goal
-(:mod:`~aedist_ros.experiments.study.arm_a`), arm C the tensegrity incline pairs on the
-committed locomotion experts (:mod:`~aedist_ros.experiments.study.arm_c`).
+(:mod:`~aedist_ros.experiments.study.arm_a`), arm B the Ant velocity family on rllab's Ant
+with the committed velocity oracle (:mod:`~aedist_ros.experiments.study.arm_b`), arm C the
+tensegrity incline pairs on the committed locomotion experts
+(:mod:`~aedist_ros.experiments.study.arm_c`).
 ``--address`` (or ``RAY_ADDRESS``) runs on a Ray cluster, whose nodes must have this
 package installed; without it a local Ray with ``--num-cpus`` CPUs (default: all) starts and
 stops with the run. ``--overhead`` then runs the jobs after meta-training again, uncached,
@@ -36,7 +38,7 @@ from aedist_ros.experiments.study.graph import (EXECUTORS, GraphError, job_keys,
                                                 run_graph, write_json_atomic)
 
 RESULT_FORMAT = "aedist_ros.study.arm_a/1"
-ARMS = ("a", "c")
+ARMS = ("a", "b", "c")
 
 
 def result_format(arm: str) -> str:
@@ -51,8 +53,8 @@ def our_files(arm: str) -> tuple:
 
 def arm_module(arm: str):
     """The module that builds and reports ``arm``."""
-    from aedist_ros.experiments.study import arm_a, arm_c
-    return {"a": arm_a, "c": arm_c}[arm]
+    from aedist_ros.experiments.study import arm_a, arm_b, arm_c
+    return {"a": arm_a, "b": arm_b, "c": arm_c}[arm]
 
 
 def _load() -> str:
@@ -156,12 +158,12 @@ def _add_ideal(run: dict, jobs, records) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``study`` argument parser."""
-    from aedist_ros.experiments.study import arm_a, arm_c
-    sizes = sorted(set(arm_a.SIZES) | set(arm_c.SIZES))
+    from aedist_ros.experiments.study import arm_a, arm_b, arm_c
+    sizes = sorted(set(arm_a.SIZES) | set(arm_b.SIZES) | set(arm_c.SIZES))
     p = argparse.ArgumentParser(prog="study", description=__doc__.split("\n\n")[0])
     p.add_argument("--arm", choices=ARMS, default="a",
-                   help="study arm: a (positive control, point_goal), c (tensegrity incline "
-                        "pairs); arm B waits on the reference Ant's velocity meta-policies")
+                   help="study arm: a (positive control, point_goal), b (the Ant velocity "
+                        "family on rllab's Ant), c (tensegrity incline pairs)")
     p.add_argument("--size", choices=sizes, default="full",
                    help="full: the design's size; smoke: a seconds-long check")
     p.add_argument("--work", type=Path, default=None,

@@ -1,0 +1,85 @@
+"""Arm B of the study (the Ant velocity family on rllab's Ant): targets, distance, tuples,
+the oracle input, and the smoke study end to end (its oracle trained inside the graph)."""
+import json
+
+import numpy as np
+import pytest
+
+from aedist_ros.experiments.study import arm_b
+from aedist_ros.experiments.study.cli import main
+from aedist_ros.experiments.study.graph import GraphError, job_keys
+
+
+def test_targets_half_inside_the_meta_training_interval():
+    t = arm_b.make_targets(40)
+    assert len(t) == 40 and t[0] == 0.0 and t[-1] == 3.0
+    inside = [arm_b.velocity_distance(v) == 0.0 for v in t]
+    assert sum(inside) == 20 and all(inside[:20]) and not any(inside[20:])
+    assert arm_b.velocity_distance(2.5) == pytest.approx(1.0)
+
+
+def test_position_free_tuples_drop_positions_and_the_oracle_velocity():
+    names = arm_b._obs_names()
+    n = len(names)
+    rng = np.random.default_rng(0)
+    s = rng.standard_normal((5, n + 1))   # an oracle's observation: the velocity appended
+    tr = {"s": s, "a": rng.standard_normal((5, 8)), "s_next": s + 1.0,
+          "episode": np.zeros(5, dtype=np.int64), "step": np.arange(5)}
+    free = arm_b.transition_set(tr, "x", positions=False)
+    full = arm_b.transition_set(tr, "x", positions=True)
+    assert free.s.shape == (5, n - 4) and full.s.shape == (5, n)
+    kept = free.metadata["obs_names"]
+    assert not set(arm_b.POSITION_NAMES) & set(kept) and "com_z" in kept
+    np.testing.assert_array_equal(full.s, s[:, :n])
+    # translating the robot changes nothing in the position-free tuple
+    moved = dict(tr, s=s.copy(), s_next=s + 1.0)
+    for name in arm_b.POSITION_NAMES:
+        i = names.index(name)
+        moved["s"][:, i] += 7.0
+        moved["s_next"][:, i] += 7.0
+    np.testing.assert_array_equal(arm_b.transition_set(moved, "x", False).s, free.s)
+
+
+def test_full_graph_needs_the_committed_oracle_and_keys_it(tmp_path):
+    with pytest.raises(GraphError) as err:
+        arm_b.build_jobs("full", oracle=tmp_path / "none.safetensors")
+    msg = str(err.value)
+    assert "\n" not in msg and "ant_velocity_rllab_oracle" in msg
+    with pytest.raises(GraphError, match="unknown size"):
+        arm_b.build_jobs("huge")
+    a, b = tmp_path / "a.safetensors", tmp_path / "b.safetensors"
+    a.write_bytes(b"one")
+    b.write_bytes(b"two")
+    ka = job_keys(arm_b.build_jobs("full", oracle=a))
+    kb = job_keys(arm_b.build_jobs("full", oracle=b))
+    assert ka["oracle"] != kb["oracle"] and ka["finetune/seed0/c00"] != kb["finetune/seed0/c00"]
+    assert ka["train/seed0"] == kb["train/seed0"]     # the meta-policies do not use it
+    jobs = {j.name: j for j in arm_b.build_jobs("full", oracle=a)}
+    assert len([n for n in jobs if n.startswith("train/")]) == 3
+    env = jobs["train/seed0"].inputs["overrides"]["env_kwargs"]
+    assert env == {"task_config": {"ant_velocity": {"velocity": [0.0, 1.5]}}}
+    assert jobs["finetune/seed0/c00"].inputs["K"] == 3
+    b.write_bytes(b"changed")
+    job = next(j for j in arm_b.build_jobs("full", oracle=b) if j.name == "oracle")
+    b.write_bytes(b"changed again")
+    with pytest.raises(ValueError, match="changed since the graph was built"):
+        arm_b.oracle_job(job.inputs, {}, None)
+
+
+def test_smoke_study_of_arm_b(tmp_path):
+    work, out = tmp_path / "work", tmp_path / "out"
+    rc = main(["--arm", "b", "--size", "smoke", "--work", str(work), "--out", str(out),
+               "--executor", "direct", "--no-progress"])
+    assert rc == 0
+    doc = json.loads((out / "arm_b.json").read_text())
+    assert doc["format"] == "aedist_ros.study.arm_b/1" and doc["graph"]["failed"] == {}
+    s = doc["stats"]
+    assert s["n_targets"] == 6 and not s["missing_jobs"] and not s["excluded"]
+    assert [t["velocity"] for t in s["per_target"]] == arm_b.make_targets(6)
+    assert [t["distance"] for t in s["per_target"]][-1] == pytest.approx(1.5)
+    prim = s["variants"]["oracle"]
+    assert set(prim["decision"]) == set(arm_b.METRIC_KINDS)
+    assert all(prim["per_kind"][k] is not None for k in arm_b.METRIC_KINDS)
+    md = (out / "arm_b.md").read_text()
+    assert md.startswith("# Arm B") and "inside the meta-training interval" in md
+    assert "| ae |" in md and "Positive control" not in md
