@@ -36,19 +36,21 @@ FAMILIES = {
     "direction": {"family": "ant_direction_rllab", "title": "forward/backward",
                   "ref": {"maml": [8.7, 499.2, 500.7, 499.1], "pretrained": [3.2, 1.3, 6.5, 6.9],
                           "random": [3.1, 9.3, 16.0, 26.1], "oracle": 524.8},
-                  "targets": {"oracle": 450.0, "maml_step1": 400.0, "maml_step0_max": 20.0}},
+                  "targets": {"oracle": 450.0, "maml_step1": 400.0, "maml_step0_max": 20.0},
+                  "pace": (100, 150, 300, 400, 500)},
     "velocity": {"family": "ant_velocity_rllab", "title": "target velocity",
                  "ref": {"maml": [30.6, 96.7, 100.1, 101.4], "pretrained": [-1.8, 6.1, 8.5, 9.5],
                          "random": [-78.6, -62.8, -48.6, -35.6], "oracle": 107.9},
-                 "targets": {}},
+                 "targets": {}, "pace": (0, 25, 50, 75, 100)},
 }
 
 
 def select(name: str) -> None:
     """Point the module at one family (``FAMILIES``): OUT, REF, TARGETS, FAMILY, RUN_KINDS."""
-    global NAME, FAMILY, OUT, REF, TARGETS, RUN_KINDS
+    global NAME, FAMILY, OUT, REF, TARGETS, RUN_KINDS, PACE_LEVELS
     f = FAMILIES[name]
     NAME, FAMILY, REF, TARGETS = name, f["family"], f["ref"], f["targets"]
+    PACE_LEVELS = f["pace"]
     OUT = ROOT / "results" / f"maml_{FAMILY[:-len('_rllab')]}_rllab"
     #: run directories under runs/ant_rllab and their names under results/ (MAML and the
     #: 'pretrained' baseline: multi-task TRPO on the same tasks, no inner step)
@@ -61,6 +63,8 @@ OUT = ROOT
 REF: dict = {}
 TARGETS: dict = {}
 RUN_KINDS: dict = {}
+#: training-return levels at which the pace of learning is read off the curves (per family)
+PACE_LEVELS: tuple = ()
 select("direction")
 RUN_FILES = ("config.json", "curve.csv", "curve.json", "eval.csv", "eval.json")
 
@@ -88,6 +92,80 @@ def collect_oracles(runs: Path) -> list[dict]:
             rows.append(_oracle_row(hash_dir, slug, done.is_file()))
     _plot_oracles(rows, dst / "curve.png")
     return rows
+
+
+#: the contextual oracle's run under runs/ant_rllab (velocity: one TRPO policy with v_goal in
+#: its observation, params/maml/ant_velocity_rllab_oracle.yaml) and its evaluation protocol
+CONTEXT_ORACLE_RUN = {"velocity": "oracle_velocity"}
+ORACLE_EVAL_TASKS, ORACLE_EVAL_TRAJS = 40, 20
+
+
+def collect_context_oracle(runs: Path) -> list[dict]:
+    """Copy the contextual oracle's resumable state and curve to ``OUT/oracle``; evaluate its
+    best policy on the 40 held-out tasks (20 trajectories each, sampled and mean action),
+    re-evaluated only when the checkpoint changed. One row in collect_oracles' format."""
+    name = CONTEXT_ORACLE_RUN.get(NAME)
+    run = runs / name if name else None
+    if run is None or not (run / "curve.csv").is_file():
+        return []
+    dst = OUT / "oracle"
+    (dst / "checkpoints").mkdir(parents=True, exist_ok=True)
+    for f in RUN_FILES:
+        if (run / f).is_file():
+            shutil.copy2(run / f, dst / f)
+    for f in ("last.safetensors", "best.safetensors"):
+        if (run / "checkpoints" / f).is_file():
+            shutil.copy2(run / "checkpoints" / f, dst / "checkpoints" / f)
+    with open(run / "curve.csv") as f:
+        curve = [_num(r["pre_return"]) for r in csv.DictReader(f)]
+    with open(run / "curve.csv") as f:
+        last = list(csv.DictReader(f))[-1]
+    cfg = json.loads((run / "config.json").read_text())
+    # the last policy, not the best training iteration's: each iteration's return is over 10
+    # random target velocities, so the 'best' one is mostly the luckiest draw
+    last_ck = dst / "checkpoints" / "last.safetensors"
+    ev = _evaluate_context_oracle(last_ck, dst / "eval_oracle.json") \
+        if last_ck.is_file() else {}
+    _plot_oracles([{"task": f"{FAMILY}, v_goal in the observation", "curve": curve}],
+                  dst / "curve.png")
+    return [{"task": f"{FAMILY} (one policy, v_goal in its observation)",
+             "finished": len(curve) >= int(cfg["num_iterations"]), "iterations": len(curve),
+             "env_steps": int(float(last["env_steps"])), "wall_s": float(last["wall_time"]),
+             "best_training_return": float(max(curve)) if curve else None,
+             "last10_training_return": float(np.mean(curve[-10:])) if curve else None,
+             "expert_return": ev.get("sampled"), "expert_return_mean_action":
+             ev.get("mean_action"), "expert_return_trainer": None,
+             "eval_episodes": ev.get("episodes"), "curve": [round(c, 3) for c in curve]}]
+
+
+def _evaluate_context_oracle(checkpoint: Path, record: Path) -> dict:
+    """The oracle row: mean return over the held-out tasks (``held_out_tasks(family, 40)``,
+    as the protocol's), ``ORACLE_EVAL_TRAJS`` trajectories each, sampled and mean action;
+    cached in ``record`` by the checkpoint's SHA-256."""
+    from aedist_ros.learn.checkpoint import load_checkpoint
+    from aedist_ros.learn.experts import file_sha256
+    from aedist_ros.learn.sampler import BatchSampler
+    from aedist_ros.sim.families import held_out_tasks
+    sha = file_sha256(checkpoint)
+    if record.is_file():
+        old = json.loads(record.read_text())
+        if old.get("sha256") == sha:
+            return old
+    ckpt = load_checkpoint(checkpoint)
+    policy, env_kwargs = ckpt.make_policy(), dict(ckpt.config.get("env_kwargs") or {})
+    sampler = BatchSampler(FAMILY, ORACLE_EVAL_TRAJS, int(ckpt.config["horizon"]), env_kwargs,
+                           seed=0)
+    try:
+        tasks = held_out_tasks(FAMILY, ORACLE_EVAL_TASKS, 0, sampler.env)
+        out = {"sha256": sha, "checkpoint": _rel(checkpoint), "tasks": ORACLE_EVAL_TASKS,
+               "episodes": ORACLE_EVAL_TRAJS}
+        for key, det in (("sampled", False), ("mean_action", True)):
+            eps = sampler.sample(policy, tasks, deterministic=det)
+            out[key] = float(np.mean([e.episode_returns().mean() for e in eps]))
+    finally:
+        sampler.close()
+    record.write_text(json.dumps(out, indent=1) + "\n")
+    return out
 
 
 def _slug(name: str) -> str:
@@ -223,17 +301,16 @@ def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
     return rows
 
 
-#: training-return levels at which the pace of learning is read off the curves
-PACE_LEVELS = (100, 150, 300, 400, 500)
 PACE_WINDOW = 10
 
 
-def first_reaching(curve, levels=PACE_LEVELS, window: int = PACE_WINDOW) -> dict:
-    """For each level, the first iteration (0-based) whose running mean over the last
-    ``window`` iterations reaches it (None: never): the KL-bounded climb's pace."""
+def first_reaching(curve, levels=None, window: int = PACE_WINDOW) -> dict:
+    """For each level (default: the family's PACE_LEVELS), the first iteration (0-based)
+    whose running mean over the last ``window`` iterations reaches it (None: never): the
+    KL-bounded climb's pace."""
     x = np.asarray([np.nan if v is None else float(v) for v in curve], dtype=float)
     out = {}
-    for level in levels:
+    for level in PACE_LEVELS if levels is None else levels:
         hit = None
         for i in range(window - 1, len(x)):
             w = x[i - window + 1:i + 1]
@@ -475,8 +552,7 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
                      f"{r['iterations']} | {r['env_steps']:,} | {_f(r['pre_return_first'])} / "
                      f"{_f(r['post_return_first'])} | {_f(r['pre_return_last'])} / "
                      f"{_f(r['post_return_last'])} |")
-    lines += ["", f"## Oracles (single-task TRPO per {ORACLE_UNIT[NAME]}, 100 trajectories per "
-              "iteration)",
+    lines += ["", f"## Oracles ({ORACLE_UNIT[NAME]}, 100 trajectories per iteration)",
               "", "| task | finished | iterations | env steps | best training return | "
               "mean of last 10 | R_expert sampled | R_expert mean action |",
               "|---|---|---|---|---|---|---|---|"]
@@ -485,10 +561,7 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
                      f"{r['env_steps']:,} | {_f(r['best_training_return'])} | "
                      f"{_f(r['last10_training_return'])} | {_f(r['expert_return'])} | "
                      f"{_f(r.get('expert_return_mean_action'))} |")
-    lines += ["", f"R_expert: the best-so-far policy of each task (the partial run's "
-              f"best iteration while unfinished), {EVAL_EPISODES} episodes of "
-              "`evaluate_policy` (seed 0), sampled actions (as the reference's returns; the "
-              "'ours oracle' row) and the deterministic mean action."]
+    lines += ["", ORACLE_EVAL_TEXT[NAME]]
     lines += ["", "Curves: `oracles/curve.png`, `maml_*/curve.png`, `pretrain_*/curve.png`.",
               ""]
     lines += (_checks_lines if NAME == "direction" else _velocity_checks_lines)(checks or {})
@@ -527,14 +600,33 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
 
 
 #: what one oracle is trained on, per family
-ORACLE_UNIT = {"direction": "direction", "velocity": "grid velocity (0, 0.25, ..., 3 m/s)"}
+ORACLE_UNIT = {"direction": "single-task TRPO per direction",
+               "velocity": "one TRPO policy with v_goal in its observation, trained on "
+                           "U(0, 3) m/s"}
+ORACLE_EVAL_TEXT = {
+    "direction": f"R_expert: the best-so-far policy of each task (the partial run's best "
+                 f"iteration while unfinished), {EVAL_EPISODES} episodes of `evaluate_policy` "
+                 "(seed 0), sampled actions (as the reference's returns; the 'ours oracle' "
+                 "row) and the deterministic mean action.",
+    "velocity": f"R_expert: the last policy (`oracle/checkpoints/last.safetensors`; each "
+                "iteration's training return is over 10 random target velocities, so the "
+                "best iteration's is mostly the luckiest draw) on the "
+                f"{ORACLE_EVAL_TASKS} held-out tasks of the "
+                f"protocol, {ORACLE_EVAL_TRAJS} trajectories each (`oracle/eval_oracle.json`), "
+                "sampled actions (as the reference's returns; the 'ours oracle' row) and the "
+                "deterministic mean action. Training return: the mean over the iteration's "
+                "10 target velocities x 10 trajectories."}
 VELOCITY_NOTES = [
     "## Notes", "",
     "- Meta-batch 40 with 20 trajectories per task, the reference's settings (the same env "
     "steps per iteration as the direction runs' meta-batch 20 with 40 trajectories).",
-    "- The oracles are single-task TRPO per grid velocity (13 tasks 0.25 m/s apart, the "
-    "nearest one serves a task off the grid: `params/experts/ant_velocity_rllab.yaml`); the "
-    "reference's oracle is one policy with the target velocity in its observation.",
+    "- The oracle is the reference's: one TRPO policy with the target velocity appended to "
+    "its observation (`task_in_observation`, as AntEnvOracle), trained over U(0, 3) m/s, "
+    "20 000 steps per iteration, 2000 iterations planned (`train_maml --preset "
+    "ant_velocity_rllab_oracle --out runs/ant_rllab/oracle_velocity`: multi-task TRPO with "
+    "no inner step, 10 velocities x 10 trajectories per iteration). It serves every target "
+    "velocity exactly, also study arm B's. (`params/experts/ant_velocity_rllab.yaml`, "
+    "single-task TRPO on a 0.25 m/s grid, is the per-task alternative; not run.)",
     "- MuJoCo >= 2 cannot reproduce the reference's MuJoCo 1.31 contacts exactly "
     "(`mjcf/ant_rllab.xml` documents the approximation).",
     "- Runs: `bash scripts/ant_rllab_evidence.sh 40 SEED velocity` (`ORACLES=0` leaves the "
@@ -603,6 +695,9 @@ def restore(runs: Path) -> None:
         for d in OUT.glob(f"{dst_prefix}mb*_s*"):
             dst = runs / d.name.replace(dst_prefix, src_prefix, 1)
             shutil.copytree(d, dst, dirs_exist_ok=True)
+    name = CONTEXT_ORACLE_RUN.get(NAME)
+    if name and (OUT / "oracle").is_dir():
+        shutil.copytree(OUT / "oracle", runs / name, dirs_exist_ok=True)
     cache = OUT / "oracles" / "cache.json"
     if cache.is_file():
         h = json.loads(cache.read_text())["config_hash"]
@@ -631,8 +726,8 @@ def main() -> None:
     OUT.mkdir(parents=True, exist_ok=True)
     checks_path = OUT / "checks.json"
     checks = json.loads(checks_path.read_text()) if checks_path.is_file() else {}
-    s = summary(collect_oracles(runs), collect_maml(runs), checks,
-                collect_maml(runs, "pretrain"))
+    s = summary(collect_oracles(runs) + collect_context_oracle(runs), collect_maml(runs),
+                checks, collect_maml(runs, "pretrain"))
     if NAME == "direction":
         s["per_direction"] = per_direction(OUT / "protocol_last" / "adapt.json")
     (OUT / "summary.json").write_text(json.dumps(s, indent=1) + "\n")

@@ -123,7 +123,9 @@ def test_collect_and_restore_smoke(tmp_path, monkeypatch):
 
 def test_collect_selects_the_velocity_family(tmp_path, monkeypatch):
     """--family velocity: its own results directory, run prefixes, expert family and
-    reference rows; the README of an empty collection says no figure is set."""
+    reference rows; the README of an empty collection says no figure is set; the contextual
+    oracle's run is collected, evaluated and restored."""
+    import json
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
     import ant_rllab_collect as col
     try:
@@ -135,6 +137,24 @@ def test_collect_selects_the_velocity_family(tmp_path, monkeypatch):
         assert "| reference MAML | 30.6 | 96.7 | 100.1 | 101.4 |" in text
         assert "sets no figure" in text and "collect.py --family velocity" in text
         assert "Ours MAML / pretrained:" not in text
+        # the contextual oracle: copied, evaluated on the held-out tasks, the oracle row
+        runs = tmp_path / "runs"
+        cfg = load_preset("ant_velocity_rllab_oracle", {
+            "meta_batch_size": 2, "trajs_per_task": 2, "horizon": 10, "num_iterations": 2,
+            "hidden_sizes": [8], "checkpoint_interval": 0})
+        Trainer(cfg, runs / "oracle_velocity").train()
+        monkeypatch.setattr(col, "ROOT", tmp_path)
+        monkeypatch.setattr(col, "ORACLE_EVAL_TRAJS", 2)
+        rows = col.collect_context_oracle(runs)
+        assert len(rows) == 1 and rows[0]["iterations"] == 2 and rows[0]["finished"]
+        rec = json.loads((tmp_path / "oracle" / "eval_oracle.json").read_text())
+        assert rec["tasks"] == 40 and rec["sampled"] == rows[0]["expert_return"]
+        assert (tmp_path / "oracle" / "checkpoints" / "last.safetensors").is_file()
+        s = col.summary(rows, [], {})
+        assert s["protocol"]["oracle"] == rec["sampled"]
+        col.restore(tmp_path / "fresh")
+        assert (tmp_path / "fresh" / "oracle_velocity" / "checkpoints" /
+                "last.safetensors").is_file()
     finally:
         col.select("direction")
     assert col.OUT.name == "maml_ant_direction_rllab"

@@ -62,7 +62,7 @@ METRIC_KINDS = arm_a.METRIC_KINDS
 #: observation entries that are absolute positions (dropped from the primary tuples)
 POSITION_NAMES = ("qpos_root_x", "qpos_root_y", "com_x", "com_y")
 #: the committed oracle of issue 14 (relative to the repository root)
-ORACLE_CHECKPOINT = Path("results/maml_ant_velocity_rllab/oracle/checkpoints/best.safetensors")
+ORACLE_CHECKPOINT = Path("results/maml_ant_velocity_rllab/oracle/checkpoints/last.safetensors")
 ORACLE_PRESET = "ant_velocity_rllab_oracle"
 #: entropy words of the arm's random streams
 STREAM = {"roll": 0x42524F4C, "source": 0x42534F55, "oracle": 0x424F5241,
