@@ -66,13 +66,24 @@ def test_full_graph_needs_the_committed_oracle_and_keys_it(tmp_path):
         arm_b.oracle_job(job.inputs, {}, None)
 
 
-def test_smoke_study_of_arm_b(tmp_path):
+def test_smoke_study_of_arm_b(tmp_path, capsys):
     work, out = tmp_path / "work", tmp_path / "out"
-    rc = main(["--arm", "b", "--size", "smoke", "--work", str(work), "--out", str(out),
-               "--executor", "direct", "--no-progress"])
+    base = ["--arm", "b", "--size", "smoke", "--work", str(work), "--out", str(out),
+            "--executor", "direct", "--no-progress"]
+    # part of the graph first (the meta-training), no report; then the rest from its cache
+    assert main(base + ["--jobs", "train/*"]) == 0
+    ran = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert ran["jobs"] == ["train/seed0"] and not out.exists()
+    assert main(base + ["--jobs", "finetune/seed0/c00"]) == 0
+    ran = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert ran["jobs"] == ["oracle", "train/seed0", "finetune/seed0/c00"]   # with its deps
+    assert main(base + ["--jobs", "trian/*"]) == 2
+    assert "matches no job" in capsys.readouterr().err
+    rc = main(base)
     assert rc == 0
     doc = json.loads((out / "arm_b.json").read_text())
     assert doc["format"] == "aedist_ros.study.arm_b/1" and doc["graph"]["failed"] == {}
+    assert doc["graph"]["cached"] == 3
     s = doc["stats"]
     assert s["n_targets"] == 6 and not s["missing_jobs"] and not s["excluded"]
     assert [t["velocity"] for t in s["per_target"]] == arm_b.make_targets(6)
@@ -83,3 +94,30 @@ def test_smoke_study_of_arm_b(tmp_path):
     md = (out / "arm_b.md").read_text()
     assert md.startswith("# Arm B") and "inside the meta-training interval" in md
     assert "| ae |" in md and "Positive control" not in md
+
+
+def test_study_cache_saves_and_restores_the_resumable_state(tmp_path, capsys):
+    """scripts/study_cache.py: records and small scratch files out and back; a fresh work dir
+    then finds the meta-training cached."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import study_cache
+    work, cache, fresh = tmp_path / "work", tmp_path / "cache", tmp_path / "fresh"
+    assert main(["--arm", "b", "--size", "smoke", "--work", str(work), "--executor", "direct",
+                 "--no-progress", "--jobs", "train/*"]) == 0
+    big = next((work / "scratch").iterdir()) / "train" / "checkpoints" / "iter_000001.bin"
+    big.parent.mkdir(parents=True, exist_ok=True)
+    big.write_bytes(b"x")                      # a periodic checkpoint: not committed
+    assert study_cache.main(["save", "--arm", "b", "--work", str(work),
+                             "--cache", str(cache)]) == 0
+    assert len(list((cache / "jobs").glob("*.json"))) == 1
+    assert list(cache.rglob("last.safetensors")) and not list(cache.rglob("iter_*"))
+    assert study_cache.main(["restore", "--arm", "b", "--work", str(fresh),
+                             "--cache", str(cache)]) == 0
+    capsys.readouterr()
+    assert main(["--arm", "b", "--size", "smoke", "--work", str(fresh), "--executor",
+                 "direct", "--no-progress", "--jobs", "train/*"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["cached"] == 1
+    assert study_cache.main(["save", "--arm", "b", "--work", str(tmp_path / "none"),
+                             "--cache", str(cache)]) == 2

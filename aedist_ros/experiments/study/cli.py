@@ -181,8 +181,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report-now", action="store_true",
                    help="report from the jobs already in the work dir's cache (run directly); "
                         "the others are listed as not run")
+    p.add_argument("--jobs", action="append", metavar="GLOB", default=None,
+                   help="run only the jobs whose names match GLOB (e.g. 'train/*', "
+                        "repeatable) and what they depend on, into the same cache; no report "
+                        "is written (a later full run finds them cached)")
     p.add_argument("--no-progress", action="store_true", help="no progress line")
     return p
+
+
+def select_jobs(jobs, patterns) -> list:
+    """The jobs whose names match one of ``patterns`` (fnmatch globs) and every job they
+    depend on, in graph order; GraphError when a pattern matches nothing."""
+    from fnmatch import fnmatchcase
+    by_name = {j.name: j for j in jobs}
+    want: set = set()
+    for pat in patterns:
+        hit = [n for n in by_name if fnmatchcase(n, pat)]
+        if not hit:
+            kinds = sorted({n.split("/")[0] + ("/..." if "/" in n else "") for n in by_name})
+            raise GraphError(f"--jobs {pat!r} matches no job; the graph's jobs: "
+                             f"{', '.join(kinds)}")
+        want.update(hit)
+    todo = list(want)
+    while todo:
+        for d in by_name[todo.pop()].deps:
+            if d not in want:
+                want.add(d)
+                todo.append(d)
+    return [j for j in jobs if j.name in want]
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -210,6 +236,20 @@ def _main(args, argv) -> int:
         raise GraphError(f"--overhead is measured on arm a; leave it out for arm {args.arm}")
     jobs = arm.build_jobs(args.size)
     not_run: list = []
+    if args.jobs:
+        if args.report_now or args.overhead:
+            raise GraphError("--jobs runs part of the graph and writes no report; leave "
+                             "--report-now and --overhead out")
+        part = select_jobs(jobs, args.jobs)
+        res = run_graph(part, work, executor=args.executor, address=address,
+                        num_cpus=args.num_cpus,
+                        progress=None if args.no_progress else sys.stderr)
+        summary = res.summary()
+        print(json.dumps({"work": str(work), "jobs": [j.name for j in part],
+                          "done": summary["done"], "cached": summary["cached"],
+                          "failed": sorted(summary["failed"]),
+                          "wall_s": round(res.wall_s, 1)}))
+        return 1 if summary["failed"] or summary["skipped"] else 0
     if args.report_now:
         jobs, not_run = cached_only(jobs, work)
     progress = None if args.no_progress else sys.stderr
