@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Long runs on rllab's Ant (issue 14), started or resumed in the background, for one task
 # family (FAMILY: direction, the default, or velocity):
-#   oracle lanes: single-task TRPO per grid task (train_experts --preset ant_<FAMILY>_rllab;
-#           resumes from the experts' partial checkpoints, written every 10 TRPO iterations).
-#           direction: one process per direction (+1, -1); velocity: one process training the
-#           13 grid velocities in turn. ORACLES=0 leaves the oracle lanes alone;
+#   oracle lanes: direction: single-task TRPO per direction, one process each (train_experts
+#           --preset ant_direction_rllab; resumes from the experts' partial checkpoints,
+#           written every 10 TRPO iterations); velocity: the reference's oracle, one TRPO
+#           policy with v_goal in its observation (train_maml --preset
+#           ant_velocity_rllab_oracle --out runs/ant_rllab/oracle_velocity; resumes from its
+#           last checkpoint). ORACLES=0 leaves the oracle lanes alone;
 #   MAML lane: one seed of ant_<FAMILY>_rllab meta-training (train_maml; resumes from
 #           checkpoints/last.safetensors, written every iteration);
 #   pretrained lane: with PRETRAIN=1, or once its run directory exists, the 'pretrained'
@@ -28,7 +30,7 @@ cd "$root"
 family=${3:-direction}
 case "$family" in
   direction) default_mb=20; oracle_tasks=("direction=1" "direction=-1") ;;
-  velocity) default_mb=40; oracle_tasks=("all") ;;
+  velocity) default_mb=40; oracle_tasks=("context") ;;
   *) echo "ant_rllab_evidence.sh: unknown FAMILY '$family' (allowed: direction, velocity)" >&2
      exit 2 ;;
 esac
@@ -47,15 +49,21 @@ running() { [ -f "$1" ] && kill -0 "$(cat "$1")" 2>/dev/null; }
 
 if [ "${ORACLES:-1}" != 0 ]; then
   for t in "${oracle_tasks[@]}"; do   # direction: one process each, so both progress
-    if [ "$t" = all ]; then lane=$out/oracle_$family; tasks=(); else
-      lane=$out/oracle_dir${t#direction=}; tasks=(--tasks "$fam[$t]"); fi
+    if [ "$t" = context ]; then lane=$out/oracle_$family; else
+      lane=$out/oracle_dir${t#direction=}; fi
     if running "$lane.pid"; then
       echo "oracle $t: already running (pid $(cat "$lane.pid"))"
       continue
     fi
-    bash scripts/background.sh 15 "$lane.log" "$venv/bin/train_experts" \
-        --family "$fam" --preset "$fam" --cache "$out/experts" "${tasks[@]}" \
-        --no-progress > "$lane.pid"
+    if [ "$t" = context ]; then
+      if [ -f "$lane/checkpoints/last.safetensors" ]; then resume=--resume; else resume=; fi
+      bash scripts/background.sh 15 "$lane.log" "$venv/bin/train_maml" \
+          --preset "${fam}_oracle" --out "$lane" --no-progress $resume > "$lane.pid"
+    else
+      bash scripts/background.sh 15 "$lane.log" "$venv/bin/train_experts" \
+          --family "$fam" --preset "$fam" --cache "$out/experts" --tasks "$fam[$t]" \
+          --no-progress > "$lane.pid"
+    fi
     echo "oracle $t: started (pid $(cat "$lane.pid")), log $lane.log"
   done
 fi
