@@ -59,6 +59,12 @@ def test_full_graph_needs_the_committed_oracle_and_keys_it(tmp_path):
     env = jobs["train/seed0"].inputs["overrides"]["env_kwargs"]
     assert env == {"task_config": {"ant_velocity": {"velocity": [0.0, 1.5]}}}
     assert jobs["finetune/seed0/c00"].inputs["K"] == 3
+    # the amendment of docs/study_design.md (2026-12-25, 08:20 UTC)
+    over = jobs["train/seed0"].inputs["overrides"]
+    assert over["num_iterations"] == 200 and over["eval_interval"] == 0
+    assert jobs["train/seed0"].inputs["preset"] == "ant_velocity_rllab"
+    m = jobs["metric/seed0/ae"].inputs
+    assert (m["source_tasks"], m["source_trajs"], m["metric_config"]) == (20, 5, {"epochs": 50})
     b.write_bytes(b"changed")
     job = next(j for j in arm_b.build_jobs("full", oracle=b) if j.name == "oracle")
     b.write_bytes(b"changed again")

@@ -75,7 +75,7 @@ _TINY = {"horizon": 20, "trajs_per_task": 3, "meta_batch_size": 2, "num_iteratio
 SIZES = {
     "full": {"n_targets": 40, "seeds": [0, 1, 2], "K": 3, "trajs": 20,
              "step_sizes": [0.1, 0.05],
-             "train_overrides": {"eval_interval": 0, "num_iterations": 300,
+             "train_overrides": {"eval_interval": 0, "num_iterations": 200,
                                  "checkpoint_interval": 25, "env_kwargs": TRAIN_ENV},
              "oracle": "checkpoint", "chunk": 10, "source_tasks": 20, "source_trajs": 5,
              "metric_config": {"epochs": 50}, "n_boot": 10_000, "n_perm": 10_000},
