@@ -629,6 +629,11 @@ VELOCITY_NOTES = [
     "single-task TRPO on a 0.25 m/s grid, is the per-task alternative; not run.)",
     "- MuJoCo >= 2 cannot reproduce the reference's MuJoCo 1.31 contacts exactly "
     "(`mjcf/ant_rllab.xml` documents the approximation).",
+    "- Random-init row: `adapt_maml --checkpoint <MAML checkpoint> --random --family "
+    "ant_velocity_rllab --tasks 40 --trajs 20 --steps 3 --step-sizes 0.1 0.05 --out <dir>`, "
+    "its adapt.json and adapt.md in `protocol/` (the same command measured the MAML rows of "
+    "the checkpoint it was given, `protocol/adapt.md`; the table's MAML row is the trainer's "
+    "own evaluation).",
     "- Runs: `bash scripts/ant_rllab_evidence.sh 40 SEED velocity` (`ORACLES=0` leaves the "
     "oracle lane alone). Resume in a fresh checkout: `.venv/bin/python "
     "scripts/ant_rllab_collect.py --family velocity --restore`, then the same command.", ""]

@@ -126,6 +126,31 @@ def test_random_init_is_seeded(runs):
     assert not np.allclose(a["random"].returns, c["random"].returns)
 
 
+def test_row_step_sizes_change_only_their_row(runs, capsys):
+    """The reference's test protocol steps each row with its own size (MAML 0.1, pretrained
+    0.2, random 1.0): a per-row override changes that row and nothing else."""
+    kw = dict(random_init=True, pretrained=runs["pre"], num_tasks=2, num_steps=1,
+              trajs_per_task=2, seed=5)
+    base = run_protocol(runs["maml"], **kw)
+    same = run_protocol(runs["maml"], method_step_sizes={"random": (0.1, 0.05)}, **kw)
+    big = run_protocol(runs["maml"], method_step_sizes={"random": (1.0, 0.5)}, **kw)
+    np.testing.assert_array_equal(base["random"].returns, same["random"].returns)
+    np.testing.assert_array_equal(base["maml"].returns, big["maml"].returns)
+    np.testing.assert_array_equal(base["pretrained"].returns, big["pretrained"].returns)
+    np.testing.assert_array_equal(base["random"].returns[0], big["random"].returns[0])
+    assert not np.allclose(base["random"].returns[1], big["random"].returns[1])
+    assert big.settings["method_step_sizes"] == {"random": [1.0, 0.5]}
+    assert any("per-row step sizes" in n for n in big.notes)
+    with pytest.raises(ValueError, match="unknown row 'oracle'"):
+        run_protocol(runs["maml"], method_step_sizes={"oracle": (0.1,)}, **kw)
+    with pytest.raises(ValueError, match="step sizes of row 'random'"):
+        run_protocol(runs["maml"], method_step_sizes={"random": (-1.0,)}, **kw)
+    rc, err = _run_cli(capsys, "--checkpoint", str(runs["maml"]), "--row-step-sizes", "random")
+    assert rc == 2 and "ROW=S" in err and "\n" not in err.strip()
+    rc, err = _run_cli(capsys, "--checkpoint", str(runs["maml"]), "--reference-protocol")
+    assert rc == 2 and "no reference protocol for family 'point_goal'" in err
+
+
 def test_zero_steps_and_explicit_tasks(runs):
     tasks = [Task.make("point_goal", goal=(0.1, 0.1)), Task.make("point_goal", goal=(-0.2, 0))]
     res = run_protocol(runs["maml"], tasks=tasks, num_steps=0, trajs_per_task=2)

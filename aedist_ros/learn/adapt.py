@@ -412,6 +412,27 @@ def _learned_mean(inner_lr) -> Optional[float]:
     return float(torch.cat([a.reshape(-1) for a in inner_lr.values()]).mean())
 
 
+#: The reference's test protocol (cbfinn/maml_rl maml_examples/test_maml_ant.py and
+#: test_maml_ant_direc.py): trajectories per step and, per row, the first step size and the
+#: later ones (rllab VPG with init_learning_rate s, then the optimizer's learning_rate: 0.5 s
+#: for velocity, 0.01 s for direction). The MAML row uses 0.1, pretrained 0.2, random 1.0.
+REFERENCE_STEP_SIZES = {
+    "ant_velocity_rllab": {"trajs": 20, "maml": (0.1, 0.05), "pretrained": (0.2, 0.1),
+                           "random": (1.0, 0.5)},
+    "ant_direction_rllab": {"trajs": 40, "maml": (0.1, 0.001), "pretrained": (0.2, 0.002),
+                            "random": (1.0, 0.01)},
+}
+
+
+def _check_step_sizes(what: str, v) -> tuple:
+    v = tuple(v)
+    if not v or any(not isinstance(a, (int, float)) or isinstance(a, bool)
+                    or not math.isfinite(a) or a < 0 for a in v):
+        raise ValueError(f"{what} must be a non-empty list of finite numbers >= 0, got "
+                         f"{list(v)!r}")
+    return v
+
+
 def _row_name(cfg: MAMLConfig) -> str:
     return "pretrained" if cfg.algo == "pretrain" else "maml"
 
@@ -423,7 +444,9 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
                  step_sizes: Sequence[float] = (0.1, 0.05), seed: int = 0,
                  tasks: Optional[Sequence[Task]] = None, horizon: Optional[int] = None,
                  max_envs: Optional[int] = None, oracle_steps: int = 0,
-                 inner_params: Optional[str] = None, progress: bool = False) -> ProtocolResult:
+                 inner_params: Optional[str] = None, progress: bool = False,
+                 method_step_sizes: Optional[Mapping[str, Sequence[float]]] = None
+                 ) -> ProtocolResult:
     """Run the adaptation protocol for every requested starting point.
 
     Parameters
@@ -448,6 +471,10 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
         Adaptation steps (>= 0) and their step sizes (the last one repeats). A main checkpoint
         that learned its step size (Meta-SGD, ``learn_inner_lr``) steps with that one in its
         row instead (settings ``main_learned_step_size_mean``); the other rows use these.
+    method_step_sizes:
+        Step sizes of single rows, overriding ``step_sizes`` there: ``{"random": (1.0, 0.5),
+        "pretrained": (0.2, 0.1)}`` is the reference's velocity test protocol
+        (:data:`REFERENCE_STEP_SIZES`); keys ``maml``, ``pretrained``, ``random``.
     trajs_per_task:
         Trajectories per task and step.
     seed:
@@ -470,11 +497,13 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
     seed = _check_int("seed", seed, 0)
     if tasks is None:
         num_tasks = _check_int("num_tasks", num_tasks, 1)
-    step_sizes = tuple(step_sizes)
-    if not step_sizes or any(not isinstance(a, (int, float)) or isinstance(a, bool)
-                             or not math.isfinite(a) or a < 0 for a in step_sizes):
-        raise ValueError(f"step_sizes must be a non-empty list of finite numbers >= 0, got "
-                         f"{list(step_sizes)!r}")
+    step_sizes = _check_step_sizes("step_sizes", step_sizes)
+    per_row = {}
+    for k, v in (method_step_sizes or {}).items():
+        if k not in ("maml", "pretrained", "random"):
+            raise ValueError(f"method_step_sizes: unknown row {k!r}; allowed: maml, "
+                             "pretrained, random")
+        per_row[k] = _check_step_sizes(f"step sizes of row {k!r}", v)
     if family is not None and family not in FAMILIES:
         raise ValueError(f"unknown task family {family!r}; allowed: "
                          f"{', '.join(sorted(FAMILIES))}")
@@ -491,6 +520,10 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
         (_row_name(cfg), main_policy, str(checkpoint),
          {"algo": cfg.algo, "state": main_ckpt.state})]
     notes: list[str] = []
+    if per_row:
+        notes.append("per-row step sizes (the last repeats): " + "; ".join(
+            f"{k} {', '.join(f'{x:g}' for x in v)}" for k, v in per_row.items())
+            + f"; other rows {', '.join(f'{x:g}' for x in step_sizes)}")
     if pretrained is not None:
         p_policy, p_cfg, p_ckpt = _load_run_checkpoint(pretrained, "pretrained")
         if p_cfg.family != family:
@@ -558,7 +591,7 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
             sampler.rng = make_rng(rollout_seed)
             # a Meta-SGD checkpoint (the main one) steps with the step size it learned
             sizes = (main_ckpt.inner_lr,) if name == starts[0][0] and main_ckpt.inner_lr \
-                and inner_params == cfg.inner_params else step_sizes
+                and inner_params == cfg.inner_params else per_row.get(name, step_sizes)
             r, sd, st = adaptation_returns(pol, sampler, tasks, num_steps, sizes,
                                            inner_params=inner_params)
             methods[name] = MethodResult(name, src, r, sd, st, info=info)
@@ -599,6 +632,7 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
                 "experts": None if library is None else str(library.root),
                 "test_task_stream": f"SeedSequence([{TEST_TASK_STREAM:#x}, {seed}])",
                 "rollout_seed": rollout_seed, "random_init_seed": random_seed,
+                "method_step_sizes": {k: list(v) for k, v in per_row.items()},
                 "oracle_steps": oracle_steps, "gamma": cfg.gamma, "gae_lambda": cfg.gae_lambda,
                 "baseline_reg": cfg.baseline_reg, "env_kwargs": cfg.env_kwargs,
                 "normalize_advantages": cfg.normalize_advantages,
@@ -634,6 +668,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trajs", type=int, default=20, help="trajectories per task and step")
     p.add_argument("--step-sizes", type=float, nargs="+", default=[0.1, 0.05],
                    help="VPG step sizes (the last repeats)")
+    p.add_argument("--row-step-sizes", action="append", default=[], metavar="ROW=S[,S...]",
+                   help="step sizes of one row (maml, pretrained, random), overriding "
+                        "--step-sizes there, e.g. random=1.0,0.5 (repeatable)")
+    p.add_argument("--reference-protocol", action="store_true",
+                   help="the reference's test protocol for the rllab Ant families: its "
+                        "trajectories per step and per-row step sizes (MAML 0.1, pretrained "
+                        "0.2, random 1.0 first; REFERENCE_STEP_SIZES)")
     p.add_argument("--seed", type=int, default=0, help="protocol seed")
     p.add_argument("--horizon", type=int, help="override the checkpoint's horizon")
     p.add_argument("--max-envs", type=int, help="at most this many environments at once")
@@ -647,6 +688,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--quiet", action="store_true", help="no per-method progress lines")
     return p
+
+
+def _row_step_sizes(args) -> dict:
+    """``--row-step-sizes maml=0.1,0.05`` entries as ``{row: (0.1, 0.05)}``."""
+    out = {}
+    for item in args.row_step_sizes:
+        key, sep, val = item.partition("=")
+        try:
+            sizes = tuple(float(x) for x in val.split(","))
+        except ValueError:
+            sizes = ()
+        if not sep or not sizes:
+            raise ValueError(f"--row-step-sizes {item!r} is not ROW=S[,S...] (for example "
+                             "random=1.0,0.5)")
+        out[key.strip()] = sizes
+    return out
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -667,10 +724,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             else:
                 experts = ExpertLibrary.open(args.experts, fam, args.expert_config,
                                              train_missing=args.train_experts)
+        rows, trajs, sizes = _row_step_sizes(args), args.trajs, args.step_sizes
+        if args.reference_protocol:
+            fam = args.family or _load_run_checkpoint(args.checkpoint, "main")[1].family
+            if fam not in REFERENCE_STEP_SIZES:
+                raise ValueError(f"--reference-protocol: no reference protocol for family "
+                                 f"{fam!r}; allowed: {', '.join(REFERENCE_STEP_SIZES)}")
+            ref = REFERENCE_STEP_SIZES[fam]
+            trajs, sizes = ref["trajs"], list(ref["maml"])
+            rows = {**{k: ref[k] for k in ("maml", "pretrained", "random")}, **rows}
         res = run_protocol(args.checkpoint, pretrained=args.pretrained,
                            random_init=args.random, experts=experts, family=args.family,
                            num_tasks=args.tasks, num_steps=args.steps,
-                           trajs_per_task=args.trajs, step_sizes=args.step_sizes,
+                           trajs_per_task=trajs, step_sizes=sizes, method_step_sizes=rows,
                            seed=args.seed, horizon=args.horizon, max_envs=args.max_envs,
                            oracle_steps=args.oracle_steps, inner_params=args.inner_params,
                            progress=not args.quiet)
