@@ -371,6 +371,13 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict,
             random = [float(x) for x in rows["random"]]
             random_note = ("random: protocol/adapt.json (adapt_maml --random, 40 held-out "
                            "tasks x 20 trajectories, step sizes 0.1 then 0.05)")
+    ref_proto = reference_protocol(OUT / "protocol_reference" / "adapt.json")
+    if ref_proto and "random" in ref_proto["rows"]:   # measured as the reference measured it
+        random = ref_proto["rows"]["random"]
+        random_note = ("random: protocol_reference/adapt.json (adapt_maml --random "
+                       "--reference-protocol: the reference's test protocol, random init "
+                       f"step sizes {ref_proto['row_step_sizes'].get('random')}, "
+                       f"{ref_proto['trajs']} trajectories)")
     oracle = mean(r["expert_return"] for r in oracles) if oracles and all(
         r["expert_return"] is not None for r in oracles) else None
     return {
@@ -398,8 +405,21 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict,
         "pretrained_budget": {"iterations": sum(r["iterations"] for r in pretrain),
                               "env_steps": sum(r["env_steps"] for r in pretrain),
                               "wall_s": round(sum(r["wall_s"] for r in pretrain), 1)},
-        "reference": REF, "targets": TARGETS,
+        "reference": REF, "targets": TARGETS, "protocol_reference": ref_proto,
     }
+
+
+def reference_protocol(path: Path) -> Optional[dict]:
+    """An ``adapt_maml --reference-protocol`` run (its adapt.json): rows, checkpoint iteration,
+    trajectories and per-row step sizes; None when not run."""
+    if not path.is_file():
+        return None
+    doc = json.loads(path.read_text())
+    st = (doc["methods"].get("maml") or {}).get("info", {}).get("state", {})
+    return {"source": _rel(path), "iteration": st.get("iteration"),
+            "trajs": doc["trajs_per_task"], "num_tasks": doc["num_tasks"],
+            "row_step_sizes": doc["settings"].get("method_step_sizes", {}),
+            "rows": {r["method"]: [float(x) for x in r["mean"]] for r in doc["table"]}}
 
 
 def _stalled_text(seeds: list[dict]) -> str:
@@ -523,6 +543,12 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
         lines.append(f"| ours {name} | " + " | ".join(_f(x) for x in p[key]) + " |")
     lines.append(f"| reference oracle | {_f(REF['oracle'])} | | | |")
     lines.append(f"| ours oracle | {_f(p['oracle'])} | | | |")
+    rp = s.get("protocol_reference")
+    if rp:
+        for key, name in (("maml", "MAML"), ("pretrained", "pretrained")):
+            if key in rp["rows"]:
+                lines.append(f"| ours {name}, the reference's test protocol | "
+                             + " | ".join(_f(x) for x in rp["rows"][key]) + " |")
     pr = s.get("protocol_runs", {})
     lines += [""] if not any(pr.values()) else ["", "Ours MAML / pretrained: " + "; ".join(
         f"{k} seed(s) {', '.join(str(r['seed']) for r in v)} at iteration "
@@ -531,6 +557,18 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
     for r in s.get("per_seed", []):
         lines.append(f"- {r['run']}, latest evaluation (iteration {r['iteration']}): "
                      + " / ".join(_f(x) for x in r["returns"]))
+    if rp:
+        lines += ["", f"The reference's test protocol (`{rp['source']}`; cbfinn/maml_rl "
+                  "test_maml_ant*.py, `adapt_maml --reference-protocol`): "
+                  f"{rp['num_tasks']} held-out tasks, {rp['trajs']} trajectories per step, "
+                  "per row the step sizes " + "; ".join(
+                      f"{k} {', '.join(f'{x:g}' for x in v)}"
+                      for k, v in rp["row_step_sizes"].items())
+                  + f" (first, then later steps); the MAML checkpoint of iteration "
+                  f"{rp['iteration']}. Our trainer's evaluation (the 'ours MAML' row) steps "
+                  "every row with 0.1 then 0.05 and 20 trajectories; the reference stepped "
+                  "its random init with 1.0 and its pretrained policy with 0.2, so the "
+                  "'ours random init' row is the reference protocol's."]
     lines += ["", ("Targets (issue 14): oracle >= 450, MAML after one step >= 400 with 0 "
                    "steps <= 20. " if TARGETS else "Issue 14 sets no figure for this family; "
                    "the reference's rows are beside ours. ") + "'-': not measured yet.", "",
