@@ -27,5 +27,7 @@ eval_interval: 25             # evaluate 0-3 adaptation steps every 25 meta-iter
 eval_num_tasks: 40            # held-out test tasks (reference: 40)
 eval_trajs_per_task: 20       # trajectories per test task and step
 eval_inner_steps: 3           # report after 0..3 steps (reference table)
-eval_step_sizes: [0.1, 0.05]  # 0.1 first, then 0.05 (reference test protocol)
+# (the reference's own direction test used 40 trajectories and 0.1, then 0.001 per step:
+# adapt_maml --reference-protocol measures that; results/maml_ant_direction_rllab)
+eval_step_sizes: [0.1, 0.05]  # 0.1 first, then 0.05 (the reference's velocity test protocol)
 checkpoint_interval: 25       # iter_NNNNNN checkpoints (last and best every iteration)
