@@ -53,6 +53,17 @@ def test_maml_smoke_on_rllab_ant(tmp_path):
     rows = tr.train()
     assert len(rows) == 2 and tr.policy.obs_dim == 125
     assert (tmp_path / "checkpoints" / "last.safetensors").is_file()
+    # the reference's test protocol on it: 40 trajectories, per-row step sizes
+    import json
+    from aedist_ros.learn.adapt import REFERENCE_STEP_SIZES, main as adapt_main
+    out = tmp_path / "proto"
+    assert adapt_main(["--checkpoint", str(tmp_path / "checkpoints" / "last.safetensors"),
+                       "--random", "--reference-protocol", "--tasks", "2", "--steps", "1",
+                       "--out", str(out), "--quiet"]) == 0
+    doc = json.loads((out / "adapt.json").read_text())
+    ref = REFERENCE_STEP_SIZES["ant_direction_rllab"]
+    assert doc["trajs_per_task"] == 40 and doc["step_sizes"] == [0.1, 0.001]
+    assert doc["settings"]["method_step_sizes"]["random"] == list(ref["random"]) == [1.0, 0.01]
 
 
 def test_checks_script_smoke():
