@@ -54,28 +54,38 @@ def policy_for(env, seed: int) -> GaussianMLPPolicy:
                              (100, 100), "relu", 1.0)
 
 
-def paired_random_return(seed: int, episodes: int, horizon: int = 200) -> dict:
-    """Direction-averaged step-0 return of the seed-``seed`` initial policy (paired estimate)."""
-    env = AntRllabEnv(FAMILY, task=Task.make(FAMILY, direction=1.0), seed=seed,
-                      horizon=horizon)
+def _random_episodes(env, seed: int, episodes: int, horizon: int, step_terms) -> tuple:
+    """``episodes`` episodes of the seed-``seed`` initial policy on ``env`` (reset seeds
+    ``seed * 10000 + episode``); ``step_terms(reward, info)`` gives each step's values, summed
+    per episode. Returns ``(sums (episodes, k), lengths)``."""
     policy = policy_for(env, seed)
     rng = np.random.default_rng(seed)
-    rets, lens, fwd = [], [], []
+    sums, lens = [], []
     for ep in range(episodes):
         obs, _ = env.reset(seed=seed * 10_000 + ep)
-        other, forward, t = 0.0, 0.0, 0
+        total, t = None, 0
         for t in range(horizon):
             with torch.no_grad():
                 mean, log_std = policy.mean_log_std(torch.as_tensor(obs, dtype=policy.dtype))
             std = np.exp(log_std.detach().numpy())
             obs, r, term, trunc, info = env.step(mean.numpy() + std * rng.standard_normal(8))
-            forward += info["reward_forward"]
-            other += r - info["reward_forward"]
+            terms = step_terms(r, info)
+            total = list(terms) if total is None else [a + b for a, b in zip(total, terms)]
             if term or trunc:
                 break
-        rets.append(other)   # (return under +1 + return under -1) / 2
+        sums.append(total)
         lens.append(t + 1)
-        fwd.append(forward)
+    return np.asarray(sums, dtype=float), lens
+
+
+def paired_random_return(seed: int, episodes: int, horizon: int = 200) -> dict:
+    """Direction-averaged step-0 return of the seed-``seed`` initial policy (paired estimate)."""
+    env = AntRllabEnv(FAMILY, task=Task.make(FAMILY, direction=1.0), seed=seed,
+                      horizon=horizon)
+    sums, lens = _random_episodes(
+        env, seed, episodes, horizon,
+        lambda r, info: (r - info["reward_forward"], info["reward_forward"]))
+    rets, fwd = sums[:, 0], sums[:, 1]   # (return under +1 + return under -1) / 2; forward
     return {"seed": seed, "episodes": episodes, "direction_averaged_return": float(np.mean(rets)),
             "mean_length": float(np.mean(lens)),
             "forward_return_std": float(np.std(fwd))}
@@ -96,26 +106,15 @@ def paired_velocity_random_return(seed: int, episodes: int, horizon: int = 200) 
     each step's ``-|v_x - v_goal|`` replaced by its expectation over v_goal ~ U(0, 3)."""
     env = AntRllabEnv(VELOCITY_FAMILY, task=Task.make(VELOCITY_FAMILY, velocity=0.0),
                       seed=seed, horizon=horizon)
-    policy = policy_for(env, seed)
-    rng = np.random.default_rng(seed)
-    rets, lens = [], []
-    for ep in range(episodes):
-        obs, _ = env.reset(seed=seed * 10_000 + ep)
-        ret, t = 0.0, 0
-        for t in range(horizon):
-            with torch.no_grad():
-                mean, log_std = policy.mean_log_std(torch.as_tensor(obs, dtype=policy.dtype))
-            std = np.exp(log_std.detach().numpy())
-            obs, r, term, trunc, info = env.step(mean.numpy() + std * rng.standard_normal(8))
-            v = -info["reward_velocity_error"]           # |v_x - 0| = |v_x| under goal 0
-            vx = float(env._data.subtree_linvel[env._torso, 0])  # the COM velocity
-            assert abs(abs(vx) - v) < 1e-9
-            ret += r - info["reward_velocity_error"] - expected_velocity_error(vx)
-            if term or trunc:
-                break
-        rets.append(ret)
-        lens.append(t + 1)
-    return {"seed": seed, "episodes": episodes, "goal_averaged_return": float(np.mean(rets)),
+
+    def goal_averaged(r, info):
+        v = -info["reward_velocity_error"]           # |v_x - 0| = |v_x| under goal 0
+        vx = float(env._data.subtree_linvel[env._torso, 0])  # the COM velocity
+        assert abs(abs(vx) - v) < 1e-9
+        return (r - info["reward_velocity_error"] - expected_velocity_error(vx),)
+    sums, lens = _random_episodes(env, seed, episodes, horizon, goal_averaged)
+    return {"seed": seed, "episodes": episodes,
+            "goal_averaged_return": float(np.mean(sums[:, 0])),
             "mean_length": float(np.mean(lens))}
 
 

@@ -102,24 +102,15 @@ ORACLE_EVAL_TASKS, ORACLE_EVAL_TRAJS = 40, 20
 
 def collect_context_oracle(runs: Path) -> list[dict]:
     """Copy the contextual oracle's resumable state and curve to ``OUT/oracle``; evaluate its
-    best policy on the 40 held-out tasks (20 trajectories each, sampled and mean action),
+    last policy on the 40 held-out tasks (20 trajectories each, sampled and mean action),
     re-evaluated only when the checkpoint changed. One row in collect_oracles' format."""
     name = CONTEXT_ORACLE_RUN.get(NAME)
     run = runs / name if name else None
     if run is None or not (run / "curve.csv").is_file():
         return []
     dst = OUT / "oracle"
-    (dst / "checkpoints").mkdir(parents=True, exist_ok=True)
-    for f in RUN_FILES:
-        if (run / f).is_file():
-            shutil.copy2(run / f, dst / f)
-    for f in ("last.safetensors", "best.safetensors"):
-        if (run / "checkpoints" / f).is_file():
-            shutil.copy2(run / "checkpoints" / f, dst / "checkpoints" / f)
-    with open(run / "curve.csv") as f:
-        curve = [_num(r["pre_return"]) for r in csv.DictReader(f)]
-    with open(run / "curve.csv") as f:
-        last = list(csv.DictReader(f))[-1]
+    rows = copy_run(run, dst)
+    curve, last = [_num(r["pre_return"]) for r in rows], rows[-1]
     cfg = json.loads((run / "config.json").read_text())
     # the last policy, not the best training iteration's: each iteration's return is over 10
     # random target velocities, so the 'best' one is mostly the luckiest draw
@@ -258,6 +249,20 @@ def _plot_maml(curve: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def copy_run(run: Path, dst: Path) -> list[dict]:
+    """Copy a train_maml run's small files (RUN_FILES, the last and best checkpoints) from
+    ``run`` to ``dst``; return its curve.csv rows."""
+    (dst / "checkpoints").mkdir(parents=True, exist_ok=True)
+    for name in RUN_FILES:
+        if (run / name).is_file():
+            shutil.copy2(run / name, dst / name)
+    for name in ("last.safetensors", "best.safetensors"):
+        if (run / "checkpoints" / name).is_file():
+            shutil.copy2(run / "checkpoints" / name, dst / "checkpoints" / name)
+    with open(run / "curve.csv") as f:
+        return list(csv.DictReader(f))
+
+
 def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
     """Copy every run's (MAML, or with kind 'pretrain' the pretrained baseline's) resumable
     state and curves; one row per run."""
@@ -267,15 +272,7 @@ def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
         if not run.is_dir() or not (run / "curve.csv").is_file():
             continue
         dst = OUT / run.name.replace(src_prefix, dst_prefix)
-        (dst / "checkpoints").mkdir(parents=True, exist_ok=True)
-        for name in RUN_FILES:
-            if (run / name).is_file():
-                shutil.copy2(run / name, dst / name)
-        for name in ("last.safetensors", "best.safetensors"):
-            if (run / "checkpoints" / name).is_file():
-                shutil.copy2(run / "checkpoints" / name, dst / "checkpoints" / name)
-        with open(run / "curve.csv") as f:
-            curve = list(csv.DictReader(f))
+        curve = copy_run(run, dst)
         _plot_maml(curve, dst / "curve.png", run.name)
         cfg = json.loads((run / "config.json").read_text())
         evals = []

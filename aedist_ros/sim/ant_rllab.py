@@ -182,11 +182,13 @@ class AntRllabEnv(TaskEnv):
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / self.dt))}
         self._renderer = None
         self.task_in_observation = False
+        self._n_task_obs = 0    # task values appended to the observation
         super().__init__(family=family, task=task)
         if task_in_observation:   # the reference's oracle envs: the task joins the observation
             self.task_in_observation = True
             names = TASK_OBS_NAMES[base_family(self.family)]
             self.obs_names = self.obs_names + names
+            self._n_task_obs = len(names)
             self._obs_len += len(names)
             self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self._obs_len,),
                                                 dtype=np.float64)
@@ -247,7 +249,7 @@ class AntRllabEnv(TaskEnv):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(m.nu,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(names),),
                                             dtype=np.float64)
-        self._obs_len = self._base_obs_len = len(names)
+        self._obs_len = len(names)
 
     # -- tasks: the project's Ant families' sampling and validation, under the rllab names ----
     def _sample_task(self, rng: np.random.Generator) -> Task:
@@ -257,7 +259,7 @@ class AntRllabEnv(TaskEnv):
     def _apply_task(self, task: Task) -> None:
         shim = _FamilyShim(base_family(task.family), self.task_config)
         ant.AntEnv._apply_task(shim, Task(shim.family, task.params))  # validates (ValueError)
-        n = self._obs_len - self._base_obs_len
+        n = self._n_task_obs
         if self.task_in_observation and len(TASK_OBS_NAMES[shim.family]) != n:
             raise ValueError(f"task {task.name!r} has {len(TASK_OBS_NAMES[shim.family])} "
                              f"parameter(s), but with task_in_observation this env's "
@@ -292,7 +294,7 @@ class AntRllabEnv(TaskEnv):
         d = self._data
         _clip(self._cfrc, -1.0, 1.0, out=self._cbuf)
         if self.task_in_observation:
-            task = (self._p0, self._p1)[:self._obs_len - self._base_obs_len]
+            task = (self._p0, self._p1)[:self._n_task_obs]
             return np.concatenate((d.qpos, d.qvel, self._cbuf, d.xmat[self._torso],
                                    d.subtree_com[self._torso], task))
         return np.concatenate((d.qpos, d.qvel, self._cbuf, d.xmat[self._torso],

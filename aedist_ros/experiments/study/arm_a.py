@@ -399,34 +399,47 @@ def build_jobs(size: str = "full") -> list:
     if size not in SIZES:
         raise ValueError(f"unknown size {size!r}; allowed: {', '.join(SIZES)}")
     z = SIZES[size]
-    targets = make_targets(z["n_inside"], z["n_outside"])
-    jobs = []
-    stats_deps = []
+    return task_list_jobs(
+        HERE, size, z, make_targets(z["n_inside"], z["n_outside"]),
+        lambda s: (f"{HERE}:train_job", {"version": TRAIN_VERSION, "preset": "point_goal",
+                                         "seed": s, "overrides": z["train_overrides"]}),
+        version=VERSION, target_key="goals", metric_config={"epochs": z["metric_epochs"]})
+
+
+def task_list_jobs(here: str, size: str, z: Mapping[str, Any], targets: list, train,
+                   *, version: int, target_key: str, metric_config: Mapping[str, Any],
+                   deps: tuple = ()) -> list:
+    """The job graph of an arm whose targets are a task list (arms A and B): per seed of
+    ``z`` a ``train/seed{s}`` job (``train(s)`` gives its function and inputs), fine-tuning
+    jobs over chunks of ``z["chunk"]`` targets (their tasks under ``target_key``) and one
+    metric job per kind, all of them ``here``'s ``finetune_job`` / ``metric_job`` and also
+    depending on ``deps``; then ``here``'s ``stats_job`` on whatever finished."""
+    jobs, stats_deps = [], []
     for s in z["seeds"]:
-        train = f"train/seed{s}"
-        jobs.append(Job(train, f"{HERE}:train_job",
-                        {"version": TRAIN_VERSION, "preset": "point_goal", "seed": s,
-                         "overrides": z["train_overrides"]}))
-        common = {"version": VERSION, "seed": s, "train": train, "K": z["K"],
+        train_name = f"train/seed{s}"
+        func, inputs = train(s)
+        jobs.append(Job(train_name, func, inputs))
+        common = {"version": version, "seed": s, "train": train_name, "K": z["K"],
                   "trajs": z["trajs"], "step_sizes": z["step_sizes"]}
         for c, start in enumerate(range(0, len(targets), z["chunk"])):
             idx = list(range(start, min(len(targets), start + z["chunk"])))
             name = f"finetune/seed{s}/c{c:02d}"
-            jobs.append(Job(name, f"{HERE}:finetune_job",
+            jobs.append(Job(name, f"{here}:finetune_job",
                             dict(common, chunk=c, indices=idx,
-                                 goals=[targets[i] for i in idx]), deps=(train,)))
+                                 **{target_key: [targets[i] for i in idx]}),
+                            deps=(train_name, *deps)))
             stats_deps.append(name)
         for kind in METRIC_KINDS:
             name = f"metric/seed{s}/{kind}"
-            jobs.append(Job(name, f"{HERE}:metric_job",
+            jobs.append(Job(name, f"{here}:metric_job",
                             dict(common, kind=kind, targets=targets, chunk_size=z["chunk"],
                                  source_tasks=z["source_tasks"],
                                  source_trajs=z["source_trajs"],
-                                 metric_config={"epochs": z["metric_epochs"]}),
-                            deps=(train,)))
+                                 metric_config=metric_config),
+                            deps=(train_name, *deps)))
             stats_deps.append(name)
-    jobs.append(Job("stats", f"{HERE}:stats_job",
-                    {"version": VERSION, "size": size, "targets": targets,
+    jobs.append(Job("stats", f"{here}:stats_job",
+                    {"version": version, "size": size, "targets": targets,
                      "seeds": z["seeds"], "kinds": list(METRIC_KINDS), "K": z["K"],
                      "chunk_size": z["chunk"],
                      "n_boot": z["n_boot"], "n_perm": z["n_perm"]},

@@ -39,6 +39,7 @@ rollouts on the target), ``positions`` / ``oracle_positions`` (with absolute x, 
 """
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -138,7 +139,9 @@ def oracle_rollouts(oracle: Mapping[str, Any], velocities, trajs: int, seed: int
 
 
 # -- tuples ----------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=1)
 def _obs_names() -> tuple:
+    """rllab Ant's observation names (one env built per process, not one per tuple set)."""
     from aedist_ros.sim.ant_rllab import AntRllabEnv
     env = AntRllabEnv(FAMILY, seed=0)
     try:
@@ -262,39 +265,14 @@ def build_jobs(size: str = "full", oracle: Path = ORACLE_CHECKPOINT) -> list:
     if size not in SIZES:
         raise GraphError(f"unknown size {size!r}; allowed: {', '.join(SIZES)}")
     z = SIZES[size]
-    targets = make_targets(z["n_targets"])
-    jobs = [Job("oracle", f"{HERE}:oracle_job", oracle_inputs(z, oracle))]
-    stats_deps = []
-    for s in z["seeds"]:
-        train = f"train/seed{s}"
-        jobs.append(Job(train, "aedist_ros.experiments.study.arm_a:train_job",
-                        {"version": TRAIN_VERSION, "arm": "b", "preset": FAMILY, "seed": s,
-                         "overrides": z["train_overrides"]}))
-        common = {"version": VERSION, "seed": s, "train": train, "K": z["K"],
-                  "trajs": z["trajs"], "step_sizes": z["step_sizes"]}
-        for c, start in enumerate(range(0, len(targets), z["chunk"])):
-            idx = list(range(start, min(len(targets), start + z["chunk"])))
-            name = f"finetune/seed{s}/c{c:02d}"
-            jobs.append(Job(name, f"{HERE}:finetune_job",
-                            dict(common, chunk=c, indices=idx,
-                                 velocities=[targets[i] for i in idx]),
-                            deps=(train, "oracle")))
-            stats_deps.append(name)
-        for kind in METRIC_KINDS:
-            name = f"metric/seed{s}/{kind}"
-            jobs.append(Job(name, f"{HERE}:metric_job",
-                            dict(common, kind=kind, targets=targets, chunk_size=z["chunk"],
-                                 source_tasks=z["source_tasks"],
-                                 source_trajs=z["source_trajs"],
-                                 metric_config=z["metric_config"]),
-                            deps=(train, "oracle")))
-            stats_deps.append(name)
-    jobs.append(Job("stats", f"{HERE}:stats_job",
-                    {"version": VERSION, "size": size, "targets": targets,
-                     "seeds": z["seeds"], "kinds": list(METRIC_KINDS), "K": z["K"],
-                     "chunk_size": z["chunk"], "n_boot": z["n_boot"], "n_perm": z["n_perm"]},
-                    deps=tuple(stats_deps), needs_all=False))
-    return jobs
+    oracle_job = Job("oracle", f"{HERE}:oracle_job", oracle_inputs(z, oracle))
+    return [oracle_job] + arm_a.task_list_jobs(
+        HERE, size, z, make_targets(z["n_targets"]),
+        lambda s: ("aedist_ros.experiments.study.arm_a:train_job",
+                   {"version": TRAIN_VERSION, "arm": "b", "preset": FAMILY, "seed": s,
+                    "overrides": z["train_overrides"]}),
+        version=VERSION, target_key="velocities", metric_config=z["metric_config"],
+        deps=("oracle",))
 
 
 def markdown(doc: Mapping[str, Any]) -> str:
