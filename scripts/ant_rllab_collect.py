@@ -284,7 +284,8 @@ def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
                  if last and f"return_step{j}" in last] if last else None
         rows.append({"run": _rel(dst), "seed": cfg["seed"],
                      "meta_batch_size": cfg["meta_batch_size"],
-                     "trajs_per_task": cfg["trajs_per_task"], "iterations": len(curve),
+                     "trajs_per_task": cfg["trajs_per_task"],
+                     "fill_steps": bool(cfg.get("fill_steps", False)), "iterations": len(curve),
                      "env_steps": int(float(curve[-1]["env_steps"])) if curve else 0,
                      "wall_s": float(curve[-1]["wall_time"]) if curve else 0.0,
                      "pre_return_first": _num(curve[0]["pre_return"]) if curve else None,
@@ -554,6 +555,17 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
     for r in s.get("per_seed", []):
         lines.append(f"- {r['run']}, latest evaluation (iteration {r['iteration']}): "
                      + " / ".join(_f(x) for x in r["returns"]))
+    for d in sorted(OUT.glob("trajectory_batches_*")):
+        with open(d / "curve.csv") as f:
+            n_its = sum(1 for _ in csv.DictReader(f))
+        ev = []
+        if (d / "eval.csv").is_file():
+            with open(d / "eval.csv") as f:
+                ev = list(csv.DictReader(f))
+        lines.append(f"- {_rel(d)} (stopped, not averaged in): the same preset with "
+                     f"trajectory batches, {n_its} meta-iterations; its evaluations " + "; ".join(
+                         f"{int(e['iteration'])}: " + " / ".join(
+                             _f(float(e[f'return_step{j}'])) for j in range(4)) for e in ev))
     if rp:
         lines += ["", f"The reference's test protocol (`{rp['source']}`; cbfinn/maml_rl "
                   "test_maml_ant*.py, `adapt_maml --reference-protocol`): "
@@ -579,11 +591,16 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
         lines.insert(-1, f"- pretrained baseline (multi-task TRPO on the same tasks, no inner "
                      f"step; `train_maml --algo pretrain`): {pb['iterations']} iterations, "
                      f"{pb['env_steps']:,} env steps, {pb['wall_s']:.0f} s")
-    lines += ["## MAML runs", "", "| run | meta-batch | trajs/task | iterations | env steps | "
+    lines += ["## MAML runs", "", "Batch unit: 'steps' is rllab's (`fill_steps`: trajs/task x "
+              "horizon env steps per task in whole episodes, as the reference's sampler); "
+              "'trajectories' (runs started before the port had it) is trajs/task episodes "
+              "however short, about 60-90 % of those steps.", "",
+              "| run | meta-batch | trajs/task | batch unit | iterations | env steps | "
               "pre / post return, first iteration | last iteration |",
-              "|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|"]
     for r in s["seeds"] + s.get("pretrained_runs", []):
-        lines.append(f"| {r['run']} | {r['meta_batch_size']} | {r['trajs_per_task']} | "
+        unit = "steps" if r.get("fill_steps") else "trajectories"
+        lines.append(f"| {r['run']} | {r['meta_batch_size']} | {r['trajs_per_task']} | {unit} | "
                      f"{r['iterations']} | {r['env_steps']:,} | {_f(r['pre_return_first'])} / "
                      f"{_f(r['post_return_first'])} | {_f(r['pre_return_last'])} / "
                      f"{_f(r['post_return_last'])} |")

@@ -8,7 +8,8 @@
 #           ant_velocity_rllab_oracle --out runs/ant_rllab/oracle_velocity; resumes from its
 #           last checkpoint). ORACLES=0 leaves the oracle lanes alone;
 #   MAML lane: one seed of ant_<FAMILY>_rllab meta-training (train_maml; resumes from
-#           checkpoints/last.safetensors, written every iteration);
+#           checkpoints/last.safetensors, written every iteration, with the run's saved
+#           config: a run keeps the settings it started with when the preset changes);
 #   pretrained lane: with PRETRAIN=1, or once its run directory exists, the 'pretrained'
 #           baseline of the same seed and meta-batch (train_maml --algo pretrain: multi-task
 #           TRPO on the same tasks, no inner step), at a lower priority than the MAML lane.
@@ -72,9 +73,13 @@ run=$out/maml_${family}_mb${mb}_s$seed
 if running "$run.pid"; then
   echo "maml: already running (pid $(cat "$run.pid"))"
 else
-  if [ -f "$run/checkpoints/last.safetensors" ]; then resume=--resume; else resume=; fi
-  bash scripts/background.sh 15 "$run.log" "$venv/bin/train_maml" --preset "$fam" \
-      --out "$run" --seed "$seed" --set meta_batch_size="$mb" --no-progress $resume > "$run.pid"
+  if [ -f "$run/checkpoints/last.safetensors" ]; then   # resume as saved (not the preset now)
+    bash scripts/background.sh 15 "$run.log" "$venv/bin/train_maml" --resume --out "$run" \
+        --no-progress > "$run.pid"
+  else
+    bash scripts/background.sh 15 "$run.log" "$venv/bin/train_maml" --preset "$fam" \
+        --out "$run" --seed "$seed" --set meta_batch_size="$mb" --no-progress > "$run.pid"
+  fi
   echo "maml: started (pid $(cat "$run.pid")), log $run.log"
 fi
 
@@ -83,10 +88,14 @@ if [ "${PRETRAIN:-0}" = 1 ] || [ -d "$pre" ]; then
   if running "$pre.pid"; then
     echo "pretrained: already running (pid $(cat "$pre.pid"))"
   else
-    if [ -f "$pre/checkpoints/last.safetensors" ]; then resume=--resume; else resume=; fi
-    bash scripts/background.sh 17 "$pre.log" "$venv/bin/train_maml" --preset "$fam" \
-        --algo pretrain --out "$pre" --seed "$seed" --set meta_batch_size="$mb" --no-progress \
-        $resume > "$pre.pid"
+    if [ -f "$pre/checkpoints/last.safetensors" ]; then
+      bash scripts/background.sh 17 "$pre.log" "$venv/bin/train_maml" --resume --out "$pre" \
+          --no-progress > "$pre.pid"
+    else
+      bash scripts/background.sh 17 "$pre.log" "$venv/bin/train_maml" --preset "$fam" \
+          --algo pretrain --out "$pre" --seed "$seed" --set meta_batch_size="$mb" \
+          --no-progress > "$pre.pid"
+    fi
     echo "pretrained: started (pid $(cat "$pre.pid")), log $pre.log"
   fi
 fi

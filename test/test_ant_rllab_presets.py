@@ -16,6 +16,8 @@ REFERENCE = dict(meta_batch_size=40, horizon=200, fast_lr=0.1, first_order=False
                  cg_iters=10, num_inner_steps=1, hidden_sizes=(100, 100), init_std=1.0,
                  env_kwargs={})
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 @pytest.mark.parametrize("preset,family,trajs", [
     ("ant_direction_rllab", "ant_direction_rllab", 40),
@@ -23,6 +25,7 @@ REFERENCE = dict(meta_batch_size=40, horizon=200, fast_lr=0.1, first_order=False
 def test_maml_presets_are_the_references(preset, family, trajs):
     cfg = load_preset(preset)
     assert cfg.family == family and cfg.trajs_per_task == trajs and cfg.algo == "maml"
+    assert cfg.fill_steps      # rllab's VectorizedSampler: a step budget per task
     for k, v in REFERENCE.items():
         assert getattr(cfg, k) == v, k
 
@@ -64,6 +67,28 @@ def test_maml_smoke_on_rllab_ant(tmp_path):
     ref = REFERENCE_STEP_SIZES["ant_direction_rllab"]
     assert doc["trajs_per_task"] == 40 and doc["step_sizes"] == [0.1, 0.001]
     assert doc["settings"]["method_step_sizes"]["random"] == list(ref["random"]) == [1.0, 0.01]
+    assert doc["settings"]["fill_steps"] is True      # rllab's batch unit
+    # each step's batch: at least 40 x 10 steps of whole episodes per task
+    steps = doc["methods"]["maml"]["env_steps"]
+    assert all(b - a >= 400 for a, b in zip(steps[0], steps[1]))
+    out2 = tmp_path / "proto2"
+    assert adapt_main(["--checkpoint", str(tmp_path / "checkpoints" / "last.safetensors"),
+                       "--reference-protocol", "--no-fill-steps", "--tasks", "2", "--steps",
+                       "0", "--out", str(out2), "--quiet"]) == 0
+    assert json.loads((out2 / "adapt.json").read_text())["settings"]["fill_steps"] is False
+    # the batch-unit probe on it: both units, the same post-step episodes
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("fill_probe",
+                                                  ROOT / "scripts" / "ant_rllab_fill_probe.py")
+    probe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(probe)
+    pj = tmp_path / "probe.json"
+    args = ["--checkpoint", str(tmp_path / "checkpoints" / "last.safetensors"), "--tasks", "2",
+            "--trajs", "2", "--out", str(pj)]
+    assert probe.main(args) == 0
+    doc = json.loads(pj.read_text())
+    assert doc["steps"]["pre_steps_per_task"] >= 20 and doc["config_fill_steps"] is True
+    assert probe.main(args) == 2                      # never overwritten
 
 
 def test_checks_script_smoke():

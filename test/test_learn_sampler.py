@@ -219,3 +219,95 @@ def test_worker_rollouts_leave_torch_the_free_cores_and_restore_its_threads(monk
         assert torch.get_num_threads() == 2
     finally:
         torch.set_num_threads(old)
+
+
+# -- fill_steps: rllab's step budget per task -------------------------------------------------
+#: a goal box a random walk of 0.1 steps enters after a varying number of steps
+NEAR = {"goal_tolerance": 0.12}
+
+
+def _near_goal_tasks(n):
+    """point_goal tasks whose goals a random policy reaches at varying times (episodes end
+    early, each at its own step)."""
+    return [Task.make("point_goal", goal=(0.15 * (k % 3 - 1), 0.1 + 0.05 * k)) for k in range(n)]
+
+
+def _valid_prefixes(e):
+    m = e.mask.numpy()
+    lengths = m.sum(0).astype(int)
+    return all(m[:n, b].all() and not m[n:, b].any() for b, n in enumerate(lengths))
+
+
+def test_fill_steps_tops_every_task_up_to_its_step_budget_with_whole_episodes():
+    tasks = _near_goal_tasks(4)
+    plain = BatchSampler("point_goal", 3, 25, NEAR, seed=3).sample(policy(), tasks)
+    assert any(e.num_steps < 3 * 25 for e in plain)     # the test needs early ends
+    filled = BatchSampler("point_goal", 3, 25, NEAR, seed=3, fill_steps=True).sample(
+        policy(), tasks)
+    for p, f, task in zip(plain, filled, tasks):
+        assert f.task == task and f.horizon == 25 and _valid_prefixes(f)
+        lengths = f.lengths
+        # at least the budget, and no episode more than the one that reached it
+        assert lengths.sum() >= 75 and lengths[:-1].sum() < 75
+        # the first round is the plain sampler's, bit for bit (same stream)
+        assert f.batch_size >= 3
+        assert torch.equal(f.actions[:, :3], p.actions) and torch.equal(f.obs[:, :3], p.obs)
+        assert f.num_steps == int(lengths.sum())
+        assert f.advantages.shape == f.mask.shape
+        valid = f.mask > 0
+        assert abs(float(f.advantages[valid].mean())) < 1e-5     # normalised per task
+    assert len({f.batch_size for f in filled}) > 1 or any(f.batch_size > 3 for f in filled)
+
+
+def test_fill_steps_changes_nothing_when_episodes_last_the_horizon():
+    tasks = [Task.make("point_goal", goal=(0.9, 0.9)), Task.make("point_goal", goal=(-0.9, 0.8))]
+    pol = policy()
+    with torch.no_grad():
+        for p in pol.parameters():
+            p.zero_()
+    a = BatchSampler("point_goal", 2, 6, seed=1).sample(pol, tasks, deterministic=True)
+    b = BatchSampler("point_goal", 2, 6, seed=1, fill_steps=True).sample(
+        pol, tasks, deterministic=True)
+    for x, y in zip(a, b):
+        assert x.batch_size == y.batch_size == 2
+        for name in ("obs", "actions", "rewards", "mask", "advantages", "values"):
+            assert torch.equal(getattr(x, name), getattr(y, name))
+
+
+def test_fill_steps_is_the_same_with_workers_and_chunks():
+    tasks = _near_goal_tasks(4)
+    base = BatchSampler("point_goal", 3, 20, NEAR, seed=9, fill_steps=True).sample(policy(), tasks)
+    for kw in ({"num_workers": 2}, {"num_workers": 2, "pipeline": False}, {"max_envs": 6}):
+        s = BatchSampler("point_goal", 3, 20, NEAR, seed=9, fill_steps=True, **kw)
+        try:
+            other = s.sample(policy(), tasks)
+        finally:
+            s.close()
+        for x, y in zip(base, other):
+            if "max_envs" in kw:      # chunks draw their own streams: same rule, other episodes
+                assert y.lengths.sum() >= 60 and y.lengths[:-1].sum() < 60
+                continue
+            assert torch.equal(x.actions, y.actions) and torch.equal(x.mask, y.mask)
+
+
+def test_stacked_episodes_of_unequal_trajectory_counts_give_the_per_task_losses():
+    from aedist_ros.learn.maml import StackedEpisodes, inner_loss, inner_losses_stacked
+    tasks = _near_goal_tasks(3)
+    pol = policy()
+    eps = BatchSampler("point_goal", 3, 20, NEAR, seed=4, fill_steps=True).sample(pol, tasks)
+    assert len({e.batch_size for e in eps}) > 1
+    st = StackedEpisodes.from_list(eps)
+    stacked = pol.expand_params(len(eps))
+    with torch.no_grad():
+        got = inner_losses_stacked(pol, stacked, st)
+        want = torch.stack([inner_loss(pol, None, e) for e in eps])
+    assert torch.allclose(got, want, atol=1e-6)
+    assert st.count.tolist() == [float(e.num_steps) for e in eps]
+    with pytest.raises(ValueError, match="share T"):
+        StackedEpisodes.from_list([eps[0], BatchSampler("point_goal", 2, 7, seed=0).sample(
+            pol, tasks[:1])[0]])
+
+
+def test_fill_steps_bad_value():
+    with pytest.raises(ValueError, match="fill_steps must be true or false"):
+        BatchSampler("point_goal", 2, 5, fill_steps="yes")

@@ -11,7 +11,7 @@ import torch
 from aedist_ros.learn.config import ConfigError, load_preset
 from aedist_ros.learn.policy import GaussianMLPPolicy
 from aedist_ros.learn.sampler import BatchSampler
-from aedist_ros.sim import FAMILIES, Task, make_vector_env
+from aedist_ros.sim import FAMILIES, Task, env_class, make_vector_env
 from aedist_ros.sim.parallel import (ParallelVectorEnv, WorkerError, available_cores,
                                      check_num_workers)
 
@@ -303,3 +303,23 @@ def test_pipelined_rollouts_of_a_float64_policy_are_the_plain_ones():
             s.close()
     for a, b in zip(*out):
         assert torch.equal(a.obs, b.obs) and torch.equal(a.actions, b.actions)
+
+
+@pytest.mark.parametrize("workers", COUNTS)
+def test_reset_with_start_flags_leaves_the_unflagged_envs_out(workers):
+    cls = env_class("point_goal")
+    venv = ParallelVectorEnv(f"{cls.__module__}:{cls.__qualname__}", "point_goal", {}, 5, workers)
+    try:
+        venv.set_tasks([Task.make("point_goal", goal=(0.5, 0.5))] * 5)
+        full = venv.reset(seed=3)
+        start = np.array([True, False, True, False, False])
+        obs = venv.reset(seed=3, start=start)
+        assert venv.active.tolist() == start.tolist()
+        assert np.array_equal(obs[start], full[start]) and not obs[~start].any()
+        o, rew, term, trunc, _ = venv.step(np.full((5, 2), 0.05))
+        assert not o[~start].any() and not rew[~start].any()   # never stepped
+        assert rew[start].all()
+        with pytest.raises(ValueError, match="one flag per environment"):
+            venv.reset(seed=0, start=[True, False])
+    finally:
+        venv.close()

@@ -416,11 +416,13 @@ def _learned_mean(inner_lr) -> Optional[float]:
 #: test_maml_ant_direc.py): trajectories per step and, per row, the first step size and the
 #: later ones (rllab VPG with init_learning_rate s, then the optimizer's learning_rate: 0.5 s
 #: for velocity, 0.01 s for direction). The MAML row uses 0.1, pretrained 0.2, random 1.0.
+#: Its batches are rllab's step budgets (``batch_size`` = trajs x 200 steps of whole
+#: episodes: ``fill_steps``), and its returns the mean over every episode of a batch.
 REFERENCE_STEP_SIZES = {
     "ant_velocity_rllab": {"trajs": 20, "maml": (0.1, 0.05), "pretrained": (0.2, 0.1),
-                           "random": (1.0, 0.5)},
+                           "random": (1.0, 0.5), "fill_steps": True},
     "ant_direction_rllab": {"trajs": 40, "maml": (0.1, 0.001), "pretrained": (0.2, 0.002),
-                            "random": (1.0, 0.01)},
+                            "random": (1.0, 0.01), "fill_steps": True},
 }
 
 
@@ -445,8 +447,8 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
                  tasks: Optional[Sequence[Task]] = None, horizon: Optional[int] = None,
                  max_envs: Optional[int] = None, oracle_steps: int = 0,
                  inner_params: Optional[str] = None, progress: bool = False,
-                 method_step_sizes: Optional[Mapping[str, Sequence[float]]] = None
-                 ) -> ProtocolResult:
+                 method_step_sizes: Optional[Mapping[str, Sequence[float]]] = None,
+                 fill_steps: Optional[bool] = None) -> ProtocolResult:
     """Run the adaptation protocol for every requested starting point.
 
     Parameters
@@ -481,6 +483,11 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
         Seeds the test tasks, the rollouts and the random initialisation (separate streams).
     horizon, max_envs:
         Override the checkpoint's horizon / the sampler's environment batch limit.
+    fill_steps:
+        The batch unit of every step (:class:`~aedist_ros.learn.sampler.BatchSampler`):
+        True, rllab's ``trajs_per_task * horizon`` steps of whole episodes per task (returns
+        are then the mean over all of them, as the reference's); False, ``trajs_per_task``
+        episodes; default None: the main checkpoint's.
     oracle_steps:
         Adaptation steps evaluated for the oracle (default 0, as in the reference table).
     inner_params:
@@ -513,6 +520,9 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
         raise FamilyMismatchError(f"checkpoint {str(checkpoint)!r} was trained on family "
                                   f"{cfg.family!r}, but family {family!r} was requested")
     family = cfg.family
+    if fill_steps is not None and not isinstance(fill_steps, bool):
+        raise ValueError(f"fill_steps must be true, false or None, got {fill_steps!r}")
+    fill = cfg.fill_steps if fill_steps is None else fill_steps
     inner_params = check_inner_params(cfg.inner_params if inner_params is None
                                       else inner_params)
     inner_param_names(main_policy.param_names(), inner_params)
@@ -554,7 +564,8 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
                            gae_lambda=cfg.gae_lambda, baseline_reg=cfg.baseline_reg,
                            normalize_advantages=cfg.normalize_advantages,
                            max_envs=cfg.max_envs if max_envs is None else max_envs,
-                           num_workers=resolve_num_workers(cfg.num_workers))
+                           num_workers=resolve_num_workers(cfg.num_workers),
+                           fill_steps=fill)
     try:
         for name, pol, src, _ in starts:
             if (pol.obs_dim, pol.act_dim) != (sampler.obs_dim, sampler.act_dim):
@@ -633,7 +644,8 @@ def run_protocol(checkpoint: Union[str, os.PathLike], *,
                 "test_task_stream": f"SeedSequence([{TEST_TASK_STREAM:#x}, {seed}])",
                 "rollout_seed": rollout_seed, "random_init_seed": random_seed,
                 "method_step_sizes": {k: list(v) for k, v in per_row.items()},
-                "oracle_steps": oracle_steps, "gamma": cfg.gamma, "gae_lambda": cfg.gae_lambda,
+                "oracle_steps": oracle_steps, "fill_steps": fill, "gamma": cfg.gamma,
+                "gae_lambda": cfg.gae_lambda,
                 "baseline_reg": cfg.baseline_reg, "env_kwargs": cfg.env_kwargs,
                 "normalize_advantages": cfg.normalize_advantages,
                 "first_order_steps": True, "inner_params": inner_params, "timings_s": timings,
@@ -675,6 +687,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the reference's test protocol for the rllab Ant families: its "
                         "trajectories per step and per-row step sizes (MAML 0.1, pretrained "
                         "0.2, random 1.0 first; REFERENCE_STEP_SIZES)")
+    p.add_argument("--fill-steps", action=argparse.BooleanOptionalAction, default=None,
+                   help="batch unit: --fill-steps samples trajs x horizon steps of whole "
+                        "episodes per task (rllab's), --no-fill-steps trajs episodes "
+                        "(default: the checkpoint's; --reference-protocol: rllab's)")
     p.add_argument("--seed", type=int, default=0, help="protocol seed")
     p.add_argument("--horizon", type=int, help="override the checkpoint's horizon")
     p.add_argument("--max-envs", type=int, help="at most this many environments at once")
@@ -725,6 +741,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 experts = ExpertLibrary.open(args.experts, fam, args.expert_config,
                                              train_missing=args.train_experts)
         rows, trajs, sizes = _row_step_sizes(args), args.trajs, args.step_sizes
+        fill = args.fill_steps
         if args.reference_protocol:
             fam = args.family or _load_run_checkpoint(args.checkpoint, "main")[1].family
             if fam not in REFERENCE_STEP_SIZES:
@@ -732,6 +749,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                                  f"{fam!r}; allowed: {', '.join(REFERENCE_STEP_SIZES)}")
             ref = REFERENCE_STEP_SIZES[fam]
             trajs, sizes = ref["trajs"], list(ref["maml"])
+            fill = ref["fill_steps"] if fill is None else fill
             rows = {**{k: ref[k] for k in ("maml", "pretrained", "random")}, **rows}
         res = run_protocol(args.checkpoint, pretrained=args.pretrained,
                            random_init=args.random, experts=experts, family=args.family,
@@ -739,7 +757,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                            trajs_per_task=trajs, step_sizes=sizes, method_step_sizes=rows,
                            seed=args.seed, horizon=args.horizon, max_envs=args.max_envs,
                            oracle_steps=args.oracle_steps, inner_params=args.inner_params,
-                           progress=not args.quiet)
+                           progress=not args.quiet, fill_steps=fill)
         paths = res.save(args.out) if args.out else {}
     except (ValueError, TypeError, FileNotFoundError, KeyError) as exc:
         msg = " ".join(str(exc).split())

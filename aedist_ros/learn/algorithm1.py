@@ -717,7 +717,8 @@ def vanilla_aedist(trainer_or_policy: Any, expert_rollouts: ExpertRollouts,
                                    baseline_reg=tc.baseline_reg,
                                    normalize_advantages=tc.normalize_advantages,
                                    max_envs=tc.max_envs, rng=make_rng(s_sample),
-                                   num_workers=resolve_num_workers(tc.num_workers))
+                                   num_workers=resolve_num_workers(tc.num_workers),
+                                   fill_steps=tc.fill_steps)
             own_sampler = True
         if tasks is None:
             tasks = trainer.eval_tasks

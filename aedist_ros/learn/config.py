@@ -58,6 +58,11 @@ class PolicyTRPOSpec(Spec):
     """Maximum steps per trajectory (also passed to the env when it takes 'horizon')."""
     max_envs: Optional[int] = None
     """At most this many environments are stepped together (None: all M * K at once)."""
+    fill_steps: bool = False
+    """The batch unit. False: trajs_per_task trajectories per task, however long they last.
+    True: rllab's (the MAML reference's sampler): a budget of trajs_per_task * horizon env
+    steps per task, filled with whole episodes, so episodes that end early (a fall) are
+    replaced by more episodes instead of leaving the task with fewer steps."""
 
     # -- returns and advantages -------------------------------------------------------------
     gamma: float = 0.99

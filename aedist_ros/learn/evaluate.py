@@ -199,7 +199,7 @@ def adapt_params(policy, ckpt, env, steps: int, seed: int, each_step=None, es=No
                            gae_lambda=float(cfg.get("gae_lambda", 1.0)),
                            baseline_reg=float(cfg.get("baseline_reg", 1e-5)),
                            normalize_advantages=bool(cfg.get("normalize_advantages", True)),
-                           seed=seed)
+                           seed=seed, fill_steps=bool(cfg.get("fill_steps", False)))
     learned = getattr(ckpt, "inner_lr", None)     # Meta-SGD: the step size it learned
     try:
         for k in range(steps):

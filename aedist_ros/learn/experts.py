@@ -385,7 +385,8 @@ def _make_sampler(config: ExpertConfig, trajs: int, horizon: int,
                         gae_lambda=config.gae_lambda, baseline_reg=config.baseline_reg,
                         normalize_advantages=config.normalize_advantages,
                         max_envs=config.max_envs, seed=seed,
-                        num_workers=resolve_num_workers(config.num_workers))
+                        num_workers=resolve_num_workers(config.num_workers),
+                        fill_steps=config.fill_steps)
 
 
 def train_expert(task: Task, config: ExpertConfig, sampler: Optional[BatchSampler] = None,

@@ -64,17 +64,30 @@ class StackedEpisodes:
     @classmethod
     def from_list(cls, episodes: Sequence[EpisodeBatch],
                   dtype: torch.dtype = torch.float32) -> "StackedEpisodes":
-        """Stack per-task batches (they must share ``T`` and ``B``)."""
+        """Stack per-task batches (they must share ``T``; their numbers of trajectories ``B``
+        may differ, as with a sampler's ``fill_steps``)."""
         episodes = list(episodes)
         if not episodes:
             raise ValueError("need at least one EpisodeBatch")
-        shapes = {tuple(e.obs.shape[:2]) for e in episodes}
-        if len(shapes) != 1:
-            raise ValueError(f"all episode batches must share (T, B); got {sorted(shapes)}")
+        horizons = {int(e.obs.shape[0]) for e in episodes}
+        if len(horizons) != 1:
+            raise ValueError(f"all episode batches must share T; got {sorted(horizons)}")
+        if len({int(e.obs.shape[1]) for e in episodes}) == 1:
+            def st(name):
+                x = torch.stack([getattr(e, name) for e in episodes]).to(dtype)
+                return x.reshape(x.shape[0], -1, *x.shape[3:])
+        else:
+            # each task's steps flattened in the same (t, b) order, padded to the longest
+            # with masked rows (packing below moves them behind the valid ones)
+            rows = max(int(e.obs.shape[0] * e.obs.shape[1]) for e in episodes)
 
-        def st(name):
-            x = torch.stack([getattr(e, name) for e in episodes]).to(dtype)
-            return x.reshape(x.shape[0], -1, *x.shape[3:])
+            def st(name):
+                flat = [getattr(e, name).to(dtype).reshape(-1, *getattr(e, name).shape[2:])
+                        for e in episodes]
+                out = torch.zeros((len(flat), rows) + tuple(flat[0].shape[1:]), dtype=dtype)
+                for i, x in enumerate(flat):
+                    out[i, :x.shape[0]] = x
+                return out
         mask = st("mask")
         obs, actions, adv = st("obs"), st("actions"), st("advantages")
         # pack: move each task's valid rows to the front and drop the columns no task uses

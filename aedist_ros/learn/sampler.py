@@ -46,6 +46,10 @@ from aedist_ros.sim.parallel import (ParallelVectorEnv, WorkerError, available_c
 #: serial_ratio`), so that its own envs plus that work take as long as another worker's envs
 PIPELINE_SERIAL = 2.3
 
+#: ``fill_steps``: at most this many top-up rounds after the first (each adds up to
+#: ``trajs_per_task`` episodes per task; only episodes a step or two long need more)
+MAX_FILL_ROUNDS = 100
+
 ParamsArg = Union[None, Mapping[str, torch.Tensor], Sequence[Mapping[str, torch.Tensor]]]
 
 
@@ -251,6 +255,21 @@ class BatchSampler:
         into two halves and compute one half's actions while the workers step the other
         half, this process keeping a smaller share of the envs (:meth:`serial_ratio`);
         the same episodes bit for bit as without (tested), only the overlap differs.
+    fill_steps:
+        The batch unit (default False: ``trajs_per_task`` trajectories per task, however
+        long they last). True: rllab's convention (its ``VectorizedSampler``, which MAML's
+        reference code samples with): a budget of ``trajs_per_task * horizon`` environment
+        steps per task, filled with whole episodes, so a task whose episodes end early
+        (the Ant falling over) gets more of them instead of fewer steps. The first
+        ``trajs_per_task`` episodes run as usual; then each task short of its budget runs
+        as many more as its mean episode length says it needs (at most ``trajs_per_task``
+        per round, in the same vector env, the other environments sitting the round out),
+        until every task has its budget; each task keeps its episodes in the order they
+        were sampled up to the one that reaches the budget. Tasks then differ in their
+        number of trajectories ``B``. (rllab stops all tasks together once the steps of
+        the finished episodes reach the whole batch's budget and drops the episodes still
+        running, so a task gets its budget less part of one episode; here it gets its
+        budget plus part of one.)
     """
 
     def __init__(self, family: str, trajs_per_task: int, horizon: int,
@@ -258,9 +277,12 @@ class BatchSampler:
                  gae_lambda: float = 1.0, baseline_reg: float = 1e-5,
                  normalize_advantages: bool = True, max_envs: Optional[int] = None,
                  seed: Optional[int] = None, rng: Optional[np.random.Generator] = None,
-                 num_workers: int = 1, pipeline: bool = True) -> None:
+                 num_workers: int = 1, pipeline: bool = True, fill_steps: bool = False) -> None:
         self.num_workers = check_num_workers(num_workers)
         self.pipeline = bool(pipeline)
+        if not isinstance(fill_steps, (bool, np.bool_)):
+            raise ValueError(f"fill_steps must be true or false, got {fill_steps!r}")
+        self.fill_steps = bool(fill_steps)
         for name, v in (("trajs_per_task", trajs_per_task), ("horizon", horizon)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
@@ -373,11 +395,17 @@ class BatchSampler:
                 sl = slice(start, min(m, start + chunk))
                 sp = {k: v[sl] for k, v in stacked.items()}
                 try:
-                    parts.append(self._rollout(policy, tasks[sl], sp, deterministic))
+                    arrays = self._rollout(policy, tasks[sl], sp, deterministic)
+                    if self.fill_steps:
+                        arrays = self._fill(policy, tasks[sl], sp, deterministic, arrays)
+                    parts.append(arrays)
                 except WorkerError:
                     # that vector env has stopped its workers; a later call builds a fresh one
                     self._venvs.pop(len(tasks[sl]) * b, None)
                     raise
+        if self.fill_steps:
+            return [self._batch(task, arrays, policy.dtype)
+                    for task, arrays in zip(tasks, (a for p in parts for a in p))]
         arrays = [np.concatenate([p[i] for p in parts], axis=0) for i in range(6)]
         obs, act, rew, mask, nxt, term = arrays
         ret, val, adv = compute_advantages(obs, rew, mask, gamma=self.gamma,
@@ -388,6 +416,45 @@ class BatchSampler:
         return [EpisodeBatch._make(tasks[i], obs[i], act[i], rew[i], mask[i], nxt[i], term[i],
                                    ret[i], val[i], adv[i], self.gamma, self.gae_lambda, dtype)
                 for i in range(m)]
+
+    def _batch(self, task, arrays, dtype) -> EpisodeBatch:
+        """One task's :class:`EpisodeBatch` from its ``(T, B, ...)`` arrays."""
+        obs, act, rew, mask, nxt, term = arrays
+        ret, val, adv = compute_advantages(obs[None], rew[None], mask[None], gamma=self.gamma,
+                                           gae_lambda=self.gae_lambda,
+                                           baseline_reg=self.baseline_reg,
+                                           normalize=self.normalize_advantages)
+        return EpisodeBatch._make(task, obs, act, rew, mask, nxt, term, ret[0], val[0],
+                                  adv[0], self.gamma, self.gae_lambda, dtype)
+
+    def _fill(self, policy, tasks, sp, deterministic, arrays) -> list:
+        """``fill_steps``: top every task up to ``trajs_per_task * horizon`` steps of whole
+        episodes (see the class docstring). ``arrays``: the first round's ``(c, T, b, ...)``
+        arrays; returns one tuple of ``(T, B_i, ...)`` arrays per task."""
+        c, b = len(tasks), self.trajs_per_task
+        budget = b * self.horizon
+        rounds = [[tuple(x[i] for x in arrays)] for i in range(c)]
+        lengths = [list(arrays[3][i].sum(0)) for i in range(c)]
+        for _ in range(MAX_FILL_ROUNDS):
+            deficit = budget - np.array([sum(lens) for lens in lengths])
+            if not (deficit > 0).any():
+                break
+            mean_len = np.array([max(float(np.mean(lens)), 1.0) for lens in lengths])
+            need = np.where(deficit > 0, np.minimum(b, np.ceil(deficit / mean_len)), 0)
+            need = need.astype(np.int64)
+            start = np.arange(b)[None, :] < need[:, None]               # (c, b)
+            more = self._rollout(policy, tasks, sp, deterministic, start=start.reshape(-1))
+            for i in np.flatnonzero(need):
+                k = int(need[i])
+                rounds[i].append(tuple(x[i][:, :k] for x in more))
+                lengths[i].extend(more[3][i][:, :k].sum(0))
+        out = []
+        for i in range(c):
+            cat = [np.concatenate([r[j] for r in rounds[i]], axis=1) for j in range(6)]
+            cum = np.cumsum(lengths[i])
+            keep = int(np.searchsorted(cum, budget)) + 1 if cum[-1] >= budget else len(cum)
+            out.append(tuple(x[:, :keep] for x in cat))
+        return out
 
     def _stacked_params(self, policy, params, m):
         if params is None:
@@ -405,19 +472,21 @@ class BatchSampler:
                              "task, one shared dict, or None")
         return {k: v.detach() for k, v in policy.stack_params(params).items()}
 
-    def _rollout(self, policy, tasks, sp, deterministic):
+    def _rollout(self, policy, tasks, sp, deterministic, start=None):
+        """One round: ``trajs_per_task`` episodes of every task (with ``start``, one flag per
+        env, only those flagged; the others sit it out with an all-zero mask)."""
         c, b, t_len = len(tasks), self.trajs_per_task, self.horizon
         n = c * b
         d, a_dim = self.obs_dim, self.act_dim
         venv = self._venv(n, policy)
         if self.pipeline and venv.num_workers > 1 and c >= 2 and _plain_mlp(policy):
             try:
-                return self._rollout_pipelined(venv, policy, tasks, sp, deterministic)
+                return self._rollout_pipelined(venv, policy, tasks, sp, deterministic, start)
             finally:
                 if venv.in_flight:
                     venv.drain()
         venv.set_tasks([task for task in tasks for _ in range(b)])
-        obs = venv.reset(seed=int(self.rng.integers(0, 2 ** 31 - 1)))
+        obs = venv.reset(seed=int(self.rng.integers(0, 2 ** 31 - 1)), start=start)
         obs_buf, act_buf, rew_buf, mask_buf, nxt_buf, term_buf = bufs = \
             _rollout_buffers(t_len, n, d, a_dim)
         std = np.exp(sp["log_std"].double().numpy())[:, None, :]     # (c, 1, A)
@@ -442,7 +511,7 @@ class BatchSampler:
             term_buf[t] = term & active
         return _task_major(bufs, c, b)
 
-    def _rollout_pipelined(self, venv, policy, tasks, sp, deterministic):
+    def _rollout_pipelined(self, venv, policy, tasks, sp, deterministic, start=None):
         """:meth:`_rollout`'s episodes, two halves of the tasks in flight: while the workers
         step one half, this process computes the other half's actions (and steps its own
         share). The same noise draw per time step (one ``(c, b, A)`` draw, drawn exactly when
@@ -451,7 +520,7 @@ class BatchSampler:
         n = c * b
         d, a_dim = self.obs_dim, self.act_dim
         venv.set_tasks([task for task in tasks for _ in range(b)])
-        cur = venv.reset(seed=int(self.rng.integers(0, 2 ** 31 - 1)))
+        cur = venv.reset(seed=int(self.rng.integers(0, 2 ** 31 - 1)), start=start)
         obs_buf, act_buf, rew_buf, mask_buf, nxt_buf, term_buf = bufs = \
             _rollout_buffers(t_len, n, d, a_dim)
         std = np.exp(sp["log_std"].double().numpy())[:, None, :]     # (c, 1, A)

@@ -97,7 +97,7 @@ class Trainer(RunLoop):
             config.family, config.trajs_per_task, config.horizon, config.env_kwargs,
             gamma=config.gamma, gae_lambda=config.gae_lambda, baseline_reg=config.baseline_reg,
             normalize_advantages=config.normalize_advantages, max_envs=config.max_envs,
-            rng=make_rng(s_sample), num_workers=self.num_workers)
+            rng=make_rng(s_sample), num_workers=self.num_workers, fill_steps=config.fill_steps)
         self.policy = make_policy(config.policy_class, self.sampler.obs_dim,
                                   self.sampler.act_dim, config.hidden_sizes, config.activation,
                                   config.init_std, config.env_kwargs)
@@ -235,7 +235,7 @@ class Trainer(RunLoop):
                 cfg.family, cfg.eval_trajs_per_task, cfg.horizon, cfg.env_kwargs,
                 gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, baseline_reg=cfg.baseline_reg,
                 normalize_advantages=cfg.normalize_advantages, max_envs=cfg.max_envs,
-                num_workers=self.num_workers)
+                num_workers=self.num_workers, fill_steps=cfg.fill_steps)
         self._eval_sampler.rng = make_rng(self._eval_seed)
         k = cfg.eval_inner_steps if num_steps is None else int(num_steps)
         sizes = cfg.eval_step_sizes if self.maml.inner_lr is None else [self.maml.inner_lr]

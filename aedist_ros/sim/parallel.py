@@ -128,9 +128,17 @@ class _Slice:
         for env, task in zip(self.envs, tasks):
             env.set_task(task)
 
-    def reset(self, seed: Optional[int]) -> None:
+    def reset(self, seed: Optional[int], start: Optional[Sequence[bool]] = None) -> None:
+        """Reset this worker's envs (env ``i`` with seed ``seed + i``); with ``start`` (one
+        flag per env of the whole vector env) an env whose flag is False is not reset: it
+        sits this episode out (inactive from the start, zero observation, never stepped)."""
         obs, active = self.bufs["obs"], self.bufs["active"]
         for k, (i, env) in enumerate(zip(self.index, self.envs)):
+            if start is not None and not start[int(i)]:
+                self.seeds[k] = None
+                obs[i] = 0.0
+                active[i] = 0
+                continue
             s = None if seed is None else int(seed) + int(i)
             self.seeds[k] = s
             o, _ = env.reset(seed=s)
@@ -286,7 +294,7 @@ def worker_main(argv: Optional[Sequence[str]] = None) -> None:  # pragma: no cov
             if cmd == "step":
                 sl.step(*msg[1:])
             elif cmd == "reset":
-                sl.reset(msg[1])
+                sl.reset(*msg[1:])
             elif cmd == "tasks":
                 sl.set_tasks([Task.from_dict(t) for t in msg[1]])
             elif cmd == "close":
@@ -480,13 +488,25 @@ class ParallelVectorEnv:
         self._gather("set_tasks")
         self._tasks = tasks
 
-    def reset(self, seed: Optional[int] = None) -> np.ndarray:
-        """Reset every environment (env ``i`` gets seed ``seed + i``); returns (n, obs_dim)."""
+    def reset(self, seed: Optional[int] = None, start: Optional[Sequence[bool]] = None
+              ) -> np.ndarray:
+        """Reset every environment (env ``i`` gets seed ``seed + i``); returns (n, obs_dim).
+
+        ``start``: one flag per environment; those whose flag is False are not reset and sit
+        the episode out (inactive from the start, observation rows of zeros, never stepped:
+        they cost nothing), so one vector env serves batches smaller than itself."""
         self._check_idle()
         self._seed = None if seed is None else int(seed)
+        flags = None
+        if start is not None:
+            flags = [bool(f) for f in np.asarray(start, dtype=bool).reshape(-1)]
+            if len(flags) != self.num_envs:
+                raise ValueError(f"start needs one flag per environment ({self.num_envs}), "
+                                 f"got {len(flags)}")
+        msg = ["reset", self._seed] if flags is None else ["reset", self._seed, flags]
         for wk in self.workers:
-            wk.send(["reset", self._seed])
-        self._run_own(self._own.reset, self._seed)
+            wk.send(msg)
+        self._run_own(self._own.reset, self._seed, flags)
         self._gather("reset")
         return self._b["obs"].copy()
 

@@ -9,6 +9,7 @@ env_kwargs: {}                # the env's defaults are rllab's; nothing to set
 meta_batch_size: 40           # tasks per meta-iteration (reference meta_batch_size 40)
 trajs_per_task: 20            # trajectories per task and step (reference fast_batch_size 20)
 horizon: 200                  # steps per trajectory (reference max_path_length 200)
+fill_steps: true              # rllab's batch unit: trajs x horizon steps per task, whole episodes
 num_iterations: 500           # meta-iterations (reference n_itr 800; results reported at 500-800)
 fast_lr: 0.1                  # inner VPG step size alpha (reference fast_learning_rate 0.1)
 num_inner_steps: 1            # one inner step during meta-training (reference num_grad_updates 1)

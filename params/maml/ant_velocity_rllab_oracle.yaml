@@ -13,6 +13,7 @@ env_kwargs:
 meta_batch_size: 10           # target velocities per iteration, each with its own baseline fit
 trajs_per_task: 10            # 10 x 10 x 200 = 20 000 steps per iteration (reference batch_size)
 horizon: 200                  # steps per trajectory (reference max_path_length 200)
+fill_steps: false             # as the committed oracle was trained (rllab's unit would be true)
 num_iterations: 2000          # TRPO iterations (reference n_itr 2000: 40 M steps)
 fast_lr: 0.1                  # unused here (no inner step); the eval's adaptation step size
 num_inner_steps: 1            # ignored by 'pretrain' (no inner step)

@@ -218,7 +218,7 @@ class Run:
                              gamma=meta_cfg.gamma, gae_lambda=meta_cfg.gae_lambda,
                              baseline_reg=meta_cfg.baseline_reg,
                              normalize_advantages=meta_cfg.normalize_advantages,
-                             max_envs=meta_cfg.max_envs,
+                             max_envs=meta_cfg.max_envs, fill_steps=meta_cfg.fill_steps,
                              num_workers=resolve_num_workers(
                                  with_workers(meta_cfg, self.workers).num_workers))
         return TapSampler(inner, self.count)

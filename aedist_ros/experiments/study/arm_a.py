@@ -147,7 +147,8 @@ def make_sampler(cfg, trajs: int, seed: int):
     from aedist_ros.learn.sampler import BatchSampler
     return BatchSampler(cfg.family, trajs, cfg.horizon, cfg.env_kwargs, gamma=cfg.gamma,
                         gae_lambda=cfg.gae_lambda, baseline_reg=cfg.baseline_reg,
-                        normalize_advantages=cfg.normalize_advantages, seed=seed)
+                        normalize_advantages=cfg.normalize_advantages, seed=seed,
+                        fill_steps=cfg.fill_steps)
 
 
 def goal_task(goal):

@@ -56,8 +56,9 @@ FAMILY = "ant_velocity_rllab"
 #: the meta-training interval of the target velocity (m/s) and the family's whole range
 TRAIN_RANGE = (0.0, 1.5)
 VELOCITY_RANGE = (0.0, 3.0)
-#: job-function versions: bump when what a job computes changes (they are part of the keys)
-TRAIN_VERSION = 1
+#: job-function versions: bump when what a job computes changes (they are part of the keys);
+#: TRAIN_VERSION 2: the preset's rllab batch unit (fill_steps; docs/study_design.md, 11:00 UTC)
+TRAIN_VERSION = 2
 VERSION = 1
 METRIC_KINDS = arm_a.METRIC_KINDS
 #: observation entries that are absolute positions (dropped from the primary tuples)

@@ -123,7 +123,8 @@ def make_sampler(cfg: Mapping[str, Any], trajs: int, episode_seconds: float, see
     return BatchSampler(FAMILY, int(trajs), int(cfg["horizon"]), env_kwargs,
                         gamma=float(cfg["gamma"]), gae_lambda=float(cfg["gae_lambda"]),
                         baseline_reg=float(cfg["baseline_reg"]),
-                        normalize_advantages=bool(cfg["normalize_advantages"]), seed=seed)
+                        normalize_advantages=bool(cfg["normalize_advantages"]), seed=seed,
+                        fill_steps=bool(cfg.get("fill_steps", False)))
 
 
 def protocol(policy, cfg, inclines, *, seed: int, stream: int, num_steps: int, trajs: int,
