@@ -55,7 +55,10 @@ def select(name: str) -> None:
     #: run directories under runs/ant_rllab and their names under results/ (MAML and the
     #: 'pretrained' baseline: multi-task TRPO on the same tasks, no inner step)
     RUN_KINDS = {"maml": (f"maml_{name}_", "maml_"), "pretrain": (f"pretrain_{name}_",
-                                                                  "pretrain_")}
+                                                                  "pretrain_"),
+                 # the preset with outer_direction 'gradient' (the step the reference's
+                 # optimizer takes in effect): an ablation, not averaged into the MAML row
+                 "gradient": (f"gradient_{name}_", "gradient_")}
 
 
 NAME = FAMILY = ""
@@ -285,7 +288,9 @@ def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
         rows.append({"run": _rel(dst), "seed": cfg["seed"],
                      "meta_batch_size": cfg["meta_batch_size"],
                      "trajs_per_task": cfg["trajs_per_task"],
-                     "fill_steps": bool(cfg.get("fill_steps", False)), "iterations": len(curve),
+                     "fill_steps": bool(cfg.get("fill_steps", False)),
+                     "outer_direction": cfg.get("outer_direction", "natural"),
+                     "iterations": len(curve),
                      "env_steps": int(float(curve[-1]["env_steps"])) if curve else 0,
                      "wall_s": float(curve[-1]["wall_time"]) if curve else 0.0,
                      "pre_return_first": _num(curve[0]["pre_return"]) if curve else None,
@@ -340,7 +345,8 @@ def _stalled(curve: list[dict]) -> list[dict]:
 
 
 def summary(oracles: list[dict], maml: list[dict], checks: dict,
-            pretrain: Optional[list[dict]] = None) -> dict:
+            pretrain: Optional[list[dict]] = None,
+            gradient: Optional[list[dict]] = None) -> dict:
     def mean(xs):
         xs = [x for x in xs if x is not None]
         return float(np.mean(xs)) if xs else None
@@ -358,6 +364,7 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict,
         evals = [r["eval_returns"] for r in runs]
         return [mean(e[j] for e in evals) for j in range(4)] if evals else [None] * 4
     pretrain = pretrain or []
+    gradient = gradient or []
     averaged = {"maml": furthest(maml), "pretrained": furthest(pretrain)}
     rand0 = (checks.get("random_init") or {}).get("sampled", {}).get("mean_return")
     random = [rand0, None, None, None]
@@ -382,7 +389,7 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict,
         "protocol_runs": {k: [{"seed": r["seed"], "iteration": r["eval_iteration"]}
                               for r in runs] for k, runs in averaged.items()},
         "per_seed": [{"run": r["run"], "seed": r["seed"], "iteration": r["eval_iteration"],
-                      "returns": r["eval_returns"]} for r in maml + pretrain
+                      "returns": r["eval_returns"]} for r in maml + pretrain + gradient
                      if r["eval_returns"]],
         "protocol": {"maml": protocol_row(averaged["maml"]),
                      "pretrained": protocol_row(averaged["pretrained"]),
@@ -400,6 +407,7 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict,
                    "oracle_env_steps": sum(r["env_steps"] for r in oracles)},
         "seeds": maml,
         "pretrained_runs": pretrain,
+        "gradient_runs": gradient,
         "pretrained_budget": {"iterations": sum(r["iterations"] for r in pretrain),
                               "env_steps": sum(r["env_steps"] for r in pretrain),
                               "wall_s": round(sum(r["wall_s"] for r in pretrain), 1)},
@@ -594,13 +602,18 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
     lines += ["## MAML runs", "", "Batch unit: 'steps' is rllab's (`fill_steps`: trajs/task x "
               "horizon env steps per task in whole episodes, as the reference's sampler); "
               "'trajectories' (runs started before the port had it) is trajs/task episodes "
-              "however short, about 60-90 % of those steps.", "",
-              "| run | meta-batch | trajs/task | batch unit | iterations | env steps | "
-              "pre / post return, first iteration | last iteration |",
-              "|---|---|---|---|---|---|---|---|"]
-    for r in s["seeds"] + s.get("pretrained_runs", []):
+              "however short, about 60-90 % of those steps. Outer step: 'natural' is TRPO's "
+              "(conjugate gradient on the exact KL Hessian); 'gradient' the plain "
+              "meta-gradient scaled to the KL bound, the step the reference's optimizer takes "
+              "in effect (its finite-difference Hessian product underflows: `hvp_probe/`); "
+              "gradient_* runs are that ablation, not averaged into the MAML row.", "",
+              "| run | meta-batch | trajs/task | batch unit | outer step | iterations | env steps "
+              "| pre / post return, first iteration | last iteration |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for r in s["seeds"] + s.get("pretrained_runs", []) + s.get("gradient_runs", []):
         unit = "steps" if r.get("fill_steps") else "trajectories"
         lines.append(f"| {r['run']} | {r['meta_batch_size']} | {r['trajs_per_task']} | {unit} | "
+                     f"{r.get('outer_direction', 'natural')} | "
                      f"{r['iterations']} | {r['env_steps']:,} | {_f(r['pre_return_first'])} / "
                      f"{_f(r['post_return_first'])} | {_f(r['pre_return_last'])} / "
                      f"{_f(r['post_return_last'])} |")
@@ -784,7 +797,7 @@ def main() -> None:
     checks_path = OUT / "checks.json"
     checks = json.loads(checks_path.read_text()) if checks_path.is_file() else {}
     s = summary(collect_oracles(runs) + collect_context_oracle(runs), collect_maml(runs),
-                checks, collect_maml(runs, "pretrain"))
+                checks, collect_maml(runs, "pretrain"), collect_maml(runs, "gradient"))
     if NAME == "direction":
         s["per_direction"] = per_direction(OUT / "protocol_last" / "adapt.json")
     (OUT / "summary.json").write_text(json.dumps(s, indent=1) + "\n")

@@ -76,19 +76,30 @@ def test_maml_smoke_on_rllab_ant(tmp_path):
                        "--reference-protocol", "--no-fill-steps", "--tasks", "2", "--steps",
                        "0", "--out", str(out2), "--quiet"]) == 0
     assert json.loads((out2 / "adapt.json").read_text())["settings"]["fill_steps"] is False
-    # the batch-unit probe on it: both units, the same post-step episodes
+    # the probes on it: the inner step from both batch units; the reference's
+    # finite-difference meta-step beside ours
     import importlib.util
-    spec = importlib.util.spec_from_file_location("fill_probe",
-                                                  ROOT / "scripts" / "ant_rllab_fill_probe.py")
+    spec = importlib.util.spec_from_file_location("ant_rllab_probe",
+                                                  ROOT / "scripts" / "ant_rllab_probe.py")
     probe = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(probe)
+    ck = str(tmp_path / "checkpoints" / "last.safetensors")
     pj = tmp_path / "probe.json"
-    args = ["--checkpoint", str(tmp_path / "checkpoints" / "last.safetensors"), "--tasks", "2",
-            "--trajs", "2", "--out", str(pj)]
+    args = ["fill", "--checkpoint", ck, "--tasks", "2", "--trajs", "2", "--out", str(pj)]
     assert probe.main(args) == 0
     doc = json.loads(pj.read_text())
     assert doc["steps"]["pre_steps_per_task"] >= 20 and doc["config_fill_steps"] is True
     assert probe.main(args) == 2                      # never overwritten
+    hj = tmp_path / "hvp.json"
+    assert probe.main(["hvp", "--checkpoint", ck, "--tasks", "2", "--trajs", "2",
+                       "--out", str(hj)]) == 0
+    doc = json.loads(hj.read_text())
+    assert set(doc["steps"]) == {"reference_fd", "ours_exact"}
+    assert doc["eps"] == pytest.approx(1e-8 / doc["param_norm"], rel=1e-5)
+    for step in doc["steps"].values():
+        assert "held_out_improvement" in step and step["surrogate_improvement"] >= 0.0
+    assert probe.main(["hvp", "--checkpoint", str(tmp_path / "nope"), "--out",
+                       str(tmp_path / "x.json")]) == 2
 
 
 def test_checks_script_smoke():
@@ -143,17 +154,25 @@ def test_collect_and_restore_smoke(tmp_path, monkeypatch):
         "meta_batch_size": 2, "trajs_per_task": 2, "horizon": 10, "num_iterations": 1,
         "hidden_sizes": [8], "eval_interval": 0, "checkpoint_interval": 0})
     Trainer(mcfg, runs / "maml_direction_mb2_s0").train()
+    Trainer(mcfg.replace(outer_direction="gradient"), runs / "gradient_direction_mb2_s0").train()
     (tmp_path / "results").mkdir()
-    s = col.summary(col.collect_oracles(runs), col.collect_maml(runs), {})
+    s = col.summary(col.collect_oracles(runs), col.collect_maml(runs), {}, None,
+                    col.collect_maml(runs, "gradient"))
     assert s["oracle_training"][0]["iterations"] == 2 and not s["oracle_training"][0]["finished"]
     assert s["budget"]["meta_iterations"] == 1 and s["protocol"]["maml"] == [None] * 4
-    assert "| reference MAML | 8.7 | 499.2" in col.readme(s)
+    text = col.readme(s)
+    assert "| reference MAML | 8.7 | 499.2" in text
+    # the ablation is listed with its outer step and batch unit, not averaged into the row
+    assert [r["outer_direction"] for r in s["gradient_runs"]] == ["gradient"]
+    assert "gradient_mb2_s0 | 2 | 2 | steps | gradient |" in text
+    assert "maml_mb2_s0 | 2 | 2 | steps | natural |" in text
     out = tmp_path / "results"
     assert (out / "maml_mb2_s0" / "checkpoints" / "last.safetensors").is_file()
     assert json.loads((out / "oracles" / "cache.json").read_text())["config_hash"] == cfg.hash()
     fresh = tmp_path / "fresh"
     col.restore(fresh)
     assert (fresh / "maml_direction_mb2_s0" / "checkpoints" / "last.safetensors").is_file()
+    assert (fresh / "gradient_direction_mb2_s0" / "checkpoints" / "last.safetensors").is_file()
     assert (fresh / part.relative_to(runs)).is_file()
 
 

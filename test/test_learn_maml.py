@@ -333,3 +333,36 @@ def test_from_config_takes_every_trpo_and_inner_setting():
     assert MAMLTRPO.from_config(policy, cfg, num_inner_steps=0).num_inner_steps == 0
     e = MAMLTRPO.from_config(policy, ExpertConfig(max_kl=0.03), num_inner_steps=0)
     assert e.num_inner_steps == 0 and e.max_kl == 0.03
+
+
+def test_gradient_direction_steps_along_the_meta_gradient_within_the_trust_region():
+    """outer_direction='gradient': the step is the meta-gradient itself, scaled to max_kl by
+    the curvature along it (the step the reference's optimizer takes in effect)."""
+    from aedist_ros.learn.trpo import flat_grad, gradient_step
+    pol = tiny_policy()
+    maml = MAMLTRPO(pol, fast_lr=0.2, max_kl=0.01, outer_direction="gradient")
+    train, valid = fake_tasks(seed=5)
+    params = list(pol.parameters())
+    with torch.enable_grad():
+        ad = maml.adapt_tasks(train, None, False)
+        loss = maml.surrogate(ad, valid)[0]
+        g = flat_grad(loss, params, retain_graph=True)
+        hvp = maml.kl_hvp(ad, valid, params)
+        step, expected = gradient_step(g, hvp, 0.01)
+        shs = float(torch.dot(step, hvp(step)))
+    assert float(torch.nn.functional.cosine_similarity(step, g, dim=0)) == pytest.approx(1.0)
+    assert shs == pytest.approx(0.02, rel=1e-6) and expected > 0
+    before = flat(p.detach() for p in pol.parameters()).clone()
+    stats = maml.step(train, valid)
+    moved = before - flat(p.detach() for p in pol.parameters())
+    assert stats["accepted"] and 0.0 < stats["kl"] <= 0.01 and stats["surrogate_improvement"] > 0
+    assert float(torch.nn.functional.cosine_similarity(moved, g, dim=0)) == pytest.approx(1.0)
+    natural = MAMLTRPO(tiny_policy(), fast_lr=0.2, max_kl=0.01)
+    assert natural.outer_direction == "natural"
+    with pytest.raises(ValueError, match="outer_direction"):
+        MAMLTRPO(tiny_policy(), outer_direction="adam")
+    cfg = MAMLConfig(outer_direction="gradient")
+    assert MAMLTRPO.from_config(GaussianMLPPolicy(3, 2, (8,)), cfg).outer_direction == "gradient"
+    from aedist_ros.learn.config import ConfigError
+    with pytest.raises(ConfigError, match="outer_direction"):
+        MAMLConfig.from_dict({"outer_direction": "adam"})

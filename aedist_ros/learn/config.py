@@ -91,6 +91,13 @@ class PolicyTRPOSpec(Spec):
     to 'fisher_autograd'), 'fisher_autograd' (J^T F J through autograd's graph of the inner
     step, the path before) or 'autograd' (the KL gradient differentiated again)."""
 
+    outer_direction: str = "natural"
+    """TRPO step direction: 'natural' (conjugate gradient on the KL Hessian, TRPO's) or
+    'gradient' (the plain gradient scaled to max_kl by the curvature along it, then the same
+    line search): the step the reference's rllab optimizer takes in effect, its
+    finite-difference Hessian-vector product (base_eps 1e-8, float32) being exactly zero on
+    conjugate gradient's first vector at its batch sizes (scripts/ant_rllab_hvp_probe.py)."""
+
     # -- policy -----------------------------------------------------------------------------
     hidden_sizes: tuple[int, ...] = (100, 100)
     """Hidden layer widths of the Gaussian MLP policy."""
@@ -120,6 +127,7 @@ class PolicyTRPOSpec(Spec):
         _choice("family", self.family, tuple(sorted(FAMILIES)), self.error)
         _choice("activation", self.activation, ACTIVATION_NAMES, self.error)
         _choice("hvp_method", self.hvp_method, HVP_METHOD_NAMES, self.error)
+        _choice("outer_direction", self.outer_direction, ("natural", "gradient"), self.error)
         from aedist_ros.learn.gait_policy import POLICY_CLASSES
         _choice("policy_class", self.policy_class, tuple(POLICY_CLASSES), self.error)
         if self.num_workers is not None:

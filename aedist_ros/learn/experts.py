@@ -167,7 +167,8 @@ class ExpertConfig(PolicyTRPOSpec):
     def hash(self) -> str:
         """12-hex-digit digest of the settings that change training (:data:`HASHED_FIELDS`)."""
         d = self.to_dict()
-        optional = (("policy_class", "gaussian_mlp"), ("init_checkpoint", ""))
+        optional = (("policy_class", "gaussian_mlp"), ("init_checkpoint", ""),
+                    ("fill_steps", False), ("outer_direction", "natural"))
         keys = HASHED_FIELDS + tuple(k for k, v in optional if d[k] != v)
         blob = json.dumps({k: d[k] for k in keys}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:12]

@@ -44,7 +44,8 @@ import torch
 from aedist_ros.learn.curvature import MLPCurvature, supports
 from aedist_ros.learn.policy import GaussianMLPPolicy, gaussian_kl, gaussian_log_prob
 from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch
-from aedist_ros.learn.trpo import (flat_grad, get_flat_params, line_search, natural_step)
+from aedist_ros.learn.trpo import (flat_grad, get_flat_params, gradient_step, line_search,
+                                   natural_step)
 
 
 @dataclass
@@ -116,6 +117,9 @@ def _as_stacked(episodes, dtype) -> StackedEpisodes:
         return episodes
     return StackedEpisodes.from_list(episodes, dtype)
 
+
+#: directions of the TRPO step (see :class:`MAMLTRPO`)
+OUTER_DIRECTIONS = ("natural", "gradient")
 
 #: ways to compute the KL Hessian-vector product (all exact; see :class:`MAMLTRPO`)
 HVP_METHODS = ("fisher", "fisher_autograd", "autograd")
@@ -319,6 +323,11 @@ class MAMLTRPO:
         The learned step size to start from (a mapping name -> tensor of the parameter's
         shape, e.g. a checkpoint's :attr:`~aedist_ros.learn.checkpoint.Checkpoint.inner_lr`);
         only with ``learn_inner_lr``.
+    outer_direction:
+        ``'natural'`` (default, TRPO's): conjugate gradient on the KL Hessian; ``'gradient'``:
+        the plain meta-gradient scaled to ``max_kl`` by the curvature along it
+        (:func:`~aedist_ros.learn.trpo.gradient_step`), then the same line search: the step
+        the reference's rllab optimizer takes in effect (see that function).
     """
 
     def __init__(self, policy: GaussianMLPPolicy, fast_lr: float = 0.1,
@@ -326,8 +335,13 @@ class MAMLTRPO:
                  cg_iters: int = 10, cg_damping: float = 1e-5, ls_backtrack_ratio: float = 0.8,
                  ls_max_steps: int = 15, hvp_method: str = "fisher",
                  inner_params: str = "all", learn_inner_lr: bool = False,
-                 inner_lr: Optional[Mapping[str, torch.Tensor]] = None) -> None:
+                 inner_lr: Optional[Mapping[str, torch.Tensor]] = None,
+                 outer_direction: str = "natural") -> None:
         check_step_size(fast_lr)
+        if outer_direction not in OUTER_DIRECTIONS:
+            raise ValueError(f"unknown outer_direction {outer_direction!r}; allowed: "
+                             f"{', '.join(OUTER_DIRECTIONS)}")
+        self.outer_direction = outer_direction
         check_inner_params(inner_params)
         inner_param_names(policy.param_names(), inner_params)
         if isinstance(num_inner_steps, bool) or not isinstance(num_inner_steps, int) \
@@ -395,7 +409,8 @@ class MAMLTRPO:
                    getattr(config, "first_order", False), config.max_kl, config.cg_iters,
                    config.cg_damping, config.ls_backtrack_ratio, config.ls_max_steps,
                    config.hvp_method, getattr(config, "inner_params", "all"),
-                   bool(getattr(config, "learn_inner_lr", False)))
+                   bool(getattr(config, "learn_inner_lr", False)),
+                   outer_direction=getattr(config, "outer_direction", "natural"))
 
     @property
     def uses_curvature(self) -> bool:
@@ -577,7 +592,10 @@ class MAMLTRPO:
             cur = None
         loss_before = float(loss.detach())
         stats = {"loss_before": loss_before, "grad_norm": float(g.norm())}
-        step, expected = natural_step(g, hvp, self.max_kl, self.cg_iters)
+        if self.outer_direction == "gradient":
+            step, expected = gradient_step(g, hvp, self.max_kl)
+        else:
+            step, expected = natural_step(g, hvp, self.max_kl, self.cg_iters)
         del hvp, loss, adapted, post, cur
         if step is None:
             stats.update(loss_after=loss_before, surrogate_improvement=0.0, kl=0.0,

@@ -91,6 +91,22 @@ def natural_step(g: torch.Tensor, hvp: Callable[[torch.Tensor], torch.Tensor], m
     return step, float(torch.dot(g, step))
 
 
+def gradient_step(g: torch.Tensor, hvp: Callable[[torch.Tensor], torch.Tensor],
+                  max_kl: float):
+    """The plain gradient scaled to the trust region: ``g * sqrt(2 max_kl / g^T H g)`` (one
+    product, no conjugate gradient). This is what rllab's ConjugateGradientOptimizer computes
+    when its finite-difference product (``base_eps`` 1e-8 on float32 parameters) underflows to
+    zero on conjugate gradient's first vector: CG then returns the gradient over the damping,
+    and the step size comes from a product on that (large) vector, which does resolve.
+    Returns ``(step, expected_improvement)`` as :func:`natural_step`."""
+    hs = hvp(g)
+    shs = float(torch.dot(g, hs))
+    if not (shs > 0.0 and math.isfinite(shs)):
+        return None, 0.0
+    step = g * math.sqrt(2.0 * max_kl / shs)
+    return step, float(torch.dot(g, step))
+
+
 def line_search(evaluate: Callable[[], tuple[float, float]],
                 params: Sequence[torch.Tensor], old_flat: torch.Tensor, step: torch.Tensor,
                 loss_before: float, max_kl: float, backtrack_ratio: float = 0.8,
