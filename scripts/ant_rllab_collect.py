@@ -425,6 +425,8 @@ def reference_protocol(path: Path) -> Optional[dict]:
     return {"source": _rel(path), "iteration": st.get("iteration"),
             "trajs": doc["trajs_per_task"], "num_tasks": doc["num_tasks"],
             "row_step_sizes": doc["settings"].get("method_step_sizes", {}),
+            # absent: measured before the protocol sampled rllab's batch unit
+            "fill_steps": bool(doc["settings"].get("fill_steps", False)),
             "rows": {r["method"]: [float(x) for x in r["mean"]] for r in doc["table"]}}
 
 
@@ -553,7 +555,9 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
     if rp:
         for key, name in (("maml", "MAML"), ("pretrained", "pretrained")):
             if key in rp["rows"]:
-                lines.append(f"| ours {name}, the reference's test protocol | "
+                when = "" if rp["fill_steps"] else \
+                    f" (trajectory batches; iteration {rp['iteration']} of that run)"
+                lines.append(f"| ours {name}, the reference's test protocol{when} | "
                              + " | ".join(_f(x) for x in rp["rows"][key]) + " |")
     pr = s.get("protocol_runs", {})
     lines += [""] if not any(pr.values()) else ["", "Ours MAML / pretrained: " + "; ".join(
@@ -582,7 +586,10 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
                       f"{k} {', '.join(f'{x:g}' for x in v)}"
                       for k, v in rp["row_step_sizes"].items())
                   + f" (first, then later steps); the MAML checkpoint of iteration "
-                  f"{rp['iteration']}. Our trainer's evaluation (the 'ours MAML' row) steps "
+                  f"{rp['iteration']}" + ("" if rp["fill_steps"] else
+                                          ", sampled as trajectory batches (before the "
+                                          "protocol had rllab's batch unit)")
+                  + ". Our trainer's evaluation (the 'ours MAML' row) steps "
                   "every row with 0.1 then 0.05 and 20 trajectories; the reference stepped "
                   "its random init with 1.0 and its pretrained policy with 0.2, so the "
                   "'ours random init' row is the reference protocol's."]
