@@ -96,6 +96,9 @@ def fill_probe(checkpoint: Path, tasks_n: int, trajs: int, step: float, seed: in
 
 
 def _cg(avp, b, iters):
+    """rllab's ``krylov.cg`` (not :func:`aedist_ros.learn.trpo.conjugate_gradient`, which also
+    stops on non-positive curvature: the finite-difference product can show that, and rllab
+    goes on); both steps use it, so they differ only in the product."""
     x = torch.zeros_like(b)
     r, p = b.clone(), b.clone()
     rr = torch.dot(r, r)
@@ -117,7 +120,7 @@ def hvp_probe(checkpoint: Path, tasks_n: int, trajs: int, seed: int) -> dict:
     from aedist_ros.learn.checkpoint import load_checkpoint
     from aedist_ros.learn.maml import MAMLTRPO
     from aedist_ros.learn.sampler import BatchSampler
-    from aedist_ros.learn.trpo import flat_grad, get_flat_params, set_flat_params
+    from aedist_ros.learn.trpo import flat_grad, get_flat_params, line_search, set_flat_params
     ck = load_checkpoint(checkpoint)
     policy, cfg = ck.make_policy(), ck.typed_config()
     ck.load_into(policy)
@@ -192,29 +195,26 @@ def hvp_probe(checkpoint: Path, tasks_n: int, trajs: int, seed: int) -> dict:
         set_flat_params(params, theta0)
         return {"held_out_improvement": base2 - float(new_loss), "held_out_kl": float(new_kl)}
 
-    def line_search(step):
+    def evaluate():                 # the trainer's line-search evaluation (MAMLTRPO.step)
+        with torch.enable_grad():
+            a = maml.adapt_tasks(train, None, True, len(tasks))
         with torch.no_grad():
-            base = float(loss.detach())
-        out = {"accepted": False}
-        for k in range(15):
-            frac = 0.8 ** k
-            set_flat_params(params, theta0 - frac * step)
-            with torch.enable_grad():
-                a = maml.adapt_tasks(train, None, True, len(tasks))
-            with torch.no_grad():
-                a = OrderedDict((n, v.detach()) for n, v in a.items())
-                new_loss, new_kl, _, _ = maml.surrogate(a, valid, old, None)
-            if float(new_loss) < base and float(new_kl) <= cfg.max_kl:
-                out = {"accepted": True, "try": k + 1, "fraction": frac,
-                       "kl": float(new_kl), "surrogate_improvement": base - float(new_loss),
-                       "step_norm": float((frac * step).norm())}
-                break
+            a = OrderedDict((n, v.detach()) for n, v in a.items())
+            new_loss, new_kl, _, _ = maml.surrogate(a, valid, old, None)
+        return float(new_loss), float(new_kl)
+
+    def search(step):
+        base = float(loss.detach())
+        ls = line_search(evaluate, params, theta0, step, base, cfg.max_kl,
+                         cfg.ls_backtrack_ratio, cfg.ls_max_steps)
         set_flat_params(params, theta0)
-        if not out["accepted"]:
-            out.update(surrogate_improvement=0.0, step_norm=0.0, held_out_improvement=0.0)
-        else:
-            out.update(held_out(out["fraction"] * step))
-        return out
+        if not ls["accepted"]:
+            return {"accepted": False, "surrogate_improvement": 0.0, "step_norm": 0.0,
+                    "held_out_improvement": 0.0}
+        frac = ls["step_fraction"]
+        return {"accepted": True, "try": ls["ls_steps"], "fraction": frac, "kl": ls["kl"],
+                "surrogate_improvement": base - ls["loss"],
+                "step_norm": float((frac * step).norm()), **held_out(frac * step)}
 
     res = {}
     for name, avp in (("reference_fd", fd_hvp), ("ours_exact", None)):
@@ -234,7 +234,7 @@ def hvp_probe(checkpoint: Path, tasks_n: int, trajs: int, seed: int) -> dict:
         cos_g = float(torch.dot(d, g) / (d.norm() * g.norm()))
         res[name] = {"initial_step_norm": float(step.norm()), "cos_with_gradient": cos_g,
                      "curvature_estimate_dHd": dhd,
-                     **line_search(step)}
+                     **search(step)}
     return {"checkpoint": str(checkpoint), "family": cfg.family, "num_tasks": len(tasks),
             "trajs_per_task": trajs, "fill_steps": cfg.fill_steps, "seed": seed,
             "sample_s": round(sample_s, 1), "param_norm": norm, "eps": float(eps),

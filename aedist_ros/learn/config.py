@@ -22,6 +22,8 @@ ALGOS = ("maml", "pretrain", "es_maml")
 ACTIVATION_NAMES = ("relu", "tanh")
 #: KL Hessian-vector product methods (all exact; see MAMLTRPO)
 HVP_METHOD_NAMES = ("fisher", "fisher_autograd", "autograd")
+#: TRPO step directions (see :class:`~aedist_ros.learn.maml.MAMLTRPO`)
+OUTER_DIRECTION_NAMES = ("natural", "gradient")
 #: parameter subsets the inner step can adapt (aedist_ros.learn.maml.INNER_PARAMS' keys)
 INNER_PARAMS_NAMES = ("all", "mu_bias", "mu_bias_log_std", "context")
 
@@ -96,7 +98,7 @@ class PolicyTRPOSpec(Spec):
     'gradient' (the plain gradient scaled to max_kl by the curvature along it, then the same
     line search): the step the reference's rllab optimizer takes in effect, its
     finite-difference Hessian-vector product (base_eps 1e-8, float32) being exactly zero on
-    conjugate gradient's first vector at its batch sizes (scripts/ant_rllab_hvp_probe.py)."""
+    conjugate gradient's first vector at its batch sizes (scripts/ant_rllab_probe.py hvp)."""
 
     # -- policy -----------------------------------------------------------------------------
     hidden_sizes: tuple[int, ...] = (100, 100)
@@ -127,7 +129,7 @@ class PolicyTRPOSpec(Spec):
         _choice("family", self.family, tuple(sorted(FAMILIES)), self.error)
         _choice("activation", self.activation, ACTIVATION_NAMES, self.error)
         _choice("hvp_method", self.hvp_method, HVP_METHOD_NAMES, self.error)
-        _choice("outer_direction", self.outer_direction, ("natural", "gradient"), self.error)
+        _choice("outer_direction", self.outer_direction, OUTER_DIRECTION_NAMES, self.error)
         from aedist_ros.learn.gait_policy import POLICY_CLASSES
         _choice("policy_class", self.policy_class, tuple(POLICY_CLASSES), self.error)
         if self.num_workers is not None:

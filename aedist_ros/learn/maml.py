@@ -41,6 +41,7 @@ from typing import Any, Mapping, Optional, Sequence, Union
 import numpy as np
 import torch
 
+from aedist_ros.learn.config import HVP_METHOD_NAMES, OUTER_DIRECTION_NAMES
 from aedist_ros.learn.curvature import MLPCurvature, supports
 from aedist_ros.learn.policy import GaussianMLPPolicy, gaussian_kl, gaussian_log_prob
 from aedist_ros.learn.sampler import BatchSampler, EpisodeBatch
@@ -73,22 +74,17 @@ class StackedEpisodes:
         horizons = {int(e.obs.shape[0]) for e in episodes}
         if len(horizons) != 1:
             raise ValueError(f"all episode batches must share T; got {sorted(horizons)}")
-        if len({int(e.obs.shape[1]) for e in episodes}) == 1:
-            def st(name):
-                x = torch.stack([getattr(e, name) for e in episodes]).to(dtype)
-                return x.reshape(x.shape[0], -1, *x.shape[3:])
-        else:
-            # each task's steps flattened in the same (t, b) order, padded to the longest
-            # with masked rows (packing below moves them behind the valid ones)
-            rows = max(int(e.obs.shape[0] * e.obs.shape[1]) for e in episodes)
+        # each task's steps flattened in (t, b) order, padded to the longest with masked rows
+        # (packing below moves them behind the valid ones)
+        rows = max(int(e.obs.shape[0] * e.obs.shape[1]) for e in episodes)
 
-            def st(name):
-                flat = [getattr(e, name).to(dtype).reshape(-1, *getattr(e, name).shape[2:])
-                        for e in episodes]
-                out = torch.zeros((len(flat), rows) + tuple(flat[0].shape[1:]), dtype=dtype)
-                for i, x in enumerate(flat):
-                    out[i, :x.shape[0]] = x
-                return out
+        def st(name):
+            flat = [getattr(e, name).to(dtype).reshape(-1, *getattr(e, name).shape[2:])
+                    for e in episodes]
+            out = torch.zeros((len(flat), rows) + tuple(flat[0].shape[1:]), dtype=dtype)
+            for i, x in enumerate(flat):
+                out[i, :x.shape[0]] = x
+            return out
         mask = st("mask")
         obs, actions, adv = st("obs"), st("actions"), st("advantages")
         # pack: move each task's valid rows to the front and drop the columns no task uses
@@ -118,11 +114,11 @@ def _as_stacked(episodes, dtype) -> StackedEpisodes:
     return StackedEpisodes.from_list(episodes, dtype)
 
 
-#: directions of the TRPO step (see :class:`MAMLTRPO`)
-OUTER_DIRECTIONS = ("natural", "gradient")
+#: directions of the TRPO step (see :class:`MAMLTRPO`; the config's names)
+OUTER_DIRECTIONS = OUTER_DIRECTION_NAMES
 
 #: ways to compute the KL Hessian-vector product (all exact; see :class:`MAMLTRPO`)
-HVP_METHODS = ("fisher", "fisher_autograd", "autograd")
+HVP_METHODS = HVP_METHOD_NAMES
 
 #: which parameters the inner step adapts (name -> parameter names; None: all of them).
 #: ``mu_bias``: the output bias only; for the gait-residual policy, whose output weights are 0,
