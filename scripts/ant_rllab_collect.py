@@ -285,6 +285,8 @@ def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
         last = evals[-1] if evals else None
         steps = [float(last[f"return_step{j}"]) for j in range(4)
                  if last and f"return_step{j}" in last] if last else None
+        work = [sum(float(c[k]) for k in PHASES) for c in curve
+                if all(c.get(k) not in (None, "") for k in PHASES)]
         rows.append({"run": _rel(dst), "seed": cfg["seed"],
                      "meta_batch_size": cfg["meta_batch_size"],
                      "trajs_per_task": cfg["trajs_per_task"],
@@ -299,12 +301,65 @@ def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
                      "post_return_last": _num(curve[-1]["post_return"]) if curve else None,
                      "eval_iteration": int(last["iteration"]) if last else None,
                      "eval_returns": steps, "stalled": _stalled(curve),
+                     "evals": [{"iteration": int(e["iteration"]),
+                                "returns": [float(e[f"return_step{j}"]) for j in range(4)]}
+                               for e in evals],
+                     "median_iteration_s": float(np.median(work)) if work else None,
                      "post_return_first_reaching": first_reaching(
                          [_num(c["post_return"]) for c in curve])})
     return rows
 
 
 PACE_WINDOW = 10
+#: curve.csv's phase timings of one meta-iteration (sampling, inner step, outer step)
+PHASES = ("time_sample", "time_inner", "time_outer")
+
+
+def outer_step_ablation(maml: list[dict], gradient: list[dict]) -> list[dict]:
+    """Each ``gradient_*`` run beside the MAML run of the same seed, meta-batch, trajectories
+    and batch unit: both evaluations at every iteration both reached, and each run's median
+    seconds per meta-iteration (sampling + inner + outer step, from curve.csv)."""
+    out = []
+    for g in gradient:
+        same = [m for m in maml if all(m[k] == g[k] for k in (
+            "seed", "meta_batch_size", "trajs_per_task", "fill_steps"))]
+        if not same:
+            continue
+        m = same[0]
+        nat = {e["iteration"]: e["returns"] for e in m.get("evals", [])}
+        rows = [{"iteration": e["iteration"], "natural": nat[e["iteration"]],
+                 "gradient": e["returns"]}
+                for e in g.get("evals", []) if e["iteration"] in nat]
+        out.append({"natural_run": m["run"], "gradient_run": g["run"],
+                    "natural_median_iteration_s": m.get("median_iteration_s"),
+                    "gradient_median_iteration_s": g.get("median_iteration_s"),
+                    "natural_iterations": m["iterations"], "gradient_iterations": g["iterations"],
+                    "evaluations": rows})
+    return out
+
+
+def _ablation_lines(ab: list[dict]) -> list[str]:
+    lines = []
+    for a in ab:
+        lines += ["## The outer step: TRPO's natural step against the reference's effective "
+                  "step (ablation)", "",
+                  f"`{a['natural_run']}` (natural, {a['natural_iterations']} iterations) and "
+                  f"`{a['gradient_run']}` (gradient, {a['gradient_iterations']} iterations): "
+                  "the same seed, tasks per iteration, batch unit and evaluation (40 held-out "
+                  "tasks, 20 trajectories' steps, step sizes 0.1 then 0.05).", "",
+                  "| iteration | natural: 0 / 1 / 2 / 3 steps | gradient: 0 / 1 / 2 / 3 steps "
+                  "| natural minus gradient, 1 step |", "|---|---|---|---|"]
+        for r in a["evaluations"]:
+            n, g = r["natural"], r["gradient"]
+            lines.append(f"| {r['iteration']} | {' / '.join(_f(x) for x in n)} | "
+                         f"{' / '.join(_f(x) for x in g)} | {_f(n[1] - g[1])} |")
+        tn, tg = a["natural_median_iteration_s"], a["gradient_median_iteration_s"]
+        if tn and tg:
+            lines += ["", f"Median seconds per meta-iteration (sampling + inner + outer step, "
+                      f"both runs beside another lane on the 2 cores): natural {tn:.1f}, "
+                      f"gradient {tg:.1f} (ratio {tg / tn:.2f})."]
+        lines.append("")
+    return lines
 
 
 def first_reaching(curve, levels=None, window: int = PACE_WINDOW) -> dict:
@@ -408,6 +463,7 @@ def summary(oracles: list[dict], maml: list[dict], checks: dict,
         "seeds": maml,
         "pretrained_runs": pretrain,
         "gradient_runs": gradient,
+        "outer_step_ablation": outer_step_ablation(maml, gradient),
         "pretrained_budget": {"iterations": sum(r["iterations"] for r in pretrain),
                               "env_steps": sum(r["env_steps"] for r in pretrain),
                               "wall_s": round(sum(r["wall_s"] for r in pretrain), 1)},
@@ -638,6 +694,7 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
               ""]
     lines += (_checks_lines if NAME == "direction" else _velocity_checks_lines)(checks or {})
     lines += _pace_lines(s)
+    lines += _ablation_lines(s.get("outer_step_ablation") or [])
     lines += _per_direction_lines(s.get("per_direction"))
     lines += _snr_lines(snr)
     if NAME == "velocity":

@@ -32,6 +32,16 @@ warm start adapted, by ``evaluate_policy`` and the table, with that preset's ES 
     .venv/bin/python scripts/tensegrity_maml_warmstart.py --preset tensegrity_locomotion_es \
         --init results/tensegrity_locomotion/meta/warmstart_context.safetensors \
         --out results/tensegrity_locomotion/meta/warmstart_es.safetensors
+
+``--random-basis SEED`` (a ``gait_context`` preset, no ``--init``) builds the protocol's
+random-init row: the preset's own initialisation (seeded by ``SEED``; the gait residual's output
+layer at zero, so its gait is the scripted one), ``context`` at 0 and each ``context_basis``
+column a random direction of the 50-d action space (normal, seeded by ``SEED``) scaled to
+``--basis-norm`` (default 4.692, the length of the warm start's line ``warmstart_context``): the
+same inner step, on a line nothing chose::
+
+    .venv/bin/python scripts/tensegrity_maml_warmstart.py --preset tensegrity_locomotion_es \
+        --random-basis 0 --out results/tensegrity_locomotion/meta/random_es.safetensors
 """
 import argparse
 import sys
@@ -71,10 +81,34 @@ def set_context_line(policy, init: str, towards, starts) -> None:
             own["context"][j] = float(t)
 
 
+#: ``--basis-norm``'s default: |context_basis| of ``meta/warmstart_context`` (its line's length).
+WARMSTART_BASIS_NORM = 4.692
+
+
+def set_random_basis(policy, seed: int, norm: float = WARMSTART_BASIS_NORM) -> None:
+    """Context at 0 and every ``context_basis`` column a random direction of length ``norm``
+    (a normal draw of ``torch.Generator`` seeded by ``seed``); ValueError for what does not
+    fit."""
+    if getattr(policy, "policy_class", None) != "gait_context":
+        raise ValueError("--random-basis needs a preset with policy_class: gait_context, this "
+                         f"one builds {getattr(policy, 'policy_class', 'gaussian_mlp')}")
+    if not norm > 0.0:
+        raise ValueError(f"--basis-norm must be a positive number, got {norm!r}")
+    own = policy.params()
+    gen = torch.Generator().manual_seed(int(seed))
+    with torch.no_grad():
+        basis = torch.randn(tuple(own["context_basis"].shape), generator=gen,
+                            dtype=torch.float64)
+        basis *= float(norm) / basis.norm(dim=0, keepdim=True)
+        own["context_basis"].copy_(basis.to(own["context_basis"].dtype))
+        own["context"].zero_()
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--preset", required=True)
-    p.add_argument("--init", required=True, help="warm-start checkpoint (init_checkpoint)")
+    p.add_argument("--init", help="warm-start checkpoint (init_checkpoint); required unless "
+                   "--random-basis")
     p.add_argument("--out", required=True, help="checkpoint to write (.safetensors)")
     p.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="override a config key (YAML value); repeatable")
@@ -82,11 +116,24 @@ def main(argv=None) -> int:
                    help="gait_context presets: a gait the context's line leads to (repeatable)")
     p.add_argument("--start", action="append", default=[], type=float, metavar="T",
                    help="the context's start on each --toward line (0: --init, 1: --toward)")
+    p.add_argument("--random-basis", type=int, metavar="SEED",
+                   help="gait_context presets: the random-init row (no --init; see above)")
+    p.add_argument("--basis-norm", type=float, default=WARMSTART_BASIS_NORM, metavar="N",
+                   help="--random-basis: each basis column's length (default %(default)s)")
     a = p.parse_args(argv)
+    if a.random_basis is not None and (a.init or a.toward):
+        p.error("--random-basis builds the policy from the preset alone: drop --init and "
+                "--toward")
+    if a.random_basis is None and not a.init:
+        p.error("give --init CKPT (the warm start) or --random-basis SEED")
+    if a.random_basis is not None and a.random_basis < 0:
+        p.error(f"--random-basis must be a seed >= 0, got {a.random_basis}")
     try:
         over = parse_overrides(a.overrides)
-        init = "" if a.toward else a.init
-        cfg = load_preset(a.preset, {**over, "init_checkpoint": init, "num_workers": 1})
+        init = "" if a.toward or a.random_basis is not None else a.init
+        extra = {} if a.random_basis is None else {"seed": a.random_basis}
+        cfg = load_preset(a.preset, {**over, **extra, "init_checkpoint": init,
+                                     "num_workers": 1})
         with tempfile.TemporaryDirectory() as tmp:
             if cfg.algo == "es_maml":
                 from aedist_ros.learn.es_maml import ESMAMLTrainer
@@ -95,6 +142,8 @@ def main(argv=None) -> int:
                 tr = Trainer(cfg, tmp)
             if a.toward:
                 set_context_line(tr.policy, a.init, a.toward, a.start)
+            elif a.random_basis is not None:
+                set_random_basis(tr.policy, a.random_basis, a.basis_norm)
             path = tr.save("last")
             data = path.read_bytes()
     except (ConfigError, CheckpointError, ValueError, OSError) as exc:

@@ -248,6 +248,27 @@ def test_collect_first_reaching_reads_the_running_mean():
     assert fr == {"15": 2, "45": 6, "99": None}       # the window holding None is skipped
 
 
+def test_collect_outer_step_ablation_pairs_runs_of_the_same_seed_and_batch():
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    import ant_rllab_collect as col
+
+    def run(name, seed, evals, t):
+        return {"run": name, "seed": seed, "meta_batch_size": 40, "trajs_per_task": 20,
+                "fill_steps": True, "iterations": 10, "median_iteration_s": t,
+                "evals": [{"iteration": i, "returns": r} for i, r in evals]}
+    nat = [run("maml_s0", 0, [(5, [1, 4, 5, 6]), (10, [2, 8, 9, 9])], 40.0),
+           run("maml_s1", 1, [(5, [0, 0, 0, 0])], 40.0)]
+    grad = [run("gradient_s0", 0, [(5, [1, 2, 2, 2]), (7, [1, 3, 3, 3])], 30.0),
+            run("gradient_s2", 2, [(5, [1, 2, 2, 2])], 30.0)]    # no natural partner
+    ab = col.outer_step_ablation(nat, grad)
+    assert len(ab) == 1 and ab[0]["natural_run"] == "maml_s0"
+    assert ab[0]["evaluations"] == [{"iteration": 5, "natural": [1, 4, 5, 6],
+                                     "gradient": [1, 2, 2, 2]}]   # common iterations only
+    text = "\n".join(col._ablation_lines(ab))
+    assert "| 5 | 1.0 / 4.0 / 5.0 / 6.0 | 1.0 / 2.0 / 2.0 / 2.0 | 2.0 |" in text
+    assert "natural 40.0, gradient 30.0 (ratio 0.75)" in text
+
+
 def test_gradient_snr_analysis_on_synthetic_gradients():
     """scripts/ant_rllab_gradient_snr.py's statistics: signal, noise, direction agreement."""
     import numpy as np

@@ -158,3 +158,29 @@ def test_warm_start_puts_the_context_on_the_line_between_two_gaits(tmp_path, cap
     wide = GaitContextPolicy(3, 2, hidden=(7, 5))
     with pytest.raises(Exception, match="does not fit the preset's policy"):
         ws.set_context_line(wide, str(pa), [str(pb)], [0.5])
+
+
+def test_random_basis_is_the_class_init_with_a_seeded_line_of_the_given_length():
+    import importlib.util
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location(
+        "warmstart", root / "scripts" / "tensegrity_maml_warmstart.py")
+    ws = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ws)
+    a, b = (GaitContextPolicy(3, 4, hidden=(6, 5), context_dim=2) for _ in range(2))
+    with torch.no_grad():
+        a.context.fill_(0.7)
+    ws.set_random_basis(a, 3, norm=2.5)
+    ws.set_random_basis(b, 3, norm=2.5)
+    assert torch.equal(a.context_basis, b.context_basis)         # seeded
+    assert torch.allclose(a.context_basis.norm(dim=0), torch.full((2,), 2.5))
+    assert torch.equal(a.context, torch.zeros(2))
+    mean, _ = a.mean_log_std(torch.zeros(1, 3))
+    assert torch.equal(mean, torch.zeros(1, 4))                 # the class's own gait
+    ws.set_random_basis(b, 4, norm=2.5)
+    assert not torch.equal(a.context_basis, b.context_basis)
+    with pytest.raises(ValueError, match="--basis-norm must be a positive number"):
+        ws.set_random_basis(a, 3, norm=0.0)
+    with pytest.raises(ValueError, match="needs a preset with policy_class: gait_context"):
+        ws.set_random_basis(GaitResidualPolicy(3, 2, hidden=(6, 5)), 0)
