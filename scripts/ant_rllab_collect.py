@@ -41,7 +41,8 @@ FAMILIES = {
     "velocity": {"family": "ant_velocity_rllab", "title": "target velocity",
                  "ref": {"maml": [30.6, 96.7, 100.1, 101.4], "pretrained": [-1.8, 6.1, 8.5, 9.5],
                          "random": [-78.6, -62.8, -48.6, -35.6], "oracle": 107.9},
-                 "targets": {}, "pace": (0, 25, 50, 75, 100)},
+                 "targets": {"oracle": 95.0, "maml_step1": 80.0},
+                 "pace": (0, 25, 50, 75, 100)},
 }
 
 
@@ -336,6 +337,28 @@ def outer_step_ablation(maml: list[dict], gradient: list[dict]) -> list[dict]:
                     "natural_iterations": m["iterations"], "gradient_iterations": g["iterations"],
                     "evaluations": rows})
     return out
+
+
+def _targets_text(s: dict) -> str:
+    """Issue 14's figures for this family, each with the measured value and by how much it
+    falls short (or 'met')."""
+    if not TARGETS:
+        return "Issue 14 sets no figure for this family; the reference's rows are beside ours."
+    p = s["protocol"]
+    have = {"oracle": p.get("oracle"), "maml_step1": p["maml"][1]}
+    parts = []
+    for key, what in (("oracle", "oracle"), ("maml_step1", "MAML after one step")):
+        if key not in TARGETS:
+            continue
+        t, v = TARGETS[key], have[key]
+        state = "not measured" if v is None else (
+            "met" if v >= t else f"{t - v:.1f} short")
+        parts.append(f"{what} >= {t:g} ({_f(v)}: {state})")
+    if "maml_step0_max" in TARGETS:
+        v, t = p["maml"][0], TARGETS["maml_step0_max"]
+        state = "not measured" if v is None else ("met" if v <= t else f"{v - t:.1f} over")
+        parts.append(f"with 0 steps <= {t:g} ({_f(v)}: {state})")
+    return "Targets (issue 14): " + "; ".join(parts) + "."
 
 
 def _ablation_lines(ab: list[dict]) -> list[str]:
@@ -649,9 +672,7 @@ def readme(s: dict, checks: Optional[dict] = None, snr: Optional[dict] = None) -
                   "every row with 0.1 then 0.05 and 20 trajectories; the reference stepped "
                   "its random init with 1.0 and its pretrained policy with 0.2, so the "
                   "'ours random init' row is the reference protocol's."]
-    lines += ["", ("Targets (issue 14): oracle >= 450, MAML after one step >= 400 with 0 "
-                   "steps <= 20. " if TARGETS else "Issue 14 sets no figure for this family; "
-                   "the reference's rows are beside ours. ") + "'-': not measured yet.", "",
+    lines += ["", _targets_text(s) + " '-': not measured yet.", "",
               "## Budget so far", "",
               f"- MAML: {b['meta_iterations']} meta-iterations, {b['env_steps']:,} env steps, "
               f"{b['wall_s']:.0f} s of training wall time (reference: 500-800 meta-iterations, "

@@ -190,7 +190,8 @@ def test_collect_selects_the_velocity_family(tmp_path, monkeypatch):
         monkeypatch.setattr(col, "OUT", tmp_path)
         text = col.readme(col.summary([], [], {}))
         assert "| reference MAML | 30.6 | 96.7 | 100.1 | 101.4 |" in text
-        assert "sets no figure" in text and "collect.py --family velocity" in text
+        assert "Targets (issue 14): oracle >= 95 (-: not measured); MAML after one step >= 80 " \
+            "(-: not measured)." in text and "collect.py --family velocity" in text
         assert "Ours MAML / pretrained:" not in text
         # the contextual oracle: copied, evaluated on the held-out tasks, the oracle row
         runs = tmp_path / "runs"
