@@ -283,9 +283,10 @@ def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
         if (run / "eval.csv").is_file():
             with open(run / "eval.csv") as f:
                 evals = list(csv.DictReader(f))
+        evals = [{"iteration": int(e["iteration"]),
+                  "returns": [float(e[f"return_step{j}"]) for j in range(4)
+                              if f"return_step{j}" in e]} for e in evals]
         last = evals[-1] if evals else None
-        steps = [float(last[f"return_step{j}"]) for j in range(4)
-                 if last and f"return_step{j}" in last] if last else None
         work = [sum(float(c[k]) for k in PHASES) for c in curve
                 if all(c.get(k) not in (None, "") for k in PHASES)]
         rows.append({"run": _rel(dst), "seed": cfg["seed"],
@@ -300,11 +301,9 @@ def collect_maml(runs: Path, kind: str = "maml") -> list[dict]:
                      "post_return_first": _num(curve[0]["post_return"]) if curve else None,
                      "pre_return_last": _num(curve[-1]["pre_return"]) if curve else None,
                      "post_return_last": _num(curve[-1]["post_return"]) if curve else None,
-                     "eval_iteration": int(last["iteration"]) if last else None,
-                     "eval_returns": steps, "stalled": _stalled(curve),
-                     "evals": [{"iteration": int(e["iteration"]),
-                                "returns": [float(e[f"return_step{j}"]) for j in range(4)]}
-                               for e in evals],
+                     "eval_iteration": last["iteration"] if last else None,
+                     "eval_returns": last["returns"] if last else None,
+                     "stalled": _stalled(curve), "evals": evals,
                      "median_iteration_s": float(np.median(work)) if work else None,
                      "post_return_first_reaching": first_reaching(
                          [_num(c["post_return"]) for c in curve])})
@@ -342,8 +341,6 @@ def outer_step_ablation(maml: list[dict], gradient: list[dict]) -> list[dict]:
 def _targets_text(s: dict) -> str:
     """Issue 14's figures for this family, each with the measured value and by how much it
     falls short (or 'met')."""
-    if not TARGETS:
-        return "Issue 14 sets no figure for this family; the reference's rows are beside ours."
     p = s["protocol"]
     have = {"oracle": p.get("oracle"), "maml_step1": p["maml"][1]}
     parts = []

@@ -54,12 +54,17 @@ from aedist_ros.learn.config import ConfigError, load_preset, parse_overrides
 from aedist_ros.learn.train import Trainer
 
 
+def _require_context(policy, flag: str) -> None:
+    """ValueError unless ``policy`` is a ``gait_context`` policy (what ``flag`` needs)."""
+    if getattr(policy, "policy_class", None) != "gait_context":
+        raise ValueError(f"{flag} needs a preset with policy_class: gait_context, this one "
+                         f"builds {getattr(policy, 'policy_class', 'gaussian_mlp')}")
+
+
 def set_context_line(policy, init: str, towards, starts) -> None:
     """Load ``init`` into the context policy's own tensors and put its context on the line(s)
     towards the ``towards`` gaits (ValueError / CheckpointError for what does not fit)."""
-    if getattr(policy, "policy_class", None) != "gait_context":
-        raise ValueError("--toward needs a preset with policy_class: gait_context, this one "
-                         f"builds {getattr(policy, 'policy_class', 'gaussian_mlp')}")
+    _require_context(policy, "--toward")
     if len(towards) != len(starts) or len(towards) != policy.context_dim:
         raise ValueError(f"give one --start per --toward and as many as the policy's "
                          f"context_dim ({policy.context_dim}); got {len(towards)} --toward, "
@@ -89,9 +94,7 @@ def set_random_basis(policy, seed: int, norm: float = WARMSTART_BASIS_NORM) -> N
     """Context at 0 and every ``context_basis`` column a random direction of length ``norm``
     (a normal draw of ``torch.Generator`` seeded by ``seed``); ValueError for what does not
     fit."""
-    if getattr(policy, "policy_class", None) != "gait_context":
-        raise ValueError("--random-basis needs a preset with policy_class: gait_context, this "
-                         f"one builds {getattr(policy, 'policy_class', 'gaussian_mlp')}")
+    _require_context(policy, "--random-basis")
     if not norm > 0.0:
         raise ValueError(f"--basis-norm must be a positive number, got {norm!r}")
     own = policy.params()
